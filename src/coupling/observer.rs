@@ -1,0 +1,67 @@
+//! The [`Observer`] through which a run reports each step, and can stop or fail it (the
+//! continue / stop / error semantics of ripgrep's `Sink`).
+
+use crate::coupling::stage::StageTimings;
+use crate::lbm::{FieldStats, LbmSolver};
+use crate::units::UnitSystem;
+
+/// What the observer wants the run to do next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    /// Keep going.
+    Continue,
+    /// Stop cleanly after this step (cancellation); the run ends with status `stopped`.
+    Stop,
+}
+
+/// A read-only view of the simulation after a step.
+pub struct Frame<'a> {
+    /// Steps completed.
+    pub step: u64,
+    /// Simulated time [s].
+    pub sim_time: f64,
+    /// Time step [s].
+    pub dt: f64,
+    /// Unit scales.
+    pub units: &'a UnitSystem,
+    /// The fluid, for observers that read fields.
+    pub fluid: &'a LbmSolver<f64>,
+    /// Field statistics, present on monitor steps.
+    pub stats: Option<&'a FieldStats>,
+    /// Accumulated wall time per stage so far.
+    pub timings: &'a StageTimings,
+}
+
+/// Receives frames from a run.
+pub trait Observer {
+    /// The observer's own failure (e.g. an I/O error in a recorder).
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// Called after every `every`-th step and after the last one.
+    fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error>;
+}
+
+/// An observer that watches nothing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NullObserver;
+
+impl Observer for NullObserver {
+    type Error = std::convert::Infallible;
+    fn observe(&mut self, _frame: &Frame<'_>) -> Result<Control, Self::Error> {
+        Ok(Control::Continue)
+    }
+}
+
+/// Adapts a closure into an observer.
+pub struct FnObserver<F>(pub F);
+
+impl<F, E> Observer for FnObserver<F>
+where
+    F: FnMut(&Frame<'_>) -> Result<Control, E>,
+    E: std::error::Error + Send + Sync + 'static,
+{
+    type Error = E;
+    fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, E> {
+        (self.0)(frame)
+    }
+}

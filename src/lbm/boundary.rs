@@ -1,0 +1,254 @@
+//! Domain-side boundary conditions and the rule that resolves a population pulled from outside
+//! the lattice.
+//!
+//! With pull streaming over post-collision populations `f*`, a population `f_i(x, t+1)` whose
+//! source `x − c_i` lies outside the domain is obtained from the cell itself:
+//! - periodic sides wrap the source index;
+//! - walls use half-way bounce-back with Ladd's moving-wall correction,
+//!   `f_i = f*_ī + 2 w_i ρ₀ (c_i·u_w)/c_s²` (Ladd 1994, J. Fluid Mech. 271:285, eq. 3.2;
+//!   Krüger et al. 2017, eq. 5.27); a velocity inlet is the same rule with the prescribed
+//!   profile as `u_w`;
+//! - a pressure outlet uses anti-bounce-back,
+//!   `f_i = −f*_ī + 2 w_i ρ_w [1 + (c_i·u_w)²/(2c_s⁴) − u_w²/(2c_s²)]` (Ginzburg et al. 2008;
+//!   Krüger et al. 2017, eq. 5.53), with `u_w` the cell's own velocity.
+//!
+//! Where a diagonal source crosses two sides (a corner), a wall wins over an open side and an
+//! open side over a periodic one.
+
+use crate::lbm::lattice::{C, OPPOSITE, W};
+use crate::math::Real;
+
+/// One side of the rectangular domain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// x = 0.
+    Left,
+    /// x = width.
+    Right,
+    /// y = 0.
+    Bottom,
+    /// y = height.
+    Top,
+}
+
+impl Side {
+    /// The side's name as in the scenario (`left`, `right`, `bottom`, `top`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Left => "left",
+            Side::Right => "right",
+            Side::Bottom => "bottom",
+            Side::Top => "top",
+        }
+    }
+}
+
+/// A validated boundary condition for one side, in lattice units.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Boundary {
+    /// Periodic with the opposite side (which must be periodic too).
+    Periodic,
+    /// Half-way bounce-back wall moving with the given velocity (lattice units, default 0).
+    Wall {
+        /// Wall velocity `(u_x, u_y)` (lattice units).
+        velocity: [f64; 2],
+    },
+    /// Velocity inlet: bounce-back with a prescribed velocity per boundary node.
+    VelocityInlet {
+        /// Velocity at each node along the side (lattice units), ordered by increasing x or y.
+        profile: Vec<[f64; 2]>,
+    },
+    /// Pressure outlet: anti-bounce-back at the given lattice density (`1 + p/(ρ₀ c_s² c²)`).
+    PressureOutlet {
+        /// Lattice density imposed at the outlet (dimensionless, 1 = reference pressure).
+        density: f64,
+    },
+}
+
+impl Boundary {
+    /// `true` for periodic sides.
+    pub fn is_periodic(&self) -> bool {
+        matches!(self, Boundary::Periodic)
+    }
+
+    fn priority(&self) -> u8 {
+        match self {
+            Boundary::Periodic => 0,
+            Boundary::VelocityInlet { .. } | Boundary::PressureOutlet { .. } => 1,
+            Boundary::Wall { .. } => 2,
+        }
+    }
+}
+
+/// The four sides' conditions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Boundaries {
+    /// Condition at x = 0.
+    pub left: Boundary,
+    /// Condition at x = width.
+    pub right: Boundary,
+    /// Condition at y = 0.
+    pub bottom: Boundary,
+    /// Condition at y = height.
+    pub top: Boundary,
+}
+
+impl Boundaries {
+    /// All four sides periodic.
+    pub fn periodic() -> Self {
+        Boundaries {
+            left: Boundary::Periodic,
+            right: Boundary::Periodic,
+            bottom: Boundary::Periodic,
+            top: Boundary::Periodic,
+        }
+    }
+
+    /// The condition of a side.
+    pub fn side(&self, side: Side) -> &Boundary {
+        match side {
+            Side::Left => &self.left,
+            Side::Right => &self.right,
+            Side::Bottom => &self.bottom,
+            Side::Top => &self.top,
+        }
+    }
+}
+
+/// A side's rule, converted once to the storage float.
+#[derive(Clone, Debug)]
+pub(crate) enum EdgeRule<T> {
+    Periodic,
+    /// Bounce-back with `2 w_i ρ₀ c_i·u / c_s²` precomputed per node along the side and per
+    /// direction.
+    Bounce(Vec<[T; 9]>),
+    AntiBounce(T),
+}
+
+/// The boundary rules of the four sides, ready for the streaming kernel.
+#[derive(Clone, Debug)]
+pub(crate) struct Edges<T> {
+    pub nx: usize,
+    pub ny: usize,
+    left: EdgeRule<T>,
+    right: EdgeRule<T>,
+    bottom: EdgeRule<T>,
+    top: EdgeRule<T>,
+    left_b: Boundary,
+    right_b: Boundary,
+    bottom_b: Boundary,
+    top_b: Boundary,
+}
+
+fn bounce_terms<T: Real>(u: [f64; 2]) -> [T; 9] {
+    let mut t = [T::ZERO; 9];
+    for (i, ti) in t.iter_mut().enumerate() {
+        let cu = C[i][0] as f64 * u[0] + C[i][1] as f64 * u[1];
+        *ti = T::from_f64(6.0 * W[i] * cu);
+    }
+    t
+}
+
+fn rule<T: Real>(b: &Boundary, len: usize) -> EdgeRule<T> {
+    match b {
+        Boundary::Periodic => EdgeRule::Periodic,
+        Boundary::Wall { velocity } => EdgeRule::Bounce(vec![bounce_terms(*velocity); len]),
+        Boundary::VelocityInlet { profile } => {
+            EdgeRule::Bounce(profile.iter().map(|u| bounce_terms(*u)).collect())
+        }
+        Boundary::PressureOutlet { density } => EdgeRule::AntiBounce(T::from_f64(*density)),
+    }
+}
+
+impl<T: Real> Edges<T> {
+    pub fn new(nx: usize, ny: usize, b: &Boundaries) -> Self {
+        Edges {
+            nx,
+            ny,
+            left: rule(&b.left, ny),
+            right: rule(&b.right, ny),
+            bottom: rule(&b.bottom, nx),
+            top: rule(&b.top, nx),
+            left_b: b.left.clone(),
+            right_b: b.right.clone(),
+            bottom_b: b.bottom.clone(),
+            top_b: b.top.clone(),
+        }
+    }
+
+    /// `true` when row `y`'s vertical neighbours all exist (in the domain or periodic images).
+    pub fn row_has_full_neighbours(&self, y: usize) -> bool {
+        (y > 0 || self.bottom_b.is_periodic()) && (y + 1 < self.ny || self.top_b.is_periodic())
+    }
+
+    /// Source row of a population with vertical velocity `cy` arriving at row `y`, when it exists.
+    #[inline]
+    pub fn source_row(&self, y: usize, cy: i32) -> usize {
+        (y as i64 - cy as i64).rem_euclid(self.ny as i64) as usize
+    }
+
+    /// Resolves `f_i(x, y, t+1)` for one direction `i` given a reader of post-collision values
+    /// `get(x, y, i)` and the cell's own velocity for anti-bounce-back (computed lazily).
+    #[inline]
+    pub fn pull(
+        &self,
+        get: &impl Fn(usize, usize, usize) -> T,
+        x: usize,
+        y: usize,
+        i: usize,
+        own_velocity: &mut Option<(T, T)>,
+    ) -> T {
+        let sx = x as i64 - C[i][0] as i64;
+        let sy = y as i64 - C[i][1] as i64;
+        let cross_x = if sx < 0 {
+            Some((Side::Left, &self.left, &self.left_b, y))
+        } else if sx >= self.nx as i64 {
+            Some((Side::Right, &self.right, &self.right_b, y))
+        } else {
+            None
+        };
+        let cross_y = if sy < 0 {
+            Some((Side::Bottom, &self.bottom, &self.bottom_b, x))
+        } else if sy >= self.ny as i64 {
+            Some((Side::Top, &self.top, &self.top_b, x))
+        } else {
+            None
+        };
+        let chosen = match (cross_x, cross_y) {
+            (None, None) => None,
+            (Some(a), None) | (None, Some(a)) => Some(a),
+            (Some(a), Some(b)) => Some(if b.2.priority() >= a.2.priority() { b } else { a }),
+        };
+        match chosen {
+            None => get(sx as usize, sy as usize, i),
+            Some((_, rule, _, along)) => match rule {
+                EdgeRule::Periodic => {
+                    let wx = sx.rem_euclid(self.nx as i64) as usize;
+                    let wy = sy.rem_euclid(self.ny as i64) as usize;
+                    get(wx, wy, i)
+                }
+                EdgeRule::Bounce(terms) => get(x, y, OPPOSITE[i]) + terms[along][i],
+                EdgeRule::AntiBounce(rho_w) => {
+                    let (ux, uy) = *own_velocity.get_or_insert_with(|| {
+                        let mut rho = T::ZERO;
+                        let mut jx = T::ZERO;
+                        let mut jy = T::ZERO;
+                        for k in 0..9 {
+                            let v = get(x, y, k);
+                            rho += v;
+                            jx += T::from_f64(C[k][0] as f64) * v;
+                            jy += T::from_f64(C[k][1] as f64) * v;
+                        }
+                        (jx / rho, jy / rho)
+                    });
+                    let cu = T::from_f64(C[i][0] as f64) * ux + T::from_f64(C[i][1] as f64) * uy;
+                    let usq = ux * ux + uy * uy;
+                    let w = T::from_f64(2.0 * W[i]);
+                    -get(x, y, OPPOSITE[i])
+                        + w * *rho_w
+                            * (T::ONE + T::from_f64(4.5) * cu * cu - T::from_f64(1.5) * usq)
+                }
+            },
+        }
+    }
+}

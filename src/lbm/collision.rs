@@ -1,0 +1,427 @@
+//! Per-cell collision operators with Guo forcing, as small pure functions.
+//!
+//! Every operator maps the streamed populations `f` of one cell and the force density `F` acting
+//! on it (lattice units) to the post-collision populations, in place. The macroscopic velocity is
+//! `u = (Σ f_i c_i + F/2)/ρ` (Guo, Zheng & Shi 2002, Phys. Rev. E 65:046308, eq. 20), and the
+//! forcing term is `S_i = w_i [(c_i − u)/c_s² + (c_i·u) c_i/c_s⁴]·F` (their eq. 19), weighted
+//! by `(1 − ω/2)` for each relaxed part.
+
+use crate::lbm::lattice::{C, OPPOSITE, W};
+use crate::math::Real;
+
+/// The collision model of a fluid, chosen once per run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CollisionModel {
+    /// Single relaxation time (Bhatnagar, Gross & Krook 1954; Qian et al. 1992).
+    Bgk,
+    /// Two relaxation times (Ginzburg, Verhaeghe & d'Humières 2008, Commun. Comput. Phys.
+    /// 3:427) with magic parameter `Λ = (τ⁺ − ½)(τ⁻ − ½)` (default 3/16: the bounce-back wall
+    /// sits exactly half-way for Poiseuille flow whatever the viscosity).
+    Trt {
+        /// Magic parameter `Λ` (dimensionless, default 3/16).
+        magic: f64,
+    },
+    /// Multiple relaxation times in the moment basis of Lallemand & Luo (2000, Phys. Rev. E
+    /// 61:6546, eqs. 14–16); the shear rate is `s_ν = 1/τ`.
+    Mrt(MrtRates),
+}
+
+impl CollisionModel {
+    /// The model's name as users select it (`bgk`, `trt`, `mrt`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            CollisionModel::Bgk => "bgk",
+            CollisionModel::Trt { .. } => "trt",
+            CollisionModel::Mrt(_) => "mrt",
+        }
+    }
+}
+
+/// The non-hydrodynamic relaxation rates of the D2Q9 MRT model (dimensionless, in (0, 2)).
+/// Defaults are Lallemand & Luo's linear-stability optimum: `s_e = 1.64`, `s_ε = 1.54`,
+/// `s_q = 1.9`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MrtRates {
+    /// Energy rate `s_e` (sets the bulk viscosity), default 1.64.
+    pub s_e: f64,
+    /// Energy-square rate `s_ε`, default 1.54.
+    pub s_eps: f64,
+    /// Energy-flux rate `s_q`, default 1.9.
+    pub s_q: f64,
+}
+
+impl Default for MrtRates {
+    fn default() -> Self {
+        MrtRates { s_e: 1.64, s_eps: 1.54, s_q: 1.9 }
+    }
+}
+
+/// TRT antisymmetric rate from the symmetric one and `Λ`:
+/// `ω⁻ = 2(2 − ω⁺) / (2 + (4Λ − 1) ω⁺)` (Ginzburg et al. 2008, from `Λ = (1/ω⁺ − ½)(1/ω⁻ − ½)`).
+pub fn trt_omega_minus(omega_plus: f64, magic: f64) -> f64 {
+    2.0 * (2.0 - omega_plus) / (2.0 + (4.0 * magic - 1.0) * omega_plus)
+}
+
+/// A collision operator specialised for one run (rates precomputed in the storage float).
+pub trait Collide<T: Real>: Sync + Send {
+    /// Collides one cell in place. `force` is the force density on the cell (lattice units);
+    /// `None` skips the forcing term altogether.
+    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>);
+}
+
+/// Density and momentum `(ρ, j_x, j_y)` of a cell, summed in a fixed order.
+#[inline(always)]
+pub fn moments<T: Real>(f: &[T; 9]) -> (T, T, T) {
+    let rho = f[0] + f[1] + f[2] + f[3] + f[4] + f[5] + f[6] + f[7] + f[8];
+    let jx = f[1] - f[3] + f[5] - f[6] - f[7] + f[8];
+    let jy = f[2] - f[4] + f[5] + f[6] - f[7] - f[8];
+    (rho, jx, jy)
+}
+
+/// Second-order equilibrium `f_i^eq = w_i ρ [1 + 3 c·u + 9/2 (c·u)² − 3/2 u²]` (Qian et al.
+/// 1992; Krüger et al. 2017, eq. 3.54).
+#[inline(always)]
+pub fn equilibrium<T: Real>(rho: T, ux: T, uy: T) -> [T; 9] {
+    let mut feq = [T::ZERO; 9];
+    let usq = T::from_f64(1.5) * (ux * ux + uy * uy);
+    for i in 0..9 {
+        let cu = T::from_f64(C[i][0] as f64) * ux + T::from_f64(C[i][1] as f64) * uy;
+        feq[i] = T::from_f64(W[i])
+            * rho
+            * (T::ONE + T::from_f64(3.0) * cu + T::from_f64(4.5) * cu * cu - usq);
+    }
+    feq
+}
+
+/// Guo's forcing term without its relaxation weight:
+/// `S_i = w_i [3 (c_i − u)·F + 9 (c_i·u)(c_i·F)]` (Guo et al. 2002, eq. 19 with `c_s² = 1/3`).
+#[inline(always)]
+pub fn guo_source<T: Real>(ux: T, uy: T, fx: T, fy: T) -> [T; 9] {
+    let mut s = [T::ZERO; 9];
+    let uf = ux * fx + uy * fy;
+    for i in 0..9 {
+        let cx = T::from_f64(C[i][0] as f64);
+        let cy = T::from_f64(C[i][1] as f64);
+        let cu = cx * ux + cy * uy;
+        let cf = cx * fx + cy * fy;
+        s[i] = T::from_f64(W[i]) * (T::from_f64(3.0) * (cf - uf) + T::from_f64(9.0) * cu * cf);
+    }
+    s
+}
+
+/// Velocity from density, momentum and force: `u = (j + F/2)/ρ` (Guo et al. 2002, eq. 20).
+#[inline(always)]
+fn velocity<T: Real>(forced: bool, rho: T, jx: T, jy: T, fx: T, fy: T) -> (T, T) {
+    let inv = T::ONE / rho;
+    if forced {
+        let half = T::from_f64(0.5);
+        ((jx + half * fx) * inv, (jy + half * fy) * inv)
+    } else {
+        (jx * inv, jy * inv)
+    }
+}
+
+/// BGK: `f_i ← f_i − ω (f_i − f_i^eq) + (1 − ω/2) S_i`, `ω = 1/τ`.
+#[derive(Clone, Copy, Debug)]
+pub struct Bgk<T> {
+    omega: T,
+    force_weight: T,
+}
+
+impl<T: Real> Bgk<T> {
+    /// BGK with relaxation time `τ` (> ½).
+    pub fn new(tau: f64) -> Self {
+        let omega = 1.0 / tau;
+        Bgk { omega: T::from_f64(omega), force_weight: T::from_f64(1.0 - 0.5 * omega) }
+    }
+}
+
+impl<T: Real> Collide<T> for Bgk<T> {
+    #[inline(always)]
+    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
+        let forced = force.is_some();
+        let (fx, fy) = force.unwrap_or((T::ZERO, T::ZERO));
+        let (rho, jx, jy) = moments(f);
+        let (ux, uy) = velocity(forced, rho, jx, jy, fx, fy);
+        let feq = equilibrium(rho, ux, uy);
+        if forced {
+            let s = guo_source(ux, uy, fx, fy);
+            for i in 0..9 {
+                f[i] = f[i] + self.omega * (feq[i] - f[i]) + self.force_weight * s[i];
+            }
+        } else {
+            for i in 0..9 {
+                f[i] = f[i] + self.omega * (feq[i] - f[i]);
+            }
+        }
+    }
+}
+
+/// TRT: the symmetric and antisymmetric parts `f^± = (f_i ± f_ī)/2` relax with `ω⁺ = 1/τ` and
+/// `ω⁻` from the magic parameter; the forcing splits the same way (Ginzburg et al. 2008; Seta
+/// 2013 for the forcing split).
+#[derive(Clone, Copy, Debug)]
+pub struct Trt<T> {
+    omega_p: T,
+    omega_m: T,
+    weight_p: T,
+    weight_m: T,
+}
+
+impl<T: Real> Trt<T> {
+    /// TRT with relaxation time `τ` (> ½) and magic parameter `Λ` (> 0).
+    pub fn new(tau: f64, magic: f64) -> Self {
+        let op = 1.0 / tau;
+        let om = trt_omega_minus(op, magic);
+        Trt {
+            omega_p: T::from_f64(op),
+            omega_m: T::from_f64(om),
+            weight_p: T::from_f64(1.0 - 0.5 * op),
+            weight_m: T::from_f64(1.0 - 0.5 * om),
+        }
+    }
+}
+
+impl<T: Real> Collide<T> for Trt<T> {
+    #[inline(always)]
+    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
+        let forced = force.is_some();
+        let (fx, fy) = force.unwrap_or((T::ZERO, T::ZERO));
+        let (rho, jx, jy) = moments(f);
+        let (ux, uy) = velocity(forced, rho, jx, jy, fx, fy);
+        let feq = equilibrium(rho, ux, uy);
+        let s = if forced { guo_source(ux, uy, fx, fy) } else { [T::ZERO; 9] };
+        let half = T::from_f64(0.5);
+        let out0 = f[0] - self.omega_p * (f[0] - feq[0])
+            + if forced { self.weight_p * s[0] } else { T::ZERO };
+        let mut out = [T::ZERO; 9];
+        out[0] = out0;
+        for i in [1usize, 2, 5, 6] {
+            let o = OPPOSITE[i];
+            let fp = half * (f[i] + f[o]);
+            let fm = half * (f[i] - f[o]);
+            let ep = half * (feq[i] + feq[o]);
+            let em = half * (feq[i] - feq[o]);
+            let dp = self.omega_p * (fp - ep);
+            let dm = self.omega_m * (fm - em);
+            let (mut ai, mut ao) = (f[i] - dp - dm, f[o] - dp + dm);
+            if forced {
+                let sp = half * (s[i] + s[o]);
+                let sm = half * (s[i] - s[o]);
+                ai += self.weight_p * sp + self.weight_m * sm;
+                ao += self.weight_p * sp - self.weight_m * sm;
+            }
+            out[i] = ai;
+            out[o] = ao;
+        }
+        *f = out;
+    }
+}
+
+/// MRT in the Lallemand–Luo basis `m = (ρ, e, ε, j_x, q_x, j_y, q_y, p_xx, p_xy)`, with Guo
+/// forcing applied in moment space as `(I − S/2) M S` (Guo & Zheng 2008; Lallemand & Luo 2000).
+/// The inverse transform uses `M⁻¹ = Mᵀ D⁻¹`, `D = diag(9, 36, 36, 6, 12, 6, 12, 4, 4)`.
+#[derive(Clone, Copy, Debug)]
+pub struct Mrt<T> {
+    s_e: T,
+    s_eps: T,
+    s_q: T,
+    s_nu: T,
+}
+
+impl<T: Real> Mrt<T> {
+    /// MRT with shear relaxation `s_ν = 1/τ` and the given non-hydrodynamic rates.
+    pub fn new(tau: f64, rates: MrtRates) -> Self {
+        Mrt {
+            s_e: T::from_f64(rates.s_e),
+            s_eps: T::from_f64(rates.s_eps),
+            s_q: T::from_f64(rates.s_q),
+            s_nu: T::from_f64(1.0 / tau),
+        }
+    }
+}
+
+impl<T: Real> Collide<T> for Mrt<T> {
+    #[inline(always)]
+    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
+        let forced = force.is_some();
+        let (fx, fy) = force.unwrap_or((T::ZERO, T::ZERO));
+        let two = T::from_f64(2.0);
+        let three = T::from_f64(3.0);
+        let four = T::from_f64(4.0);
+        let half = T::from_f64(0.5);
+        let axis = f[1] + f[2] + f[3] + f[4];
+        let diag = f[5] + f[6] + f[7] + f[8];
+        let rho = f[0] + axis + diag;
+        let e = -four * f[0] - axis + two * diag;
+        let eps = four * f[0] - two * axis + diag;
+        let dx = f[5] - f[6] - f[7] + f[8];
+        let dy = f[5] + f[6] - f[7] - f[8];
+        let jx = f[1] - f[3] + dx;
+        let jy = f[2] - f[4] + dy;
+        let qx = two * (f[3] - f[1]) + dx;
+        let qy = two * (f[4] - f[2]) + dy;
+        let pxx = f[1] - f[2] + f[3] - f[4];
+        let pxy = f[5] - f[6] + f[7] - f[8];
+
+        let (ux, uy) = velocity(forced, rho, jx, jy, fx, fy);
+        let u2 = ux * ux + uy * uy;
+        let e_eq = rho * (three * u2 - two);
+        let eps_eq = rho * (T::ONE - three * u2);
+        let qx_eq = -rho * ux;
+        let qy_eq = -rho * uy;
+        let pxx_eq = rho * (ux * ux - uy * uy);
+        let pxy_eq = rho * ux * uy;
+
+        let mut de = -self.s_e * (e - e_eq);
+        let mut deps = -self.s_eps * (eps - eps_eq);
+        let mut dqx = -self.s_q * (qx - qx_eq);
+        let mut dqy = -self.s_q * (qy - qy_eq);
+        let mut dxx = -self.s_nu * (pxx - pxx_eq);
+        let mut dxy = -self.s_nu * (pxy - pxy_eq);
+        let (mut djx, mut djy) = (T::ZERO, T::ZERO);
+        if forced {
+            // Moments of Guo's source: (0, 6u·F, −6u·F, Fx, −Fx, Fy, −Fy,
+            // 2(uxFx − uyFy), uxFy + uyFx).
+            let uf = ux * fx + uy * fy;
+            let six = T::from_f64(6.0);
+            de += (T::ONE - half * self.s_e) * six * uf;
+            deps -= (T::ONE - half * self.s_eps) * six * uf;
+            dqx -= (T::ONE - half * self.s_q) * fx;
+            dqy -= (T::ONE - half * self.s_q) * fy;
+            dxx += (T::ONE - half * self.s_nu) * two * (ux * fx - uy * fy);
+            dxy += (T::ONE - half * self.s_nu) * (ux * fy + uy * fx);
+            djx = fx;
+            djy = fy;
+        }
+        let a_e = de / T::from_f64(36.0);
+        let a_eps = deps / T::from_f64(36.0);
+        let a_jx = djx / T::from_f64(6.0);
+        let a_jy = djy / T::from_f64(6.0);
+        let a_qx = dqx / T::from_f64(12.0);
+        let a_qy = dqy / T::from_f64(12.0);
+        let a_xx = dxx / four;
+        let a_xy = dxy / four;
+
+        let axis_c = -a_e - two * a_eps;
+        let diag_c = two * a_e + a_eps;
+        let xs = a_jx - two * a_qx;
+        let ys = a_jy - two * a_qy;
+        let xd = a_jx + a_qx;
+        let yd = a_jy + a_qy;
+        f[0] += four * (a_eps - a_e);
+        f[1] += axis_c + xs + a_xx;
+        f[2] += axis_c + ys - a_xx;
+        f[3] += axis_c - xs + a_xx;
+        f[4] += axis_c - ys - a_xx;
+        f[5] += diag_c + xd + yd + a_xy;
+        f[6] += diag_c - xd + yd - a_xy;
+        f[7] += diag_c - xd - yd + a_xy;
+        f[8] += diag_c + xd - yd - a_xy;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> [f64; 9] {
+        let mut f = equilibrium(1.02, 0.03, -0.02);
+        let bumps = [0.001, -0.002, 0.0015, 0.0007, -0.0011, 0.0004, -0.0003, 0.0002, 0.0009];
+        for i in 0..9 {
+            f[i] += bumps[i] * W[i];
+        }
+        f
+    }
+
+    #[test]
+    fn equilibrium_has_the_right_moments() {
+        let feq = equilibrium::<f64>(1.1, 0.05, -0.03);
+        let (rho, jx, jy) = moments(&feq);
+        assert!((rho - 1.1).abs() < 1e-15);
+        assert!((jx - 1.1 * 0.05).abs() < 1e-15);
+        assert!((jy + 1.1 * 0.03).abs() < 1e-15);
+    }
+
+    #[test]
+    fn guo_source_moments() {
+        // Σ S_i = 0 and Σ S_i c_i = F (Guo et al. 2002, eq. 12–13).
+        let s = guo_source::<f64>(0.02, -0.01, 1e-3, 2e-3);
+        let (m0, mx, my) = moments(&s);
+        assert!(m0.abs() < 1e-18);
+        assert!((mx - 1e-3).abs() < 1e-17);
+        assert!((my - 2e-3).abs() < 1e-17);
+    }
+
+    fn check_conservation<C: Collide<f64>>(op: &C) {
+        let f0 = sample();
+        let (rho0, jx0, jy0) = moments(&f0);
+        let mut f = f0;
+        op.collide(&mut f, None);
+        let (rho, jx, jy) = moments(&f);
+        assert!((rho - rho0).abs() < 1e-15);
+        assert!((jx - jx0).abs() < 1e-15 && (jy - jy0).abs() < 1e-15);
+        // With a force, momentum grows by exactly F (one time step).
+        let mut f = f0;
+        op.collide(&mut f, Some((1e-4, -2e-4)));
+        let (rho, jx, jy) = moments(&f);
+        assert!((rho - rho0).abs() < 1e-15);
+        assert!((jx - jx0 - 1e-4).abs() < 1e-15 && (jy - jy0 + 2e-4).abs() < 1e-15);
+    }
+
+    #[test]
+    fn all_models_conserve_mass_and_momentum() {
+        check_conservation(&Bgk::<f64>::new(0.8));
+        check_conservation(&Trt::<f64>::new(0.8, 3.0 / 16.0));
+        check_conservation(&Mrt::<f64>::new(0.8, MrtRates::default()));
+    }
+
+    #[test]
+    fn equilibrium_is_a_fixed_point() {
+        let feq = equilibrium(0.97, -0.04, 0.06);
+        for model in 0..3 {
+            let mut f = feq;
+            match model {
+                0 => Bgk::<f64>::new(0.6).collide(&mut f, None),
+                1 => Trt::<f64>::new(0.6, 0.25).collide(&mut f, None),
+                _ => Mrt::<f64>::new(0.6, MrtRates::default()).collide(&mut f, None),
+            }
+            for i in 0..9 {
+                assert!((f[i] - feq[i]).abs() < 2e-16, "model {model} dir {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn trt_and_mrt_reduce_to_bgk_with_equal_rates() {
+        let tau = 0.7;
+        let om = 1.0 / tau;
+        // Λ such that ω⁻ = ω⁺: Λ = (τ − ½)².
+        let magic = (tau - 0.5) * (tau - 0.5);
+        assert!((trt_omega_minus(om, magic) - om).abs() < 1e-14);
+        let rates = MrtRates { s_e: om, s_eps: om, s_q: om };
+        for forced in [false, true] {
+            let (mut a, mut b, mut c) = (sample(), sample(), sample());
+            if forced {
+                Bgk::<f64>::new(tau).collide(&mut a, Some((3e-4, -1e-4)));
+                Trt::<f64>::new(tau, magic).collide(&mut b, Some((3e-4, -1e-4)));
+                Mrt::<f64>::new(tau, rates).collide(&mut c, Some((3e-4, -1e-4)));
+            } else {
+                Bgk::<f64>::new(tau).collide(&mut a, None);
+                Trt::<f64>::new(tau, magic).collide(&mut b, None);
+                Mrt::<f64>::new(tau, rates).collide(&mut c, None);
+            }
+            for i in 0..9 {
+                assert!((a[i] - b[i]).abs() < 1e-15, "trt dir {i}");
+                assert!((a[i] - c[i]).abs() < 1e-15, "mrt dir {i}: {} vs {}", a[i], c[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn trt_magic_table() {
+        // Physics reference §4.2: τ⁺ = 0.6, Λ = 3/16 → τ⁻ = 2.375.
+        let om = trt_omega_minus(1.0 / 0.6, 3.0 / 16.0);
+        assert!((1.0 / om - 2.375).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,279 @@
+//! The fused pull stream–collide sweep (two buffers).
+//!
+//! For every destination cell the kernel gathers `f_i(x − c_i)` from the post-collision buffer
+//! (resolving sources outside the domain with [`Edges::pull`]), collides, and writes the cell's
+//! nine planes. Rows are independent outputs, so the sweep is parallel over row blocks with
+//! rayon and its result does not depend on the thread count. Interior cells go through a
+//! blocked path of `LANES` cells that the compiler vectorises; edge cells through the generic
+//! resolver. Both call the same per-cell collision, so they agree bit for bit.
+
+use rayon::prelude::*;
+
+use crate::lbm::boundary::Edges;
+use crate::lbm::collision::Collide;
+use crate::lbm::distributions::Distributions;
+use crate::lbm::lattice::{C, Q};
+use crate::math::Real;
+
+/// Cells per vector block of the interior path.
+const LANES: usize = 8;
+
+/// Where the force density on each cell comes from (lattice units).
+pub(crate) trait ForceSource<T>: Sync {
+    /// `false` when no force acts anywhere (the forcing term is compiled out).
+    const FORCED: bool;
+    /// Force density on the cell with linear index `y·nx + x`.
+    fn at(&self, cell: usize) -> (T, T);
+}
+
+/// No force at all.
+pub(crate) struct NoForce;
+
+impl<T: Real> ForceSource<T> for NoForce {
+    const FORCED: bool = false;
+    #[inline(always)]
+    fn at(&self, _cell: usize) -> (T, T) {
+        (T::ZERO, T::ZERO)
+    }
+}
+
+/// The same force density on every cell.
+pub(crate) struct UniformForce<T>(pub T, pub T);
+
+impl<T: Real> ForceSource<T> for UniformForce<T> {
+    const FORCED: bool = true;
+    #[inline(always)]
+    fn at(&self, _cell: usize) -> (T, T) {
+        (self.0, self.1)
+    }
+}
+
+/// A per-cell force field plus a uniform body force.
+pub(crate) struct FieldForce<'a, T> {
+    pub fx: &'a [T],
+    pub fy: &'a [T],
+    pub body: (T, T),
+}
+
+impl<T: Real> ForceSource<T> for FieldForce<'_, T> {
+    const FORCED: bool = true;
+    #[inline(always)]
+    fn at(&self, cell: usize) -> (T, T) {
+        (self.fx[cell] + self.body.0, self.fy[cell] + self.body.1)
+    }
+}
+
+/// Rows handed to one rayon task.
+fn rows_per_task(nx: usize, ny: usize) -> usize {
+    // Aim at ~16k cells per task: big enough to amortise scheduling, small enough to balance.
+    (16_384 / nx.max(1)).clamp(1, ny.max(1))
+}
+
+/// One fused pull stream–collide step from `src` into `dst`.
+pub(crate) fn stream_collide<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    src: &Distributions<T>,
+    dst: &mut Distributions<T>,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    let nx = src.nx();
+    let ny = src.ny();
+    let rows = rows_per_task(nx, ny);
+    dst.as_mut_slice().par_chunks_mut(rows * Q * nx).enumerate().for_each(|(block, chunk)| {
+        for (k, row) in chunk.chunks_exact_mut(Q * nx).enumerate() {
+            let y = block * rows + k;
+            sweep_row(src, row, y, edges, op, force);
+        }
+    });
+}
+
+/// The same step with every cell through the generic resolver, serially: the oracle the fast
+/// kernel is tested against.
+#[cfg(test)]
+pub(crate) fn stream_collide_reference<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    src: &Distributions<T>,
+    dst: &mut Distributions<T>,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    let nx = src.nx();
+    for (y, row) in dst.as_mut_slice().chunks_exact_mut(Q * nx).enumerate() {
+        for x in 0..nx {
+            edge_cell(src, row, x, y, edges, op, force);
+        }
+    }
+}
+
+#[inline(always)]
+fn sweep_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    src: &Distributions<T>,
+    row: &mut [T],
+    y: usize,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    let nx = src.nx();
+    if nx < 3 || !edges.row_has_full_neighbours(y) {
+        for x in 0..nx {
+            edge_cell(src, row, x, y, edges, op, force);
+        }
+        return;
+    }
+    edge_cell(src, row, 0, y, edges, op, force);
+    interior_row(src, row, y, edges, op, force);
+    edge_cell(src, row, nx - 1, y, edges, op, force);
+}
+
+/// Cells `1..nx-1` of a row whose vertical neighbours all exist.
+#[inline(always)]
+fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    src: &Distributions<T>,
+    row: &mut [T],
+    y: usize,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    let nx = src.nx();
+    let n = nx - 2;
+    // Source slices, already shifted: cell x = 1 + k reads source[k].
+    let srcs: [&[T]; Q] = std::array::from_fn(|i| {
+        let sy = edges.source_row(y, C[i][1]);
+        let start = (1 - C[i][0]) as usize;
+        &src.plane(sy, i)[start..start + n]
+    });
+    let base = y * nx + 1;
+    let mut k = 0;
+    while k + LANES <= n {
+        let mut blk = [[T::ZERO; LANES]; Q];
+        for i in 0..Q {
+            blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
+        }
+        for l in 0..LANES {
+            let mut f: [T; Q] = std::array::from_fn(|i| blk[i][l]);
+            op.collide(&mut f, F::FORCED.then(|| force.at(base + k + l)));
+            for i in 0..Q {
+                blk[i][l] = f[i];
+            }
+        }
+        for i in 0..Q {
+            let start = i * nx + 1 + k;
+            row[start..start + LANES].copy_from_slice(&blk[i]);
+        }
+        k += LANES;
+    }
+    while k < n {
+        let mut f: [T; Q] = std::array::from_fn(|i| srcs[i][k]);
+        op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
+        for i in 0..Q {
+            row[i * nx + 1 + k] = f[i];
+        }
+        k += 1;
+    }
+}
+
+/// One cell through the generic boundary resolver.
+#[inline]
+fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    src: &Distributions<T>,
+    row: &mut [T],
+    x: usize,
+    y: usize,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    let nx = src.nx();
+    let get = |gx: usize, gy: usize, i: usize| src.get(gx, gy, i);
+    let mut own = None;
+    let mut f: [T; Q] = std::array::from_fn(|i| edges.pull(&get, x, y, i, &mut own));
+    op.collide(&mut f, F::FORCED.then(|| force.at(y * nx + x)));
+    for i in 0..Q {
+        row[i * nx + x] = f[i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lbm::boundary::{Boundaries, Boundary};
+    use crate::lbm::collision::{Bgk, MrtRates, Mrt, Trt, equilibrium};
+
+    fn noisy(nx: usize, ny: usize) -> Distributions<f64> {
+        let mut d = Distributions::zeros(nx, ny);
+        let mut s = 12345u64;
+        for y in 0..ny {
+            for x in 0..nx {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let a = ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.02;
+                let feq = equilibrium(1.0 + a, 0.03 * a.signum(), -0.5 * a);
+                for i in 0..Q {
+                    d.set(x, y, i, feq[i]);
+                }
+            }
+        }
+        d
+    }
+
+    fn compare<Op: Collide<f64>>(b: &Boundaries, op: &Op) {
+        let (nx, ny) = (37, 11);
+        let edges = Edges::<f64>::new(nx, ny, b);
+        let src = noisy(nx, ny);
+        let fx: Vec<f64> = (0..nx * ny).map(|k| 1e-5 * (k % 7) as f64).collect();
+        let fy: Vec<f64> = (0..nx * ny).map(|k| -1e-5 * (k % 5) as f64).collect();
+        let field = FieldForce { fx: &fx, fy: &fy, body: (1e-6, 0.0) };
+        let mut fast = Distributions::zeros(nx, ny);
+        let mut slow = Distributions::zeros(nx, ny);
+        stream_collide(&src, &mut fast, &edges, op, &field);
+        stream_collide_reference(&src, &mut slow, &edges, op, &field);
+        assert_eq!(fast, slow);
+        stream_collide(&src, &mut fast, &edges, op, &NoForce);
+        stream_collide_reference(&src, &mut slow, &edges, op, &NoForce);
+        assert_eq!(fast, slow);
+    }
+
+    #[test]
+    fn fast_kernel_equals_generic_resolver_bit_for_bit() {
+        let channel = Boundaries {
+            left: Boundary::Periodic,
+            right: Boundary::Periodic,
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.05, 0.0] },
+        };
+        let open = Boundaries {
+            left: Boundary::VelocityInlet { profile: vec![[0.02, 0.0]; 11] },
+            right: Boundary::PressureOutlet { density: 1.0 },
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.0, 0.0] },
+        };
+        for b in [Boundaries::periodic(), channel, open] {
+            compare(&b, &Bgk::new(0.7));
+            compare(&b, &Trt::new(0.7, 3.0 / 16.0));
+            compare(&b, &Mrt::new(0.7, MrtRates::default()));
+        }
+    }
+
+    #[test]
+    fn uniform_periodic_state_is_steady() {
+        // A uniform equilibrium in a periodic box is a fixed point of stream + collide.
+        let (nx, ny) = (13, 4);
+        let edges = Edges::<f64>::new(nx, ny, &Boundaries::periodic());
+        let mut src = Distributions::zeros(nx, ny);
+        let feq = equilibrium(1.0, 0.05, -0.02);
+        for y in 0..ny {
+            for x in 0..nx {
+                for i in 0..Q {
+                    src.set(x, y, i, feq[i]);
+                }
+            }
+        }
+        let mut dst = Distributions::zeros(nx, ny);
+        stream_collide(&src, &mut dst, &edges, &Trt::new(0.9, 0.25), &NoForce);
+        for (a, b) in src.as_slice().iter().zip(dst.as_slice()) {
+            assert!((a - b).abs() < 1e-16);
+        }
+    }
+}

@@ -1,0 +1,328 @@
+//! The D2Q9 lattice Boltzmann fluid solver.
+//!
+//! [`LbmSolver`] owns the populations (two [`Distributions`] buffers, swapped every step), the
+//! optional per-cell force field that a coupling writes into, and the boundary rules. Each
+//! [`LbmSolver::step`] is one fused pull stream–collide sweep with Guo forcing. The stored state
+//! is post-collision, so the macroscopic fields at the current time are
+//! `ρ = Σ f*_i`, `u = (Σ f*_i c_i − F/2)/ρ`.
+//!
+//! Units: everything here is in lattice units (`h = Δt = 1`, reference density 1); see
+//! [`crate::units`] for the conversion.
+
+pub mod boundary;
+pub mod collision;
+pub mod distributions;
+mod kernel;
+pub mod lattice;
+pub mod monitor;
+
+use thiserror::Error;
+
+pub use boundary::{Boundaries, Boundary, Side};
+pub use collision::{CollisionModel, MrtRates};
+pub use distributions::Distributions;
+pub use monitor::{FieldStats, MonitorLimits, Quantity, Violation};
+
+use crate::math::Real;
+use boundary::Edges;
+use collision::{Bgk, Mrt, Trt, equilibrium};
+use kernel::{FieldForce, NoForce, UniformForce, stream_collide};
+use lattice::Q;
+
+/// Mach number above which the lattice is taken to be unstable (`|u|/c_s`, default 0.4).
+pub const MACH_STABILITY_LIMIT: f64 = 0.4;
+/// Mach number above which compressibility errors exceed about 1 % (`|u|/c_s`, 0.1).
+pub const MACH_ACCURACY_LIMIT: f64 = 0.1;
+
+/// Validated fluid parameters (lattice units).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FluidParams {
+    /// Cells along x (≥ 1).
+    pub nx: usize,
+    /// Cells along y (≥ 1).
+    pub ny: usize,
+    /// Relaxation time `τ` (> ½).
+    pub tau: f64,
+    /// Collision model.
+    pub collision: CollisionModel,
+    /// Side conditions (periodic sides paired).
+    pub boundaries: Boundaries,
+    /// Uniform body force density (lattice units, default 0).
+    pub body_force: [f64; 2],
+}
+
+/// Errors of the fluid solver.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum LbmError {
+    /// The parameters cannot describe a lattice.
+    #[error("invalid fluid parameters: {0}")]
+    InvalidParams(String),
+    /// The monitor found the run diverging.
+    #[error(
+        "diverged at step {step}: {} at cell ({}, {}) = {:.6e} (limit {:.3e}); {hint}",
+        .violation.quantity.name(), .violation.x, .violation.y, .violation.value, .violation.limit
+    )]
+    Diverged {
+        /// Step at which the check failed.
+        step: u64,
+        /// Where and what.
+        violation: Violation,
+        /// What would help.
+        hint: String,
+    },
+}
+
+/// Per-cell force density written by couplings (lattice units), added to the body force.
+#[derive(Clone, Debug)]
+pub struct ForceField<T> {
+    nx: usize,
+    fx: Vec<T>,
+    fy: Vec<T>,
+}
+
+impl<T: Real> ForceField<T> {
+    fn new(nx: usize, ny: usize) -> Self {
+        ForceField { nx, fx: vec![T::ZERO; nx * ny], fy: vec![T::ZERO; nx * ny] }
+    }
+
+    /// Sets every cell's force to zero.
+    pub fn clear(&mut self) {
+        self.fx.fill(T::ZERO);
+        self.fy.fill(T::ZERO);
+    }
+
+    /// Adds `(fx, fy)` to cell `(x, y)`.
+    #[inline]
+    pub fn add(&mut self, x: usize, y: usize, fx: f64, fy: f64) {
+        let k = y * self.nx + x;
+        self.fx[k] += T::from_f64(fx);
+        self.fy[k] += T::from_f64(fy);
+    }
+
+    /// Force on cell `(x, y)`.
+    #[inline]
+    pub fn get(&self, x: usize, y: usize) -> (f64, f64) {
+        let k = y * self.nx + x;
+        (self.fx[k].to_f64(), self.fy[k].to_f64())
+    }
+}
+
+#[derive(Clone, Debug)]
+enum Operator<T> {
+    Bgk(Bgk<T>),
+    Trt(Trt<T>),
+    Mrt(Mrt<T>),
+}
+
+/// The D2Q9 solver; `T` is the storage float.
+#[derive(Clone, Debug)]
+pub struct LbmSolver<T: Real = f64> {
+    params: FluidParams,
+    f: Distributions<T>,
+    scratch: Distributions<T>,
+    edges: Edges<T>,
+    op: Operator<T>,
+    force_field: Option<ForceField<T>>,
+    steps: u64,
+}
+
+impl<T: Real> LbmSolver<T> {
+    /// A solver whose cells start at equilibrium with `initial(x, y) = (ρ, u_x, u_y)` (lattice
+    /// units, at cell centres).
+    pub fn new(
+        params: FluidParams,
+        initial: impl Fn(usize, usize) -> (f64, f64, f64),
+    ) -> Result<Self, LbmError> {
+        let (nx, ny) = (params.nx, params.ny);
+        if nx == 0 || ny == 0 {
+            return Err(LbmError::InvalidParams(format!("lattice {nx}×{ny} has no cells")));
+        }
+        if !(params.tau > 0.5) {
+            return Err(LbmError::InvalidParams(format!("τ = {} must exceed 1/2", params.tau)));
+        }
+        let b = &params.boundaries;
+        if b.left.is_periodic() != b.right.is_periodic()
+            || b.bottom.is_periodic() != b.top.is_periodic()
+        {
+            return Err(LbmError::InvalidParams("periodic sides must come in pairs".into()));
+        }
+        let op = match params.collision {
+            CollisionModel::Bgk => Operator::Bgk(Bgk::new(params.tau)),
+            CollisionModel::Trt { magic } => Operator::Trt(Trt::new(params.tau, magic)),
+            CollisionModel::Mrt(rates) => Operator::Mrt(Mrt::new(params.tau, rates)),
+        };
+        let mut f = Distributions::zeros(nx, ny);
+        for y in 0..ny {
+            for x in 0..nx {
+                let (rho, ux, uy) = initial(x, y);
+                let feq = equilibrium(rho, ux, uy);
+                for (i, v) in feq.iter().enumerate() {
+                    f.set(x, y, i, T::from_f64(*v));
+                }
+            }
+        }
+        Ok(LbmSolver {
+            edges: Edges::new(nx, ny, &params.boundaries),
+            scratch: Distributions::zeros(nx, ny),
+            f,
+            op,
+            params,
+            force_field: None,
+            steps: 0,
+        })
+    }
+
+    /// The parameters the solver was built with.
+    pub fn params(&self) -> &FluidParams {
+        &self.params
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The post-collision populations at the current step.
+    pub fn distributions(&self) -> &Distributions<T> {
+        &self.f
+    }
+
+    /// The per-cell force field, created (zeroed) on first use.
+    pub fn force_field_mut(&mut self) -> &mut ForceField<T> {
+        let (nx, ny) = (self.params.nx, self.params.ny);
+        self.force_field.get_or_insert_with(|| ForceField::new(nx, ny))
+    }
+
+    /// The per-cell force field, if one is in use.
+    pub fn force_field(&self) -> Option<&ForceField<T>> {
+        self.force_field.as_ref()
+    }
+
+    /// Memory held by the lattice [bytes].
+    pub fn memory_bytes(&self) -> usize {
+        let ff = self.force_field.as_ref().map_or(0, |f| 2 * f.fx.len() * T::BYTES);
+        self.f.bytes() + self.scratch.bytes() + ff
+    }
+
+    /// Advances one time step: pull streaming, boundary conditions and collision in one sweep.
+    pub fn step(&mut self) {
+        let [bx, by] = self.params.body_force;
+        let body = (T::from_f64(bx), T::from_f64(by));
+        let uniform = bx != 0.0 || by != 0.0;
+        macro_rules! sweep {
+            ($op:expr) => {
+                match &self.force_field {
+                    Some(ff) => {
+                        let src = FieldForce { fx: &ff.fx, fy: &ff.fy, body };
+                        stream_collide(&self.f, &mut self.scratch, &self.edges, $op, &src)
+                    }
+                    None if uniform => stream_collide(
+                        &self.f,
+                        &mut self.scratch,
+                        &self.edges,
+                        $op,
+                        &UniformForce(body.0, body.1),
+                    ),
+                    None => stream_collide(&self.f, &mut self.scratch, &self.edges, $op, &NoForce),
+                }
+            };
+        }
+        match &self.op {
+            Operator::Bgk(op) => sweep!(op),
+            Operator::Trt(op) => sweep!(op),
+            Operator::Mrt(op) => sweep!(op),
+        }
+        std::mem::swap(&mut self.f, &mut self.scratch);
+        self.steps += 1;
+    }
+
+    /// Total force density on cell `(x, y)`: body force plus field (lattice units).
+    #[inline]
+    pub fn force_at(&self, x: usize, y: usize) -> (f64, f64) {
+        let [bx, by] = self.params.body_force;
+        match &self.force_field {
+            Some(ff) => {
+                let (fx, fy) = ff.get(x, y);
+                (fx + bx, fy + by)
+            }
+            None => (bx, by),
+        }
+    }
+
+    /// Density and velocity `(ρ, u_x, u_y)` of cell `(x, y)` at the current step.
+    pub fn macroscopic(&self, x: usize, y: usize) -> (f64, f64, f64) {
+        let f = self.f.cell(x, y);
+        let (rho, jx, jy) = collision::moments(&f);
+        let (rho, jx, jy) = (rho.to_f64(), jx.to_f64(), jy.to_f64());
+        let (fx, fy) = self.force_at(x, y);
+        (rho, (jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
+    }
+
+    /// Field statistics and the first cell outside `limits`, if any.
+    pub fn scan(&self, limits: &MonitorLimits) -> (FieldStats, Option<Violation>) {
+        let nx = self.params.nx;
+        let velocity = |cell: usize, rho: f64, jx: f64, jy: f64| {
+            let (fx, fy) = self.force_at(cell % nx, cell / nx);
+            ((jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
+        };
+        monitor::scan(self.f.as_slice(), nx, self.params.ny, &velocity, limits)
+    }
+
+    /// Field statistics, or [`LbmError::Diverged`] with a hint if a cell is outside `limits`.
+    pub fn check(&self, limits: &MonitorLimits) -> Result<FieldStats, LbmError> {
+        let (stats, violation) = self.scan(limits);
+        match violation {
+            None => Ok(stats),
+            Some(v) => Err(LbmError::Diverged {
+                step: self.steps,
+                hint: divergence_hint(&self.params, &v),
+                violation: v,
+            }),
+        }
+    }
+
+    /// Velocity field `(u_x, u_y)` row-major (lattice units), for output and tests.
+    pub fn velocity_field(&self) -> Vec<[f64; 2]> {
+        let (nx, ny) = (self.params.nx, self.params.ny);
+        let mut out = Vec::with_capacity(nx * ny);
+        for y in 0..ny {
+            for x in 0..nx {
+                let (_, ux, uy) = self.macroscopic(x, y);
+                out.push([ux, uy]);
+            }
+        }
+        out
+    }
+
+    /// Population count per cell (`Q = 9`).
+    pub const Q: usize = Q;
+}
+
+/// What would cure a divergence, given the model and the failing quantity.
+fn divergence_hint(p: &FluidParams, v: &Violation) -> String {
+    let near_half = p.tau < 0.51;
+    let model = p.collision.name();
+    let mut hints = Vec::new();
+    match v.quantity {
+        Quantity::Mach => hints.push(format!(
+            "the local velocity reached Ma = {:.3}: reduce the time step (Δt ∝ Ma) or the driving",
+            v.value
+        )),
+        Quantity::Density => hints.push(
+            "density left the admissible band: the flow is too compressible for this Δt; reduce \
+             the time step or the pressure drop"
+                .to_string(),
+        ),
+        Quantity::NonFinite => hints.push("values became non-finite".to_string()),
+    }
+    if near_half {
+        hints.push(format!(
+            "τ = {} is close to 1/2 (under-resolved viscosity): raise τ with a larger Δt or finer h",
+            p.tau
+        ));
+    }
+    if model == "bgk" {
+        hints.push("TRT (Λ = 1/4) or MRT are markedly more stable than BGK near τ = 1/2".into());
+    }
+    hints.join("; ")
+}

@@ -1,0 +1,17 @@
+//! Slurry: particles in fluid, by coupled discrete elements and lattice Boltzmann (D2Q9).
+//!
+//! # Layout
+//! Modules depend inward only:
+//! - [`math`], [`units`]: numeric primitives and SI ↔ lattice conversion;
+//! - [`lbm`]: the fluid solver (no particles);
+//! - [`coupling`]: the time loop, its stages and the [`coupling::Observer`] that sees each step;
+//! - [`scenario`]: the JSON scenario, its validation into typed values, and building a run.
+//!
+//! The solver core does no I/O; everything it reports goes through the observer.
+
+pub mod coupling;
+pub mod lbm;
+pub mod math;
+pub mod output;
+pub mod scenario;
+pub mod units;

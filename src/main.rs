@@ -1,0 +1,329 @@
+//! The `slurry` command line: validate, run and benchmark scenarios.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use slurry::coupling::{Control, Frame, Observer, RunStatus};
+use slurry::lbm::{Boundaries, CollisionModel, FluidParams, LbmSolver, MrtRates};
+use slurry::output::RunSummary;
+use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimits};
+
+#[derive(Parser)]
+#[command(name = "slurry", version, about = "Particles in fluid: DEM coupled with D2Q9 lattice Boltzmann")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a scenario and print the derived lattice parameters, or every issue (exit 2).
+    Validate {
+        /// Scenario JSON file.
+        scenario: PathBuf,
+        /// Print machine-readable JSON.
+        #[arg(long)]
+        json: bool,
+        /// Override a scenario key by dotted path, value parsed as JSON (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Largest lattice memory accepted [MiB].
+        #[arg(long, default_value_t = 4096)]
+        max_memory_mib: u64,
+    },
+    /// Run a scenario. Exit 0 completed, 1 diverged or failed, 2 invalid scenario.
+    Run {
+        /// Scenario JSON file.
+        scenario: PathBuf,
+        /// Write the run summary (JSON) here.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// Override a scenario key by dotted path, value parsed as JSON (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+        /// Largest lattice memory accepted [MiB].
+        #[arg(long, default_value_t = 4096)]
+        max_memory_mib: u64,
+    },
+    /// Measure the fluid kernel's speed in MLUPS on a periodic lattice.
+    Bench {
+        /// Cells along x.
+        #[arg(long, default_value_t = 200)]
+        nx: usize,
+        /// Cells along y.
+        #[arg(long, default_value_t = 600)]
+        ny: usize,
+        /// Timed steps per repetition.
+        #[arg(long, default_value_t = 1000)]
+        steps: u64,
+        /// Collision model.
+        #[arg(long, value_enum, default_value_t = BenchCollision::Bgk)]
+        collision: BenchCollision,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Repetitions (the best and the median are reported).
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
+    Schema,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchCollision {
+    Bgk,
+    Trt,
+    Mrt,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run_cli(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run_cli(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Validate { scenario, json, set, max_memory_mib } => {
+            validate_cmd(&scenario, json, &set, max_memory_mib)
+        }
+        Command::Run { scenario, summary, set, quiet, max_memory_mib } => {
+            run_cmd(&scenario, summary.as_deref(), &set, quiet, max_memory_mib)
+        }
+        Command::Bench { nx, ny, steps, collision, threads, repeat, json } => {
+            bench_cmd(nx, ny, steps, collision, threads, repeat, json)
+        }
+        Command::Schema => {
+            println!("{}", serde_json::to_string_pretty(&scenario::json_schema())?);
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn load(path: &Path, set: &[String], max_memory_mib: u64) -> Result<Result<Validated, ScenarioError>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut value = match scenario::parse_value(&text) {
+        Ok(v) => v,
+        Err(e) => return Ok(Err(e)),
+    };
+    for s in set {
+        scenario::apply_override(&mut value, s)?;
+    }
+    let limits = ValidationLimits { max_lattice_bytes: max_memory_mib << 20, ..Default::default() };
+    Ok(scenario::from_value(value, &limits))
+}
+
+fn print_issues(e: &ScenarioError) {
+    for issue in e.issues() {
+        eprintln!("{issue}");
+    }
+}
+
+fn validate_cmd(path: &Path, json: bool, set: &[String], mem: u64) -> Result<ExitCode> {
+    match load(path, set, mem)? {
+        Ok(v) => {
+            if json {
+                let out = serde_json::json!({"valid": true, "derived": v.derived, "warnings": v.warnings});
+                println!("{}", serde_json::to_string_pretty(&out)?);
+            } else {
+                let d = &v.derived;
+                println!("valid: {}", path.display());
+                println!("  lattice      {} × {} cells, h = {:e} m", d.nx, d.ny, d.h);
+                println!("  time         Δt = {:e} s, τ = {}, {} steps", d.dt, d.tau, d.steps);
+                println!("  viscosity    ν = {:e} (lattice)", d.nu_lattice);
+                println!(
+                    "  peak speed   {:.4e} m/s ({}): Ma = {:.4}, cell Re = {:.3}, Re = {:.1}",
+                    d.peak_velocity,
+                    if d.peak_velocity_given { "given" } else { "estimated" },
+                    d.mach_max,
+                    d.cell_reynolds,
+                    d.domain_reynolds
+                );
+                println!("  collision    {}", d.collision);
+                println!("  memory       {:.1} MiB of lattice", d.lattice_bytes as f64 / 1048576.0);
+                for w in &v.warnings {
+                    println!("{w}");
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            if json {
+                let out = serde_json::json!({"valid": false, "issues": e.issues()});
+                println!("{}", serde_json::to_string_pretty(&out)?);
+            } else {
+                print_issues(&e);
+            }
+            Ok(ExitCode::from(2))
+        }
+    }
+}
+
+/// Prints progress lines to stderr at most every two seconds.
+struct Progress {
+    total: u64,
+    start: Instant,
+    last: Instant,
+    cells: f64,
+}
+
+impl Observer for Progress {
+    type Error = std::convert::Infallible;
+    fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error> {
+        let now = Instant::now();
+        if now.duration_since(self.last).as_secs_f64() >= 2.0 || frame.step == self.total {
+            self.last = now;
+            let el = now.duration_since(self.start).as_secs_f64();
+            let rate = frame.step as f64 / el.max(1e-9);
+            let eta = (self.total - frame.step) as f64 / rate.max(1e-9);
+            eprintln!(
+                "step {}/{} ({:.1} %)  t = {:.4e} s  {:.0} MLUPS  ETA {:.0} s",
+                frame.step,
+                self.total,
+                100.0 * frame.step as f64 / self.total as f64,
+                frame.sim_time,
+                self.cells * rate / 1e6,
+                eta
+            );
+        }
+        Ok(Control::Continue)
+    }
+}
+
+fn run_cmd(path: &Path, summary: Option<&Path>, set: &[String], quiet: bool, mem: u64) -> Result<ExitCode> {
+    let v = match load(path, set, mem)? {
+        Ok(v) => v,
+        Err(e) => {
+            print_issues(&e);
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if !quiet {
+        for w in v.warnings.iter().filter(|w| w.severity == Severity::Warning) {
+            eprintln!("{w}");
+        }
+    }
+    let mut sim = v.build().context("building the simulation")?;
+    let report = if quiet {
+        sim.run(&mut slurry::coupling::NullObserver)
+    } else {
+        let now = Instant::now();
+        let mut p = Progress {
+            total: v.derived.steps,
+            start: now,
+            last: now,
+            cells: (v.derived.nx * v.derived.ny) as f64,
+        };
+        sim.run(&mut p)
+    };
+    let s = RunSummary::new(&v, &report);
+    if let Some(p) = summary {
+        std::fs::write(p, serde_json::to_string_pretty(&s)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if !quiet {
+        eprintln!(
+            "{}: {} steps, {:.4e} s simulated in {:.2} s ({:.0} MLUPS), mass drift {:.2e}",
+            s.status, s.steps, s.sim_time, s.wall_time, s.mlups, s.fluid.mass_drift
+        );
+    }
+    match &report.status {
+        RunStatus::Completed | RunStatus::Stopped => Ok(ExitCode::SUCCESS),
+        other => {
+            eprintln!("error: {}", other.reason().unwrap_or_default());
+            Ok(ExitCode::from(1))
+        }
+    }
+}
+
+fn bench_cmd(
+    nx: usize,
+    ny: usize,
+    steps: u64,
+    collision: BenchCollision,
+    threads: Option<usize>,
+    repeat: usize,
+    json: bool,
+) -> Result<ExitCode> {
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let model = match collision {
+        BenchCollision::Bgk => CollisionModel::Bgk,
+        BenchCollision::Trt => CollisionModel::Trt { magic: 3.0 / 16.0 },
+        BenchCollision::Mrt => CollisionModel::Mrt(MrtRates::default()),
+    };
+    let params = FluidParams {
+        nx,
+        ny,
+        tau: 0.8,
+        collision: model,
+        boundaries: Boundaries::periodic(),
+        body_force: [0.0, 0.0],
+    };
+    let mut solver = LbmSolver::<f64>::new(params, |x, y| {
+        let kx = 2.0 * std::f64::consts::PI / nx as f64;
+        let ky = 2.0 * std::f64::consts::PI / ny as f64;
+        (1.0, 0.01 * (ky * y as f64).sin(), 0.01 * (kx * x as f64).sin())
+    })?;
+    let cells = (nx * ny) as f64;
+    let mut rates: Vec<f64> = pool.install(|| {
+        for _ in 0..(steps / 10).max(1) {
+            solver.step();
+        }
+        (0..repeat.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                for _ in 0..steps {
+                    solver.step();
+                }
+                cells * steps as f64 / t.elapsed().as_secs_f64() / 1e6
+            })
+            .collect()
+    });
+    rates.sort_by(|a, b| a.total_cmp(b));
+    let best = rates[rates.len() - 1];
+    let median = rates[rates.len() / 2];
+    let bytes_per_update = 2.0 * 9.0 * 8.0;
+    let name = match collision {
+        BenchCollision::Bgk => "bgk",
+        BenchCollision::Trt => "trt",
+        BenchCollision::Mrt => "mrt",
+    };
+    if json {
+        let out = serde_json::json!({
+            "nx": nx, "ny": ny, "steps": steps, "repeat": repeat, "collision": name,
+            "threads": threads, "precision": "f64", "streaming": "pull",
+            "mlups_best": best, "mlups_median": median,
+            "bandwidth_gbs_best": best * 1e6 * bytes_per_update / 1e9,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "{nx}×{ny} {name} f64 pull, {threads} threads: {best:.1} MLUPS best, {median:.1} median \
+             ({:.1} GB/s of populations)",
+            best * 1e6 * bytes_per_update / 1e9
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

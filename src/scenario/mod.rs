@@ -1,0 +1,116 @@
+//! Scenarios: the JSON a user writes (SI units), its strict parsing, its validation into typed
+//! lattice-unit values, and building the [`Simulation`] it describes.
+//!
+//! ```text
+//! text ──parse──▶ ScenarioFile (schema) ──validate──▶ Validated ──build──▶ Simulation
+//! ```
+
+pub mod overrides;
+pub mod schema;
+pub mod validate;
+
+use serde_json::Value;
+use thiserror::Error;
+
+pub use overrides::{OverrideError, apply_override};
+pub use schema::ScenarioFile;
+pub use validate::{Derived, InitialState, Issue, Severity, Validated, ValidationLimits, validate};
+
+use crate::coupling::Simulation;
+use crate::lbm::{LbmError, LbmSolver};
+
+/// Why a scenario was not accepted.
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    /// The text is not JSON, or does not fit the schema.
+    #[error("{pointer}: {message}")]
+    Parse {
+        /// JSON pointer of the offending place (`""` for the document).
+        pointer: String,
+        /// What the parser said.
+        message: String,
+    },
+    /// The scenario parsed but is invalid; every issue found is listed.
+    #[error("invalid scenario: {}", .0.iter().filter(|i| i.severity == Severity::Error).map(|i| i.to_string()).collect::<Vec<_>>().join("; "))]
+    Invalid(Vec<Issue>),
+}
+
+impl ScenarioError {
+    /// The issues as a list (a parse error is one issue).
+    pub fn issues(&self) -> Vec<Issue> {
+        match self {
+            ScenarioError::Parse { pointer, message } => vec![Issue {
+                pointer: pointer.clone(),
+                severity: Severity::Error,
+                message: message.clone(),
+                value: None,
+                allowed: Some("see api/scenario.schema.json".into()),
+            }],
+            ScenarioError::Invalid(v) => v.clone(),
+        }
+    }
+}
+
+/// Converts a serde path (`a.b[2].c`) to a JSON pointer (`/a/b/2/c`).
+fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    let mut out = String::new();
+    for seg in path.iter() {
+        out.push('/');
+        match seg {
+            Segment::Seq { index } => out.push_str(&index.to_string()),
+            Segment::Map { key } | Segment::Enum { variant: key } => {
+                out.push_str(&key.replace('~', "~0").replace('/', "~1"))
+            }
+            Segment::Unknown => out.push('?'),
+        }
+    }
+    out
+}
+
+/// Parses JSON text into a value (syntax errors carry line and column).
+pub fn parse_value(text: &str) -> Result<Value, ScenarioError> {
+    serde_json::from_str(text).map_err(|e| ScenarioError::Parse {
+        pointer: String::new(),
+        message: format!("malformed JSON at line {}, column {}: {e}", e.line(), e.column()),
+    })
+}
+
+/// Deserialises a JSON value into the wire type, naming the offending field on failure.
+pub fn parse_file(value: Value) -> Result<ScenarioFile, ScenarioError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let pointer = path_to_pointer(e.path());
+        ScenarioError::Parse { pointer, message: e.into_inner().to_string() }
+    })
+}
+
+/// Parses and validates a JSON value.
+pub fn from_value(value: Value, limits: &ValidationLimits) -> Result<Validated, ScenarioError> {
+    let file = parse_file(value)?;
+    validate(file, limits).map_err(ScenarioError::Invalid)
+}
+
+/// Parses and validates scenario text.
+pub fn from_json(text: &str, limits: &ValidationLimits) -> Result<Validated, ScenarioError> {
+    from_value(parse_value(text)?, limits)
+}
+
+/// The JSON Schema of the scenario format (draft 2020-12), as published in
+/// `api/scenario.schema.json`.
+pub fn json_schema() -> Value {
+    serde_json::to_value(schemars::schema_for!(ScenarioFile)).unwrap_or(Value::Null)
+}
+
+impl Validated {
+    /// Builds the simulation the scenario describes.
+    pub fn build(&self) -> Result<Simulation, LbmError> {
+        let initial = self.initial.clone();
+        let fluid = LbmSolver::<f64>::new(self.fluid.clone(), |x, y| initial.at(x, y))?;
+        Ok(Simulation::new(fluid, self.units, self.derived.steps, self.monitor, self.observe_every))
+    }
+
+    /// The accepted scenario as JSON (defaults filled in).
+    pub fn accepted_json(&self) -> Value {
+        serde_json::to_value(&self.file).unwrap_or(Value::Null)
+    }
+}

@@ -1,0 +1,276 @@
+//! Wire types of the scenario JSON: strict (`deny_unknown_fields`), SI units, no logic.
+//! Validation into typed values is in [`super::validate`]; the published JSON Schema
+//! (`api/scenario.schema.json`) is generated from these types.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Current scenario format version.
+pub const VERSION: u32 = 1;
+
+/// A simulation scenario (SI units throughout).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Format version; must be 1.
+    pub version: u32,
+    /// Short name of the scene (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Free-text description (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// The rectangular fluid domain and its lattice.
+    pub domain: DomainSpec,
+    /// Fluid properties and collision model.
+    pub fluid: FluidSpec,
+    /// Time step and duration.
+    pub time: TimeSpec,
+    /// What the run reports (default: every step).
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Divergence monitor (defaults: every 100 steps, density 0.5–1.5, Mach 0.4).
+    #[serde(default)]
+    pub monitor: MonitorSpec,
+}
+
+/// The domain `[0, width] × [0, height]` and its lattice spacing.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSpec {
+    /// Width along x [m]; a whole number of `spacing`s.
+    pub width: f64,
+    /// Height along y [m]; a whole number of `spacing`s.
+    pub height: f64,
+    /// Lattice spacing h [m].
+    pub spacing: f64,
+    /// Conditions on the four sides (default: walls).
+    #[serde(default)]
+    pub boundaries: BoundariesSpec,
+}
+
+/// Conditions on the four sides of the domain.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BoundariesSpec {
+    /// Side x = 0 (default: wall).
+    #[serde(default)]
+    pub left: BoundarySpec,
+    /// Side x = width (default: wall).
+    #[serde(default)]
+    pub right: BoundarySpec,
+    /// Side y = 0 (default: wall).
+    #[serde(default)]
+    pub bottom: BoundarySpec,
+    /// Side y = height (default: wall).
+    #[serde(default)]
+    pub top: BoundarySpec,
+}
+
+/// One side's condition.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema, PartialEq)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum BoundarySpec {
+    /// Periodic with the opposite side, which must be periodic too.
+    Periodic,
+    /// No-slip wall (half-way bounce-back), optionally sliding along itself.
+    Wall {
+        /// Wall velocity [m/s]; only the tangential component may be non-zero (default 0).
+        #[serde(default)]
+        velocity: [f64; 2],
+    },
+    /// Prescribed velocity (bounce-back with the profile as wall velocity).
+    VelocityInlet {
+        /// Velocity [m/s]: the uniform value, or the centre-line (peak) value of a parabola.
+        velocity: [f64; 2],
+        /// Shape across the side (default: uniform).
+        #[serde(default)]
+        profile: ProfileSpec,
+    },
+    /// Prescribed pressure (anti-bounce-back).
+    PressureOutlet {
+        /// Gauge pressure [Pa] relative to the fluid's reference state (default 0).
+        #[serde(default)]
+        pressure: f64,
+    },
+}
+
+impl Default for BoundarySpec {
+    fn default() -> Self {
+        BoundarySpec::Wall { velocity: [0.0, 0.0] }
+    }
+}
+
+/// Velocity profile of an inlet.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ProfileSpec {
+    /// The same velocity at every node.
+    #[default]
+    Uniform,
+    /// Parabolic, zero at the ends of the side, peak at its middle.
+    Parabolic,
+}
+
+/// Fluid properties.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSpec {
+    /// Density ρ [kg/m³] (default 1000).
+    #[serde(default = "default_density")]
+    pub density: f64,
+    /// Kinematic viscosity ν [m²/s].
+    pub viscosity: f64,
+    /// Collision model (default `trt`).
+    #[serde(default)]
+    pub collision: CollisionSpec,
+    /// TRT magic parameter Λ (default 3/16: viscosity-independent wall position).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trt_magic: Option<f64>,
+    /// MRT non-hydrodynamic rates (default Lallemand & Luo: 1.64, 1.54, 1.9).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mrt_rates: Option<MrtRatesSpec>,
+    /// Uniform body force density [N/m³] (equivalent to a pressure gradient −∇p), default 0.
+    #[serde(default)]
+    pub body_force: [f64; 2],
+    /// Initial state (default: at rest).
+    #[serde(default)]
+    pub initial: InitialSpec,
+    /// Expected peak speed [m/s], used for the Mach and Reynolds estimates; by default it is
+    /// estimated from walls, inlets, the initial state and the body force.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_peak_velocity: Option<f64>,
+}
+
+fn default_density() -> f64 {
+    1000.0
+}
+
+/// Collision model.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionSpec {
+    /// Single relaxation time (BGK).
+    Bgk,
+    /// Two relaxation times (Ginzburg), magic parameter `trt_magic`.
+    #[default]
+    Trt,
+    /// Multiple relaxation times (Lallemand & Luo), rates `mrt_rates`.
+    Mrt,
+}
+
+/// MRT relaxation rates (dimensionless, each in (0, 2)).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MrtRatesSpec {
+    /// Energy rate s_e (default 1.64).
+    #[serde(default = "default_s_e")]
+    pub s_e: f64,
+    /// Energy-square rate s_ε (default 1.54).
+    #[serde(default = "default_s_eps")]
+    pub s_eps: f64,
+    /// Energy-flux rate s_q (default 1.9).
+    #[serde(default = "default_s_q")]
+    pub s_q: f64,
+}
+
+fn default_s_e() -> f64 {
+    1.64
+}
+fn default_s_eps() -> f64 {
+    1.54
+}
+fn default_s_q() -> f64 {
+    1.9
+}
+
+/// Initial fluid state.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum InitialSpec {
+    /// At rest, uniform reference pressure.
+    #[default]
+    Rest,
+    /// Uniform velocity [m/s].
+    Uniform {
+        /// Velocity [m/s].
+        velocity: [f64; 2],
+    },
+    /// The developed Poiseuille profile of the body force between the two walls across it.
+    Poiseuille,
+}
+
+/// Time step and duration. Give exactly one of `dt` and `tau`.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSpec {
+    /// Time step Δt [s]; the relaxation time follows as τ = ½ + 3νΔt/h².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// Relaxation time τ (> ½); the time step follows as Δt = (τ − ½)h²/(3ν).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    /// Simulated duration [s]; the run takes round(duration/Δt) steps.
+    pub duration: f64,
+}
+
+/// What the run reports.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Steps between reported frames (≥ 1, default 1).
+    #[serde(default = "default_every")]
+    pub every: u64,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec { every: default_every() }
+    }
+}
+
+fn default_every() -> u64 {
+    1
+}
+
+/// Divergence monitor settings.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MonitorSpec {
+    /// Steps between checks (≥ 1, default 100).
+    #[serde(default = "default_monitor_every")]
+    pub every: u64,
+    /// Lowest admissible lattice density ρ/ρ₀ (default 0.5).
+    #[serde(default = "default_density_min")]
+    pub density_min: f64,
+    /// Highest admissible lattice density ρ/ρ₀ (default 1.5).
+    #[serde(default = "default_density_max")]
+    pub density_max: f64,
+    /// Highest admissible Mach number |u|/c_s (default 0.4).
+    #[serde(default = "default_mach_max")]
+    pub mach_max: f64,
+}
+
+impl Default for MonitorSpec {
+    fn default() -> Self {
+        MonitorSpec {
+            every: default_monitor_every(),
+            density_min: default_density_min(),
+            density_max: default_density_max(),
+            mach_max: default_mach_max(),
+        }
+    }
+}
+
+fn default_monitor_every() -> u64 {
+    100
+}
+fn default_density_min() -> f64 {
+    0.5
+}
+fn default_density_max() -> f64 {
+    1.5
+}
+fn default_mach_max() -> f64 {
+    crate::lbm::MACH_STABILITY_LIMIT
+}

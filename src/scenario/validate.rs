@@ -1,0 +1,593 @@
+//! Validation: wire types → typed, lattice-unit values, collecting every issue with its JSON
+//! pointer, the offending value and the allowed range.
+
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use super::schema::{
+    BoundarySpec, CollisionSpec, InitialSpec, ProfileSpec, ScenarioFile, VERSION,
+};
+use crate::coupling::MonitorConfig;
+use crate::lbm::{
+    Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT,
+    MACH_STABILITY_LIMIT, MonitorLimits, MrtRates, Side,
+};
+use crate::units::{UnitSystem, cell_reynolds};
+
+/// How serious an issue is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Severity {
+    /// The scenario is rejected.
+    Error,
+    /// The scenario runs, but accuracy or cost may suffer.
+    Warning,
+}
+
+/// One finding of validation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Issue {
+    /// JSON pointer (RFC 6901) of the offending field.
+    pub pointer: String,
+    /// Error or warning.
+    pub severity: Severity,
+    /// What is wrong.
+    pub message: String,
+    /// The offending value, when there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value: Option<Value>,
+    /// What would be accepted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub allowed: Option<String>,
+}
+
+impl std::fmt::Display for Issue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let sev = match self.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        write!(f, "{sev}: {}: {}", self.pointer, self.message)?;
+        if let Some(v) = &self.value {
+            write!(f, " (value {v})")?;
+        }
+        if let Some(a) = &self.allowed {
+            write!(f, " [allowed: {a}]")?;
+        }
+        Ok(())
+    }
+}
+
+/// Limits set by whoever runs scenarios (the CLI or the service), not by the scenario.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValidationLimits {
+    /// Largest lattice memory accepted [bytes] (default 4 GiB).
+    pub max_lattice_bytes: u64,
+    /// Largest number of steps accepted (default 10⁹).
+    pub max_steps: u64,
+}
+
+impl Default for ValidationLimits {
+    fn default() -> Self {
+        ValidationLimits { max_lattice_bytes: 4 << 30, max_steps: 1_000_000_000 }
+    }
+}
+
+/// Parameters derived from the scenario, in SI and lattice units.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Derived {
+    /// Cells along x.
+    pub nx: usize,
+    /// Cells along y.
+    pub ny: usize,
+    /// Lattice spacing [m].
+    pub h: f64,
+    /// Time step [s].
+    pub dt: f64,
+    /// Relaxation time (dimensionless).
+    pub tau: f64,
+    /// Kinematic viscosity in lattice units `ν Δt/h²`.
+    pub nu_lattice: f64,
+    /// Peak speed used for the estimates [m/s].
+    pub peak_velocity: f64,
+    /// Whether `peak_velocity` was given (`true`) or estimated.
+    pub peak_velocity_given: bool,
+    /// Lattice Mach number of the peak speed.
+    pub mach_max: f64,
+    /// Cell Reynolds number `u h/ν` of the peak speed.
+    pub cell_reynolds: f64,
+    /// Reynolds number of the peak speed on the domain's smaller side.
+    pub domain_reynolds: f64,
+    /// Steps to run.
+    pub steps: u64,
+    /// Collision model name.
+    pub collision: String,
+    /// Body force in lattice units.
+    pub body_force_lattice: [f64; 2],
+    /// Lattice memory [bytes] (two population buffers).
+    pub lattice_bytes: u64,
+}
+
+/// A validated scenario, ready to build.
+#[derive(Clone, Debug)]
+pub struct Validated {
+    /// The accepted wire form (with defaults filled in).
+    pub file: ScenarioFile,
+    /// Unit scales.
+    pub units: UnitSystem,
+    /// Fluid parameters (lattice units).
+    pub fluid: FluidParams,
+    /// Initial velocity field rule (lattice units).
+    pub initial: InitialState,
+    /// Monitor settings.
+    pub monitor: MonitorConfig,
+    /// Steps between frames.
+    pub observe_every: u64,
+    /// Derived parameters.
+    pub derived: Derived,
+    /// Warnings (the scenario is valid).
+    pub warnings: Vec<Issue>,
+}
+
+/// The initial fluid state, in lattice units.
+#[derive(Clone, Debug, PartialEq)]
+pub enum InitialState {
+    /// Rest at density 1.
+    Rest,
+    /// Uniform velocity.
+    Uniform([f64; 2]),
+    /// Poiseuille profile `u = a/(2ν) s (H − s)` along `axis` (0 = x), across `H` cells.
+    Poiseuille {
+        /// Flow direction (0 = x, 1 = y).
+        axis: usize,
+        /// Lattice acceleration along the axis.
+        accel: f64,
+        /// Lattice viscosity.
+        nu: f64,
+        /// Channel width in cells.
+        width: usize,
+    },
+}
+
+impl InitialState {
+    /// `(ρ, u_x, u_y)` of cell `(x, y)`.
+    pub fn at(&self, x: usize, y: usize) -> (f64, f64, f64) {
+        match *self {
+            InitialState::Rest => (1.0, 0.0, 0.0),
+            InitialState::Uniform([ux, uy]) => (1.0, ux, uy),
+            InitialState::Poiseuille { axis, accel, nu, width } => {
+                let s = if axis == 0 { y } else { x } as f64 + 0.5;
+                let u = accel / (2.0 * nu) * s * (width as f64 - s);
+                if axis == 0 { (1.0, u, 0.0) } else { (1.0, 0.0, u) }
+            }
+        }
+    }
+}
+
+struct Collector {
+    issues: Vec<Issue>,
+}
+
+impl Collector {
+    fn error(&mut self, pointer: &str, message: impl Into<String>, value: Value, allowed: &str) {
+        self.issues.push(Issue {
+            pointer: pointer.into(),
+            severity: Severity::Error,
+            message: message.into(),
+            value: Some(value),
+            allowed: Some(allowed.into()),
+        });
+    }
+
+    fn warn(&mut self, pointer: &str, message: impl Into<String>, value: Value) {
+        self.issues.push(Issue {
+            pointer: pointer.into(),
+            severity: Severity::Warning,
+            message: message.into(),
+            value: Some(value),
+            allowed: None,
+        });
+    }
+
+    fn positive(&mut self, pointer: &str, v: f64, what: &str) -> bool {
+        if v.is_finite() && v > 0.0 {
+            true
+        } else {
+            self.error(pointer, format!("{what} must be positive and finite"), json!(v), "> 0");
+            false
+        }
+    }
+
+    fn finite_vec(&mut self, pointer: &str, v: [f64; 2]) -> bool {
+        if v.iter().all(|c| c.is_finite()) {
+            true
+        } else {
+            self.error(pointer, "components must be finite", json!(v), "finite numbers");
+            false
+        }
+    }
+}
+
+fn cells(c: &mut Collector, pointer: &str, length: f64, h: f64) -> Option<usize> {
+    let n = length / h;
+    let rounded = n.round();
+    if rounded < 1.0 {
+        c.error(pointer, "the domain must span at least one cell", json!(length), &format!("≥ spacing = {h}"));
+        return None;
+    }
+    if (n - rounded).abs() > 1e-6 * rounded.max(1.0) {
+        c.error(
+            pointer,
+            format!("must be a whole number of cells (it is {n:.6} spacings)"),
+            json!(length),
+            &format!("a multiple of the spacing {h}, e.g. {}", rounded * h),
+        );
+        return None;
+    }
+    Some(rounded as usize)
+}
+
+/// Validates a parsed scenario. Returns the typed scenario (with its warnings), or every issue
+/// found (errors and warnings) when at least one is an error.
+pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validated, Vec<Issue>> {
+    let mut c = Collector { issues: Vec::new() };
+    if file.version != VERSION {
+        c.error("/version", "unsupported scenario version", json!(file.version), "1");
+    }
+    let d = &file.domain;
+    let h_ok = c.positive("/domain/spacing", d.spacing, "the lattice spacing");
+    let w_ok = c.positive("/domain/width", d.width, "the width");
+    let ht_ok = c.positive("/domain/height", d.height, "the height");
+    let nx = if h_ok && w_ok { cells(&mut c, "/domain/width", d.width, d.spacing) } else { None };
+    let ny = if h_ok && ht_ok { cells(&mut c, "/domain/height", d.height, d.spacing) } else { None };
+
+    let fl = &file.fluid;
+    let rho_ok = c.positive("/fluid/density", fl.density, "the density");
+    let nu_ok = c.positive("/fluid/viscosity", fl.viscosity, "the kinematic viscosity");
+    c.finite_vec("/fluid/body_force", fl.body_force);
+
+    // Time step and relaxation time.
+    let t = &file.time;
+    let mut dt_tau: Option<(f64, f64, &str)> = None;
+    match (t.dt, t.tau) {
+        (Some(_), Some(_)) => c.error(
+            "/time",
+            "give either dt or tau, not both",
+            json!({"dt": t.dt, "tau": t.tau}),
+            "exactly one of /time/dt, /time/tau",
+        ),
+        (None, None) => c.error("/time", "give dt or tau", Value::Null, "exactly one of /time/dt, /time/tau"),
+        (Some(dt), None) => {
+            if c.positive("/time/dt", dt, "the time step") && h_ok && nu_ok {
+                let tau = UnitSystem::tau_from_dt(d.spacing, fl.viscosity, dt);
+                dt_tau = Some((dt, tau, "/time/dt"));
+            }
+        }
+        (None, Some(tau)) => {
+            if !(tau.is_finite() && tau > 0.5) {
+                c.error("/time/tau", "τ must exceed 1/2 (ν = (τ − ½)/3 in lattice units)", json!(tau), "> 0.5");
+            } else if h_ok && nu_ok {
+                dt_tau = Some((UnitSystem::dt_from_tau(d.spacing, fl.viscosity, tau), tau, "/time/tau"));
+            }
+        }
+    }
+    if let Some((_, tau, ptr)) = dt_tau {
+        if !(tau > 0.5) {
+            c.error(ptr, "the resulting τ must exceed 1/2", json!(tau), "τ > 0.5");
+            dt_tau = None;
+        } else if tau < 0.51 {
+            c.warn(
+                ptr,
+                format!("τ = {tau} is close to 1/2: BGK is marginally stable here, prefer TRT or MRT"),
+                json!(tau),
+            );
+        } else if tau > 2.0 {
+            c.warn(
+                ptr,
+                format!("τ = {tau} is large: wall positions and time accuracy degrade (aim at τ ≤ 1.5)"),
+                json!(tau),
+            );
+        }
+    }
+    let duration_ok = c.positive("/time/duration", t.duration, "the duration");
+    let mut steps = 0;
+    if let (Some((dt, _, _)), true) = (dt_tau, duration_ok) {
+        let s = (t.duration / dt).round();
+        if s < 1.0 {
+            c.error("/time/duration", "shorter than one time step", json!(t.duration), &format!("≥ Δt = {dt:e} s"));
+        } else if s > limits.max_steps as f64 {
+            c.error(
+                "/time/duration",
+                format!("needs {s:.0} steps"),
+                json!(t.duration),
+                &format!("≤ {} steps ({:e} s)", limits.max_steps, limits.max_steps as f64 * dt),
+            );
+        } else {
+            steps = s as u64;
+        }
+    }
+
+    // Collision model.
+    let collision = match fl.collision {
+        CollisionSpec::Bgk => CollisionModel::Bgk,
+        CollisionSpec::Trt => {
+            let magic = fl.trt_magic.unwrap_or(3.0 / 16.0);
+            if !(magic.is_finite() && magic > 0.0) {
+                c.error("/fluid/trt_magic", "Λ must be positive", json!(magic), "> 0 (3/16 walls, 1/4 stability)");
+            }
+            CollisionModel::Trt { magic }
+        }
+        CollisionSpec::Mrt => {
+            let r = fl.mrt_rates.map(|r| MrtRates { s_e: r.s_e, s_eps: r.s_eps, s_q: r.s_q }).unwrap_or_default();
+            for (name, v) in [("s_e", r.s_e), ("s_eps", r.s_eps), ("s_q", r.s_q)] {
+                if !(v.is_finite() && v > 0.0 && v < 2.0) {
+                    c.error(&format!("/fluid/mrt_rates/{name}"), "relaxation rate out of range", json!(v), "0 < s < 2");
+                }
+            }
+            CollisionModel::Mrt(r)
+        }
+    };
+    if fl.trt_magic.is_some() && fl.collision != CollisionSpec::Trt {
+        c.warn("/fluid/trt_magic", "ignored: the collision model is not trt", json!(fl.trt_magic));
+    }
+    if fl.mrt_rates.is_some() && fl.collision != CollisionSpec::Mrt {
+        c.warn("/fluid/mrt_rates", "ignored: the collision model is not mrt", Value::Null);
+    }
+
+    // Boundaries.
+    let b = &d.boundaries;
+    let sides = [(Side::Left, &b.left), (Side::Right, &b.right), (Side::Bottom, &b.bottom), (Side::Top, &b.top)];
+    for (pair, (s1, s2)) in [(0, (Side::Left, Side::Right)), (1, (Side::Bottom, Side::Top))] {
+        let _ = pair;
+        let p1 = matches!(sides.iter().find(|(s, _)| *s == s1).map(|x| x.1), Some(BoundarySpec::Periodic));
+        let p2 = matches!(sides.iter().find(|(s, _)| *s == s2).map(|x| x.1), Some(BoundarySpec::Periodic));
+        if p1 != p2 {
+            let lonely = if p1 { s1 } else { s2 };
+            let other = if p1 { s2 } else { s1 };
+            c.error(
+                &format!("/domain/boundaries/{}", lonely.name()),
+                format!("periodic side without its pair: {} is not periodic", other.name()),
+                json!("periodic"),
+                &format!("both {} and {} periodic, or neither", s1.name(), s2.name()),
+            );
+        }
+    }
+    let mut peak: f64 = 0.0;
+    for (side, spec) in sides {
+        let ptr = format!("/domain/boundaries/{}", side.name());
+        let normal = if matches!(side, Side::Left | Side::Right) { 0 } else { 1 };
+        match spec {
+            BoundarySpec::Wall { velocity } => {
+                if c.finite_vec(&format!("{ptr}/velocity"), *velocity) {
+                    if velocity[normal] != 0.0 {
+                        c.error(
+                            &format!("{ptr}/velocity/{normal}"),
+                            "a wall may only slide along itself",
+                            json!(velocity[normal]),
+                            "0",
+                        );
+                    }
+                    peak = peak.max(velocity[0].hypot(velocity[1]));
+                }
+            }
+            BoundarySpec::VelocityInlet { velocity, .. } => {
+                if c.finite_vec(&format!("{ptr}/velocity"), *velocity) {
+                    peak = peak.max(velocity[0].hypot(velocity[1]));
+                }
+            }
+            BoundarySpec::PressureOutlet { pressure } => {
+                if !pressure.is_finite() {
+                    c.error(&format!("{ptr}/pressure"), "must be finite", json!(pressure), "finite gauge pressure [Pa]");
+                }
+            }
+            BoundarySpec::Periodic => {}
+        }
+    }
+
+    // Peak velocity estimate.
+    let walls_across = |axis: usize| {
+        if axis == 0 {
+            matches!(b.bottom, BoundarySpec::Wall { .. }) && matches!(b.top, BoundarySpec::Wall { .. })
+        } else {
+            matches!(b.left, BoundarySpec::Wall { .. }) && matches!(b.right, BoundarySpec::Wall { .. })
+        }
+    };
+    let open_along = |axis: usize| {
+        if axis == 0 {
+            !matches!(b.left, BoundarySpec::Periodic)
+        } else {
+            !matches!(b.bottom, BoundarySpec::Periodic)
+        }
+    };
+    if let InitialSpec::Uniform { velocity } = fl.initial {
+        if c.finite_vec("/fluid/initial/velocity", velocity) {
+            peak = peak.max(velocity[0].hypot(velocity[1]));
+        }
+    }
+    if rho_ok && nu_ok {
+        for axis in 0..2 {
+            let g = fl.body_force[axis] / fl.density;
+            if g == 0.0 || !g.is_finite() {
+                continue;
+            }
+            let span = if axis == 0 { d.height } else { d.width };
+            if walls_across(axis) {
+                peak = peak.max(g.abs() * span * span / (8.0 * fl.viscosity));
+            } else if !open_along(axis) {
+                peak = peak.max(g.abs() * t.duration.max(0.0));
+            }
+        }
+    }
+    let given = fl.expected_peak_velocity;
+    if let Some(v) = given {
+        c.positive("/fluid/expected_peak_velocity", v, "the expected peak velocity");
+    }
+    let peak_velocity = given.unwrap_or(peak);
+
+    // Initial state.
+    let mut poiseuille_axis = None;
+    if fl.initial == InitialSpec::Poiseuille {
+        let axis = if fl.body_force[0] != 0.0 && fl.body_force[1] == 0.0 {
+            Some(0)
+        } else if fl.body_force[1] != 0.0 && fl.body_force[0] == 0.0 {
+            Some(1)
+        } else {
+            None
+        };
+        match axis {
+            Some(a) if walls_across(a) && !open_along(a) => poiseuille_axis = Some(a),
+            _ => c.error(
+                "/fluid/initial",
+                "a Poiseuille start needs a body force along one axis, walls across it and periodic sides along it",
+                json!("poiseuille"),
+                "body_force along x with walls at bottom and top and periodic left/right (or the transpose)",
+            ),
+        }
+    }
+
+    // Monitor.
+    let m = &file.monitor;
+    if m.every == 0 {
+        c.error("/monitor/every", "must be at least 1", json!(0), "≥ 1");
+    }
+    if !(m.density_min > 0.0 && m.density_min < 1.0) {
+        c.error("/monitor/density_min", "out of range", json!(m.density_min), "0 < density_min < 1");
+    }
+    if !(m.density_max > 1.0 && m.density_max.is_finite()) {
+        c.error("/monitor/density_max", "out of range", json!(m.density_max), "> 1");
+    }
+    if !(m.mach_max > 0.0 && m.mach_max <= 1.0) {
+        c.error("/monitor/mach_max", "out of range", json!(m.mach_max), "0 < mach_max ≤ 1");
+    }
+    if file.output.every == 0 {
+        c.error("/output/every", "must be at least 1", json!(0), "≥ 1");
+    }
+
+    // Mach, Reynolds and memory: only once the lattice is known.
+    let mut result = None;
+    if let (Some(nx), Some(ny), Some((dt, tau, dt_ptr)), true) = (nx, ny, dt_tau, rho_ok) {
+        let units = UnitSystem { h: d.spacing, dt, rho0: fl.density };
+        let mach = units.mach(peak_velocity);
+        let mach_ptr = if given.is_some() { "/fluid/expected_peak_velocity" } else { dt_ptr };
+        let dt_for = |ma: f64| ma / 3f64.sqrt() * d.spacing / peak_velocity;
+        if mach > m.mach_max.min(MACH_STABILITY_LIMIT) {
+            c.error(
+                mach_ptr,
+                format!(
+                    "peak speed {peak_velocity:.4e} m/s gives lattice Mach {mach:.3}, beyond the stability limit"
+                ),
+                json!(if given.is_some() { peak_velocity } else if dt_ptr == "/time/dt" { dt } else { tau }),
+                &format!("Ma ≤ {MACH_STABILITY_LIMIT}: Δt ≤ {:.3e} s", dt_for(MACH_STABILITY_LIMIT)),
+            );
+        } else if mach > MACH_ACCURACY_LIMIT {
+            c.warn(
+                mach_ptr,
+                format!(
+                    "lattice Mach {mach:.3} exceeds the accuracy limit {MACH_ACCURACY_LIMIT} (compressibility error ~Ma²); Δt ≤ {:.3e} s keeps it below",
+                    dt_for(MACH_ACCURACY_LIMIT)
+                ),
+                json!(mach),
+            );
+        }
+        let lattice_bytes = (nx as u64) * (ny as u64) * 9 * 8 * 2;
+        if lattice_bytes > limits.max_lattice_bytes {
+            c.error(
+                "/domain/spacing",
+                format!("the {nx}×{ny} lattice needs {:.1} MiB", lattice_bytes as f64 / 1048576.0),
+                json!(d.spacing),
+                &format!(
+                    "≤ {:.1} MiB of lattice: spacing ≥ {:.3e} m",
+                    limits.max_lattice_bytes as f64 / 1048576.0,
+                    d.spacing * (lattice_bytes as f64 / limits.max_lattice_bytes as f64).sqrt()
+                ),
+            );
+        }
+        let nu_l = units.viscosity_to_lattice(fl.viscosity);
+        let accel = [
+            units.force_density_to_lattice(fl.body_force[0]),
+            units.force_density_to_lattice(fl.body_force[1]),
+        ];
+        let cell_re = cell_reynolds(peak_velocity, d.spacing, fl.viscosity);
+        let derived = Derived {
+            nx,
+            ny,
+            h: d.spacing,
+            dt,
+            tau,
+            nu_lattice: nu_l,
+            peak_velocity,
+            peak_velocity_given: given.is_some(),
+            mach_max: mach,
+            cell_reynolds: cell_re,
+            domain_reynolds: peak_velocity * d.width.min(d.height) / fl.viscosity,
+            steps,
+            collision: collision.name().into(),
+            body_force_lattice: accel,
+            lattice_bytes,
+        };
+        let vel = |v: [f64; 2]| [units.velocity_to_lattice(v[0]), units.velocity_to_lattice(v[1])];
+        let convert = |side: Side, spec: &BoundarySpec| -> Boundary {
+            let len = if matches!(side, Side::Left | Side::Right) { ny } else { nx };
+            match spec {
+                BoundarySpec::Periodic => Boundary::Periodic,
+                BoundarySpec::Wall { velocity } => Boundary::Wall { velocity: vel(*velocity) },
+                BoundarySpec::VelocityInlet { velocity, profile } => {
+                    let u = vel(*velocity);
+                    let profile = (0..len)
+                        .map(|j| match profile {
+                            ProfileSpec::Uniform => u,
+                            ProfileSpec::Parabolic => {
+                                let s = j as f64 + 0.5;
+                                let k = 4.0 * s * (len as f64 - s) / (len as f64 * len as f64);
+                                [u[0] * k, u[1] * k]
+                            }
+                        })
+                        .collect();
+                    Boundary::VelocityInlet { profile }
+                }
+                BoundarySpec::PressureOutlet { pressure } => {
+                    Boundary::PressureOutlet { density: units.pressure_to_lattice_density(*pressure) }
+                }
+            }
+        };
+        let boundaries = Boundaries {
+            left: convert(Side::Left, &b.left),
+            right: convert(Side::Right, &b.right),
+            bottom: convert(Side::Bottom, &b.bottom),
+            top: convert(Side::Top, &b.top),
+        };
+        let initial = match (&fl.initial, poiseuille_axis) {
+            (InitialSpec::Uniform { velocity }, _) => InitialState::Uniform(vel(*velocity)),
+            (InitialSpec::Poiseuille, Some(axis)) => InitialState::Poiseuille {
+                axis,
+                accel: accel[axis],
+                nu: nu_l,
+                width: if axis == 0 { ny } else { nx },
+            },
+            _ => InitialState::Rest,
+        };
+        let fluid = FluidParams { nx, ny, tau, collision, boundaries, body_force: accel };
+        let monitor = MonitorConfig {
+            every: m.every.max(1),
+            limits: MonitorLimits { density_min: m.density_min, density_max: m.density_max, mach_max: m.mach_max },
+        };
+        result = Some((units, fluid, initial, monitor, derived));
+    }
+
+    if c.issues.iter().any(|i| i.severity == Severity::Error) {
+        return Err(c.issues);
+    }
+    match result {
+        Some((units, fluid, initial, monitor, derived)) => Ok(Validated {
+            observe_every: file.output.every.max(1),
+            file,
+            units,
+            fluid,
+            initial,
+            monitor,
+            derived,
+            warnings: c.issues,
+        }),
+        None => Err(c.issues),
+    }
+}
