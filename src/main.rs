@@ -23,7 +23,7 @@ struct Cli {
 enum Command {
     /// Check a scenario and print the derived lattice parameters, or every issue (exit 2).
     Validate {
-        /// Scenario JSON file.
+        /// Scenario JSON file, or the name of a bundled scenario.
         scenario: PathBuf,
         /// Print machine-readable JSON.
         #[arg(long)]
@@ -37,7 +37,7 @@ enum Command {
     },
     /// Run a scenario. Exit 0 completed, 1 diverged or failed, 2 invalid scenario.
     Run {
-        /// Scenario JSON file.
+        /// Scenario JSON file, or the name of a bundled scenario.
         scenario: PathBuf,
         /// Write the run summary (JSON) here.
         #[arg(long)]
@@ -123,7 +123,14 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
 }
 
 fn load(path: &Path, set: &[String], max_memory_mib: u64) -> Result<Result<Validated, ScenarioError>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let bundled = path.to_str().and_then(scenario::bundled);
+    let text = match bundled {
+        Some(t) if !path.exists() => t.to_string(),
+        _ => std::fs::read_to_string(path).with_context(|| {
+            let names: Vec<&str> = scenario::BUNDLED.iter().map(|(n, _)| *n).collect();
+            format!("reading {} (bundled scenarios: {})", path.display(), names.join(", "))
+        })?,
+    };
     let mut value = match scenario::parse_value(&text) {
         Ok(v) => v,
         Err(e) => return Ok(Err(e)),

@@ -188,7 +188,9 @@ impl<T: Real> Edges<T> {
     }
 
     /// Resolves `f_i(x, y, t+1)` for one direction `i` given a reader of post-collision values
-    /// `get(x, y, i)` and the cell's own velocity for anti-bounce-back (computed lazily).
+    /// `get(x, y, i)`, the force density `force` on the cell in the last collision, and a slot
+    /// for the cell's own velocity `u = (Σ f* c − F/2)/ρ` used by anti-bounce-back (computed
+    /// lazily, once per cell).
     #[inline]
     pub fn pull(
         &self,
@@ -196,6 +198,7 @@ impl<T: Real> Edges<T> {
         x: usize,
         y: usize,
         i: usize,
+        force: (T, T),
         own_velocity: &mut Option<(T, T)>,
     ) -> T {
         let sx = x as i64 - C[i][0] as i64;
@@ -239,7 +242,8 @@ impl<T: Real> Edges<T> {
                             jx += T::from_f64(C[k][0] as f64) * v;
                             jy += T::from_f64(C[k][1] as f64) * v;
                         }
-                        (jx / rho, jy / rho)
+                        let half = T::from_f64(0.5);
+                        ((jx - half * force.0) / rho, (jy - half * force.1) / rho)
                     });
                     let cu = T::from_f64(C[i][0] as f64) * ux + T::from_f64(C[i][1] as f64) * uy;
                     let usq = ux * ux + uy * uy;

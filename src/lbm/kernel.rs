@@ -189,8 +189,9 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let nx = src.nx();
     let get = |gx: usize, gy: usize, i: usize| src.get(gx, gy, i);
     let mut own = None;
-    let mut f: [T; Q] = std::array::from_fn(|i| edges.pull(&get, x, y, i, &mut own));
-    op.collide(&mut f, F::FORCED.then(|| force.at(y * nx + x)));
+    let here = force.at(y * nx + x);
+    let mut f: [T; Q] = std::array::from_fn(|i| edges.pull(&get, x, y, i, here, &mut own));
+    op.collide(&mut f, F::FORCED.then_some(here));
     for i in 0..Q {
         row[i * nx + x] = f[i];
     }

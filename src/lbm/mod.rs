@@ -128,7 +128,8 @@ pub struct LbmSolver<T: Real = f64> {
 
 impl<T: Real> LbmSolver<T> {
     /// A solver whose cells start at equilibrium with `initial(x, y) = (ρ, u_x, u_y)` (lattice
-    /// units, at cell centres).
+    /// units, at cell centres). The stored populations are `f^eq(ρ, u − F/(2ρ))` with the body
+    /// force `F`, so that the reported velocity at step 0 is exactly `u`.
     pub fn new(
         params: FluidParams,
         initial: impl Fn(usize, usize) -> (f64, f64, f64),
@@ -155,7 +156,8 @@ impl<T: Real> LbmSolver<T> {
         for y in 0..ny {
             for x in 0..nx {
                 let (rho, ux, uy) = initial(x, y);
-                let feq = equilibrium(rho, ux, uy);
+                let [bx, by] = params.body_force;
+                let feq = equilibrium(rho, ux - 0.5 * bx / rho, uy - 0.5 * by / rho);
                 for (i, v) in feq.iter().enumerate() {
                     f.set(x, y, i, T::from_f64(*v));
                 }
@@ -236,7 +238,9 @@ impl<T: Real> LbmSolver<T> {
         self.steps += 1;
     }
 
-    /// Total force density on cell `(x, y)`: body force plus field (lattice units).
+    /// Total force density on cell `(x, y)`: body force plus field (lattice units). The
+    /// macroscopic read-out subtracts half of it, so a coupling must change the field only
+    /// right before [`LbmSolver::step`], never between a step and the read-out.
     #[inline]
     pub fn force_at(&self, x: usize, y: usize) -> (f64, f64) {
         let [bx, by] = self.params.body_force;

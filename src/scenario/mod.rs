@@ -95,6 +95,17 @@ pub fn from_json(text: &str, limits: &ValidationLimits) -> Result<Validated, Sce
     from_value(parse_value(text)?, limits)
 }
 
+/// The scenarios shipped with Slurry, by name (the files in `scenarios/`).
+pub const BUNDLED: &[(&str, &str)] = &[
+    ("poiseuille-channel", include_str!("../../scenarios/poiseuille-channel.json")),
+    ("inlet-outlet-channel", include_str!("../../scenarios/inlet-outlet-channel.json")),
+];
+
+/// The text of a bundled scenario.
+pub fn bundled(name: &str) -> Option<&'static str> {
+    BUNDLED.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
 /// The JSON Schema of the scenario format (draft 2020-12), as published in
 /// `api/scenario.schema.json`.
 pub fn json_schema() -> Value {
