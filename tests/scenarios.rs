@@ -1,0 +1,227 @@
+//! Scenario files: every bundled scenario validates and runs; invalid scenarios are rejected
+//! with the JSON pointer of each offending field; the published schema matches the types;
+//! a diverging run stops with its diagnosis and never reports NaN.
+
+use std::process::Command;
+
+use serde_json::{Value, json};
+use slurry::coupling::{NullObserver, RunStatus};
+use slurry::lbm::Quantity;
+use slurry::output::RunSummary;
+use slurry::scenario::{self, ScenarioError, Severity, ValidationLimits};
+
+fn bundled(name: &str) -> Value {
+    scenario::parse_value(scenario::bundled(name).expect("bundled")).expect("json")
+}
+
+fn with(mut v: Value, sets: &[&str]) -> Value {
+    for s in sets {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    v
+}
+
+fn error_pointers(v: Value) -> Vec<String> {
+    match scenario::from_value(v, &ValidationLimits::default()) {
+        Ok(_) => vec![],
+        Err(e) => e
+            .issues()
+            .into_iter()
+            .filter(|i| i.severity == Severity::Error)
+            .map(|i| i.pointer)
+            .collect(),
+    }
+}
+
+#[test]
+fn every_bundled_scenario_matches_its_file_validates_and_runs() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut files = 0;
+    for entry in std::fs::read_dir(&dir).expect("scenarios/") {
+        let path = entry.expect("entry").path();
+        if path.extension().and_then(|e| e.to_str()) != Some("json") {
+            continue;
+        }
+        files += 1;
+        let name = path.file_stem().and_then(|s| s.to_str()).expect("name");
+        let text = std::fs::read_to_string(&path).expect("read");
+        assert_eq!(scenario::bundled(name), Some(text.as_str()), "{name} is not bundled");
+        let v = scenario::parse_value(&text).expect("json");
+        let valid = scenario::from_value(v.clone(), &ValidationLimits::default())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(valid.derived.steps > 0);
+        // A few steps of the real scene.
+        let dt = valid.derived.dt;
+        let short = with(v, &[&format!("time.duration={}", 20.0 * dt)]);
+        let valid = scenario::from_value(short, &ValidationLimits::default()).expect("valid");
+        let mut sim = valid.build().expect("build");
+        let report = sim.run(&mut NullObserver);
+        assert_eq!(report.status, RunStatus::Completed, "{name}");
+        assert_eq!(report.steps, 20);
+        assert!(report.final_stats.max_speed.is_finite());
+    }
+    assert_eq!(files, scenario::BUNDLED.len());
+}
+
+#[test]
+fn invalid_scenarios_name_the_offending_fields() {
+    let base = bundled("poiseuille-channel");
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["time.tau=0.5"], &["/time/tau"]),
+        (&["time.dt=-1"], &["/time/dt"]),
+        (&["domain.boundaries.left={\"type\":\"wall\"}"], &["/domain/boundaries/right"]),
+        (&["fluid.body_force=[1e6,0]"], &["/time/tau"]),
+        (&["domain.spacing=1e-8"], &["/domain/spacing"]),
+        (&["domain.width=0.00051"], &["/domain/width"]),
+        (&["fluid.viscosity=0"], &["/fluid/viscosity"]),
+        (&["version=2"], &["/version"]),
+        (&["fluid.collision=mrt", "fluid.mrt_rates={\"s_q\":2.5}"], &["/fluid/mrt_rates/s_q"]),
+        (&["domain.boundaries.top={\"type\":\"wall\",\"velocity\":[0,0.1]}"], &["/domain/boundaries/top/velocity/1"]),
+        (&["monitor.every=0"], &["/monitor/every"]),
+        (&["fluid.initial={\"type\":\"poiseuille\"}", "fluid.body_force=[0,0]"], &["/fluid/initial"]),
+    ];
+    for (sets, want) in cases {
+        let got = error_pointers(with(base.clone(), sets));
+        for w in *want {
+            assert!(got.iter().any(|g| g == w), "{sets:?}: expected {w}, got {got:?}");
+        }
+    }
+    // Several problems at once are all reported.
+    let got = error_pointers(with(base.clone(), &["time.tau=0.4", "fluid.density=-1", "output.every=0"]));
+    for w in ["/time/tau", "/fluid/density", "/output/every"] {
+        assert!(got.iter().any(|g| g == w), "expected {w} in {got:?}");
+    }
+    // Both dt and tau.
+    let mut v = base.clone();
+    v["time"]["dt"] = json!(1e-5);
+    assert_eq!(error_pointers(v), vec!["/time".to_string()]);
+}
+
+#[test]
+fn unknown_and_mistyped_fields_are_parse_errors_with_pointers() {
+    let base = bundled("poiseuille-channel");
+    let mut v = base.clone();
+    v["fluid"]["viscosty"] = json!(1e-6);
+    match scenario::from_value(v, &ValidationLimits::default()) {
+        Err(ScenarioError::Parse { pointer, message }) => {
+            assert!(pointer.starts_with("/fluid"), "{pointer}");
+            assert!(message.contains("viscosty"), "{message}");
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+    let v = with(base.clone(), &["domain.boundaries.top={\"type\":\"sticky\"}"]);
+    match scenario::from_value(v, &ValidationLimits::default()) {
+        Err(ScenarioError::Parse { pointer, .. }) => assert!(pointer.starts_with("/domain/boundaries/top"), "{pointer}"),
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+    let v = with(base, &["domain.height=\"tall\""]);
+    match scenario::from_value(v, &ValidationLimits::default()) {
+        Err(ScenarioError::Parse { pointer, .. }) => assert_eq!(pointer, "/domain/height"),
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+}
+
+#[test]
+fn accuracy_limits_warn_without_rejecting() {
+    // τ close to ½ and a Mach number above 0.1 are warnings.
+    let v = with(bundled("poiseuille-channel"), &["time.tau=0.505"]);
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    assert!(valid.warnings.iter().any(|w| w.pointer == "/time/tau" && w.message.contains("close to 1/2")));
+    let v = with(bundled("poiseuille-channel"), &["fluid.body_force=[300,0]"]);
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    assert!(valid.derived.mach_max > 0.1 && valid.derived.mach_max < 0.4, "{}", valid.derived.mach_max);
+    assert!(valid.warnings.iter().any(|w| w.pointer == "/time/tau" && w.message.contains("accuracy limit")));
+}
+
+#[test]
+fn published_schema_matches_the_types() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("api/scenario.schema.json");
+    let text = std::fs::read_to_string(path).expect("api/scenario.schema.json");
+    let published: Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(published, scenario::json_schema(), "regenerate with `slurry schema > api/scenario.schema.json`");
+}
+
+#[test]
+fn a_diverging_run_stops_with_its_diagnosis_and_no_nan() {
+    // τ = 0.5001 with a body force far too high; the user claims a low peak speed, so
+    // validation lets it through and the monitor must catch it.
+    let v = with(
+        bundled("poiseuille-channel"),
+        &[
+            "time.tau=0.5001",
+            "time.duration=2e-4",
+            "fluid.collision=bgk",
+            "fluid.body_force=[1e11,0]",
+            "fluid.expected_peak_velocity=1e-4",
+            "monitor.every=10",
+        ],
+    );
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    let mut sim = valid.build().expect("build");
+    let report = sim.run(&mut NullObserver);
+    let RunStatus::Diverged(slurry::lbm::LbmError::Diverged { step, violation, hint }) = &report.status else {
+        panic!("expected divergence, got {:?}", report.status);
+    };
+    assert!(*step > 0 && *step < valid.derived.steps);
+    assert!(violation.x < valid.derived.nx && violation.y < valid.derived.ny);
+    assert!(matches!(violation.quantity, Quantity::Mach | Quantity::Density | Quantity::NonFinite));
+    assert!(hint.contains("TRT") && hint.contains("τ"), "{hint}");
+    let summary = serde_json::to_string(&RunSummary::new(&valid, &report)).expect("json");
+    assert!(!summary.contains("NaN") && !summary.contains("null,") && summary.contains("\"diverged\""), "{summary}");
+    assert!(report.final_stats.max_speed.is_finite());
+}
+
+fn slurry() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_slurry"))
+}
+
+#[test]
+fn cli_validate_and_run_exit_codes() {
+    let dir = std::env::temp_dir().join(format!("slurry-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, serde_json::to_string(&with(bundled("poiseuille-channel"), &["time.tau=0.3"])).expect("json"))
+        .expect("write");
+    let out = slurry().args(["validate", "--json"]).arg(&bad).output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let body: Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(body["valid"], json!(false));
+    assert!(body["issues"].as_array().expect("issues").iter().any(|i| i["pointer"] == "/time/tau"));
+
+    let out = slurry().args(["run", "--quiet"]).arg(&bad).output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+
+    let summary = dir.join("summary.json");
+    let out = slurry()
+        .args(["run", "poiseuille-channel", "--quiet", "--set", "time.duration=0.01", "--summary"])
+        .arg(&summary)
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
+    assert_eq!(s["status"], json!("completed"));
+    assert_eq!(s["steps"], json!(160));
+    for key in ["sim_time", "wall_time", "mlups"] {
+        assert!(s[key].is_number(), "{key}");
+    }
+    for key in ["nx", "ny", "h", "dt", "tau", "mach_max"] {
+        assert!(s["lattice"][key].is_number(), "lattice.{key}");
+    }
+    for key in ["mean_velocity", "max_speed", "mass_drift"] {
+        assert!(!s["fluid"][key].is_null(), "fluid.{key}");
+    }
+
+    let out = slurry()
+        .args(["run", "poiseuille-channel", "--quiet", "--summary"])
+        .arg(&summary)
+        .args(["--set", "time.tau=0.5001", "--set", "time.duration=2e-4", "--set", "fluid.collision=bgk"])
+        .args(["--set", "fluid.body_force=[1e11,0]"])
+        .args(["--set", "fluid.expected_peak_velocity=1e-4", "--set", "monitor.every=10"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
+    assert_eq!(s["status"], json!("diverged"));
+    assert!(s["reason"].as_str().expect("reason").contains("diverged at step"));
+    std::fs::remove_dir_all(&dir).ok();
+}
