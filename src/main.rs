@@ -13,7 +13,11 @@ use slurry::output::RunSummary;
 use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimits};
 
 #[derive(Parser)]
-#[command(name = "slurry", version, about = "Particles in fluid: DEM coupled with D2Q9 lattice Boltzmann")]
+#[command(
+    name = "slurry",
+    version,
+    about = "Particles in fluid: DEM coupled with D2Q9 lattice Boltzmann"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -122,7 +126,11 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
     }
 }
 
-fn load(path: &Path, set: &[String], max_memory_mib: u64) -> Result<Result<Validated, ScenarioError>> {
+fn load(
+    path: &Path,
+    set: &[String],
+    max_memory_mib: u64,
+) -> Result<Result<Validated, ScenarioError>> {
     let bundled = path.to_str().and_then(scenario::bundled);
     let text = match bundled {
         Some(t) if !path.exists() => t.to_string(),
@@ -219,7 +227,13 @@ impl Observer for Progress {
     }
 }
 
-fn run_cmd(path: &Path, summary: Option<&Path>, set: &[String], quiet: bool, mem: u64) -> Result<ExitCode> {
+fn run_cmd(
+    path: &Path,
+    summary: Option<&Path>,
+    set: &[String],
+    quiet: bool,
+    mem: u64,
+) -> Result<ExitCode> {
     let v = match load(path, set, mem)? {
         Ok(v) => v,
         Err(e) => {
@@ -247,7 +261,8 @@ fn run_cmd(path: &Path, summary: Option<&Path>, set: &[String], quiet: bool, mem
     };
     let s = RunSummary::new(&v, &report);
     if let Some(p) = summary {
-        std::fs::write(p, serde_json::to_string_pretty(&s)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(&s)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     if !quiet {
         eprintln!(
@@ -273,7 +288,8 @@ fn bench_cmd(
     repeat: usize,
     json: bool,
 ) -> Result<ExitCode> {
-    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads =
+        threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let model = match collision {
         BenchCollision::Bgk => CollisionModel::Bgk,

@@ -8,7 +8,13 @@
 
 use slurry::lbm::{Boundaries, Boundary, CollisionModel, FluidParams, LbmSolver, MrtRates};
 
-fn channel(ny: usize, tau: f64, collision: CollisionModel, force: f64, top_velocity: f64) -> LbmSolver {
+fn channel(
+    ny: usize,
+    tau: f64,
+    collision: CollisionModel,
+    force: f64,
+    top_velocity: f64,
+) -> LbmSolver {
     let params = FluidParams {
         nx: 3,
         ny,
@@ -272,8 +278,9 @@ fn serial_and_parallel_runs_are_bit_identical() {
                 },
                 body_force: [1e-6, 0.0],
             };
-            let mut s = LbmSolver::<f64>::new(params, |x, y| (1.0, 0.0, 1e-3 * ((x * y) % 7) as f64))
-                .expect("valid");
+            let mut s =
+                LbmSolver::<f64>::new(params, |x, y| (1.0, 0.0, 1e-3 * ((x * y) % 7) as f64))
+                    .expect("valid");
             for _ in 0..60 {
                 s.step();
             }

@@ -76,9 +76,15 @@ fn invalid_scenarios_name_the_offending_fields() {
         (&["fluid.viscosity=0"], &["/fluid/viscosity"]),
         (&["version=2"], &["/version"]),
         (&["fluid.collision=mrt", "fluid.mrt_rates={\"s_q\":2.5}"], &["/fluid/mrt_rates/s_q"]),
-        (&["domain.boundaries.top={\"type\":\"wall\",\"velocity\":[0,0.1]}"], &["/domain/boundaries/top/velocity/1"]),
+        (
+            &["domain.boundaries.top={\"type\":\"wall\",\"velocity\":[0,0.1]}"],
+            &["/domain/boundaries/top/velocity/1"],
+        ),
         (&["monitor.every=0"], &["/monitor/every"]),
-        (&["fluid.initial={\"type\":\"poiseuille\"}", "fluid.body_force=[0,0]"], &["/fluid/initial"]),
+        (
+            &["fluid.initial={\"type\":\"poiseuille\"}", "fluid.body_force=[0,0]"],
+            &["/fluid/initial"],
+        ),
     ];
     for (sets, want) in cases {
         let got = error_pointers(with(base.clone(), sets));
@@ -87,7 +93,8 @@ fn invalid_scenarios_name_the_offending_fields() {
         }
     }
     // Several problems at once are all reported.
-    let got = error_pointers(with(base.clone(), &["time.tau=0.4", "fluid.density=-1", "output.every=0"]));
+    let got =
+        error_pointers(with(base.clone(), &["time.tau=0.4", "fluid.density=-1", "output.every=0"]));
     for w in ["/time/tau", "/fluid/density", "/output/every"] {
         assert!(got.iter().any(|g| g == w), "expected {w} in {got:?}");
     }
@@ -111,7 +118,9 @@ fn unknown_and_mistyped_fields_are_parse_errors_with_pointers() {
     }
     let v = with(base.clone(), &["domain.boundaries.top={\"type\":\"sticky\"}"]);
     match scenario::from_value(v, &ValidationLimits::default()) {
-        Err(ScenarioError::Parse { pointer, .. }) => assert!(pointer.starts_with("/domain/boundaries/top"), "{pointer}"),
+        Err(ScenarioError::Parse { pointer, .. }) => {
+            assert!(pointer.starts_with("/domain/boundaries/top"), "{pointer}")
+        }
         other => panic!("expected a parse error, got {other:?}"),
     }
     let v = with(base, &["domain.height=\"tall\""]);
@@ -126,11 +135,25 @@ fn accuracy_limits_warn_without_rejecting() {
     // τ close to ½ and a Mach number above 0.1 are warnings.
     let v = with(bundled("poiseuille-channel"), &["time.tau=0.505"]);
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
-    assert!(valid.warnings.iter().any(|w| w.pointer == "/time/tau" && w.message.contains("close to 1/2")));
+    assert!(
+        valid
+            .warnings
+            .iter()
+            .any(|w| w.pointer == "/time/tau" && w.message.contains("close to 1/2"))
+    );
     let v = with(bundled("poiseuille-channel"), &["fluid.body_force=[300,0]"]);
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
-    assert!(valid.derived.mach_max > 0.1 && valid.derived.mach_max < 0.4, "{}", valid.derived.mach_max);
-    assert!(valid.warnings.iter().any(|w| w.pointer == "/time/tau" && w.message.contains("accuracy limit")));
+    assert!(
+        valid.derived.mach_max > 0.1 && valid.derived.mach_max < 0.4,
+        "{}",
+        valid.derived.mach_max
+    );
+    assert!(
+        valid
+            .warnings
+            .iter()
+            .any(|w| w.pointer == "/time/tau" && w.message.contains("accuracy limit"))
+    );
 }
 
 #[test]
@@ -138,7 +161,11 @@ fn published_schema_matches_the_types() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("api/scenario.schema.json");
     let text = std::fs::read_to_string(path).expect("api/scenario.schema.json");
     let published: Value = serde_json::from_str(&text).expect("json");
-    assert_eq!(published, scenario::json_schema(), "regenerate with `slurry schema > api/scenario.schema.json`");
+    assert_eq!(
+        published,
+        scenario::json_schema(),
+        "regenerate with `slurry schema > api/scenario.schema.json`"
+    );
 }
 
 #[test]
@@ -159,7 +186,9 @@ fn a_diverging_run_stops_with_its_diagnosis_and_no_nan() {
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
     let mut sim = valid.build().expect("build");
     let report = sim.run(&mut NullObserver);
-    let RunStatus::Diverged(slurry::lbm::LbmError::Diverged { step, violation, hint }) = &report.status else {
+    let RunStatus::Diverged(slurry::lbm::LbmError::Diverged { step, violation, hint }) =
+        &report.status
+    else {
         panic!("expected divergence, got {:?}", report.status);
     };
     assert!(*step > 0 && *step < valid.derived.steps);
@@ -167,7 +196,10 @@ fn a_diverging_run_stops_with_its_diagnosis_and_no_nan() {
     assert!(matches!(violation.quantity, Quantity::Mach | Quantity::Density | Quantity::NonFinite));
     assert!(hint.contains("TRT") && hint.contains("τ"), "{hint}");
     let summary = serde_json::to_string(&RunSummary::new(&valid, &report)).expect("json");
-    assert!(!summary.contains("NaN") && !summary.contains("null,") && summary.contains("\"diverged\""), "{summary}");
+    assert!(
+        !summary.contains("NaN") && !summary.contains("null,") && summary.contains("\"diverged\""),
+        "{summary}"
+    );
     assert!(report.final_stats.max_speed.is_finite());
 }
 
@@ -180,8 +212,12 @@ fn cli_validate_and_run_exit_codes() {
     let dir = std::env::temp_dir().join(format!("slurry-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
     let bad = dir.join("bad.json");
-    std::fs::write(&bad, serde_json::to_string(&with(bundled("poiseuille-channel"), &["time.tau=0.3"])).expect("json"))
-        .expect("write");
+    std::fs::write(
+        &bad,
+        serde_json::to_string(&with(bundled("poiseuille-channel"), &["time.tau=0.3"]))
+            .expect("json"),
+    )
+    .expect("write");
     let out = slurry().args(["validate", "--json"]).arg(&bad).output().expect("run");
     assert_eq!(out.status.code(), Some(2));
     let body: Value = serde_json::from_slice(&out.stdout).expect("json");
@@ -198,7 +234,8 @@ fn cli_validate_and_run_exit_codes() {
         .output()
         .expect("run");
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
     assert_eq!(s["status"], json!("completed"));
     assert_eq!(s["steps"], json!(160));
     for key in ["sim_time", "wall_time", "mlups"] {
@@ -214,13 +251,21 @@ fn cli_validate_and_run_exit_codes() {
     let out = slurry()
         .args(["run", "poiseuille-channel", "--quiet", "--summary"])
         .arg(&summary)
-        .args(["--set", "time.tau=0.5001", "--set", "time.duration=2e-4", "--set", "fluid.collision=bgk"])
+        .args([
+            "--set",
+            "time.tau=0.5001",
+            "--set",
+            "time.duration=2e-4",
+            "--set",
+            "fluid.collision=bgk",
+        ])
         .args(["--set", "fluid.body_force=[1e11,0]"])
         .args(["--set", "fluid.expected_peak_velocity=1e-4", "--set", "monitor.every=10"])
         .output()
         .expect("run");
     assert_eq!(out.status.code(), Some(1));
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
     assert_eq!(s["status"], json!("diverged"));
     assert!(s["reason"].as_str().expect("reason").contains("diverged at step"));
     std::fs::remove_dir_all(&dir).ok();

@@ -201,7 +201,7 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 mod tests {
     use super::*;
     use crate::lbm::boundary::{Boundaries, Boundary};
-    use crate::lbm::collision::{Bgk, MrtRates, Mrt, Trt, equilibrium};
+    use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt, equilibrium};
 
     fn noisy(nx: usize, ny: usize) -> Distributions<f64> {
         let mut d = Distributions::zeros(nx, ny);

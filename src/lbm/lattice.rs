@@ -6,17 +6,8 @@
 pub const Q: usize = 9;
 
 /// Discrete velocities `c_i` (lattice units).
-pub const C: [[i32; 2]; Q] = [
-    [0, 0],
-    [1, 0],
-    [0, 1],
-    [-1, 0],
-    [0, -1],
-    [1, 1],
-    [-1, 1],
-    [-1, -1],
-    [1, -1],
-];
+pub const C: [[i32; 2]; Q] =
+    [[0, 0], [1, 0], [0, 1], [-1, 0], [0, -1], [1, 1], [-1, 1], [-1, -1], [1, -1]];
 
 /// Lattice weights `w_i`: 4/9 (rest), 1/9 (axis), 1/36 (diagonal).
 pub const W: [f64; Q] = [

@@ -321,7 +321,7 @@ fn divergence_hint(p: &FluidParams, v: &Violation) -> String {
     }
     if near_half {
         hints.push(format!(
-            "τ = {} is close to 1/2 (under-resolved viscosity): raise τ with a larger Δt or finer h",
+            "τ = {} is close to 1/2: raise τ (τ − ½ = 3νΔt/h²) or lower the Reynolds number per cell",
             p.tau
         ));
     }

@@ -23,7 +23,11 @@ pub struct MonitorLimits {
 
 impl Default for MonitorLimits {
     fn default() -> Self {
-        MonitorLimits { density_min: 0.5, density_max: 1.5, mach_max: crate::lbm::MACH_STABILITY_LIMIT }
+        MonitorLimits {
+            density_min: 0.5,
+            density_max: 1.5,
+            mach_max: crate::lbm::MACH_STABILITY_LIMIT,
+        }
     }
 }
 
@@ -144,11 +148,29 @@ pub(crate) fn scan<T: Real>(
                 p.rho_max = p.rho_max.max(rho);
                 if first.is_none() {
                     first = if !(rho.is_finite() && u2.is_finite()) {
-                        Some(Violation { x, y, quantity: Quantity::NonFinite, value: f64::NAN, limit: f64::NAN })
+                        Some(Violation {
+                            x,
+                            y,
+                            quantity: Quantity::NonFinite,
+                            value: f64::NAN,
+                            limit: f64::NAN,
+                        })
                     } else if rho < limits.density_min {
-                        Some(Violation { x, y, quantity: Quantity::Density, value: rho, limit: limits.density_min })
+                        Some(Violation {
+                            x,
+                            y,
+                            quantity: Quantity::Density,
+                            value: rho,
+                            limit: limits.density_min,
+                        })
                     } else if rho > limits.density_max {
-                        Some(Violation { x, y, quantity: Quantity::Density, value: rho, limit: limits.density_max })
+                        Some(Violation {
+                            x,
+                            y,
+                            quantity: Quantity::Density,
+                            value: rho,
+                            limit: limits.density_max,
+                        })
                     } else if u2 > mach2_max {
                         Some(Violation {
                             x,
@@ -166,7 +188,8 @@ pub(crate) fn scan<T: Real>(
         })
         .collect();
     let n = (nx * ny) as f64;
-    let mut stats = FieldStats { density_range: [f64::INFINITY, f64::NEG_INFINITY], ..Default::default() };
+    let mut stats =
+        FieldStats { density_range: [f64::INFINITY, f64::NEG_INFINITY], ..Default::default() };
     let mut max_u2: f64 = 0.0;
     let mut violation = None;
     for (p, v) in rows {

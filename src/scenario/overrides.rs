@@ -34,7 +34,8 @@ pub enum OverrideError {
 
 /// Applies `KEY=VALUE` to a scenario value.
 pub fn apply_override(doc: &mut Value, assignment: &str) -> Result<(), OverrideError> {
-    let (key, raw) = assignment.split_once('=').ok_or_else(|| OverrideError::Syntax(assignment.into()))?;
+    let (key, raw) =
+        assignment.split_once('=').ok_or_else(|| OverrideError::Syntax(assignment.into()))?;
     let key = key.trim();
     if key.is_empty() {
         return Err(OverrideError::Syntax(assignment.into()));
@@ -79,7 +80,10 @@ pub fn apply_override(doc: &mut Value, assignment: &str) -> Result<(), OverrideE
                 slot
             }
             _ => {
-                return Err(OverrideError::NotContainer { key: key.into(), segment: (*seg).into() });
+                return Err(OverrideError::NotContainer {
+                    key: key.into(),
+                    segment: (*seg).into(),
+                });
             }
         };
     }

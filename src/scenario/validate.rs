@@ -4,13 +4,11 @@
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use super::schema::{
-    BoundarySpec, CollisionSpec, InitialSpec, ProfileSpec, ScenarioFile, VERSION,
-};
+use super::schema::{BoundarySpec, CollisionSpec, InitialSpec, ProfileSpec, ScenarioFile, VERSION};
 use crate::coupling::MonitorConfig;
 use crate::lbm::{
-    Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT,
-    MACH_STABILITY_LIMIT, MonitorLimits, MrtRates, Side,
+    Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT,
+    MonitorLimits, MrtRates, Side,
 };
 use crate::units::{UnitSystem, cell_reynolds};
 
@@ -212,7 +210,12 @@ fn cells(c: &mut Collector, pointer: &str, length: f64, h: f64) -> Option<usize>
     let n = length / h;
     let rounded = n.round();
     if rounded < 1.0 {
-        c.error(pointer, "the domain must span at least one cell", json!(length), &format!("≥ spacing = {h}"));
+        c.error(
+            pointer,
+            "the domain must span at least one cell",
+            json!(length),
+            &format!("≥ spacing = {h}"),
+        );
         return None;
     }
     if (n - rounded).abs() > 1e-6 * rounded.max(1.0) {
@@ -239,7 +242,8 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     let w_ok = c.positive("/domain/width", d.width, "the width");
     let ht_ok = c.positive("/domain/height", d.height, "the height");
     let nx = if h_ok && w_ok { cells(&mut c, "/domain/width", d.width, d.spacing) } else { None };
-    let ny = if h_ok && ht_ok { cells(&mut c, "/domain/height", d.height, d.spacing) } else { None };
+    let ny =
+        if h_ok && ht_ok { cells(&mut c, "/domain/height", d.height, d.spacing) } else { None };
 
     let fl = &file.fluid;
     let rho_ok = c.positive("/fluid/density", fl.density, "the density");
@@ -256,7 +260,9 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             json!({"dt": t.dt, "tau": t.tau}),
             "exactly one of /time/dt, /time/tau",
         ),
-        (None, None) => c.error("/time", "give dt or tau", Value::Null, "exactly one of /time/dt, /time/tau"),
+        (None, None) => {
+            c.error("/time", "give dt or tau", Value::Null, "exactly one of /time/dt, /time/tau")
+        }
         (Some(dt), None) => {
             if c.positive("/time/dt", dt, "the time step") && h_ok && nu_ok {
                 let tau = UnitSystem::tau_from_dt(d.spacing, fl.viscosity, dt);
@@ -265,9 +271,15 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         }
         (None, Some(tau)) => {
             if !(tau.is_finite() && tau > 0.5) {
-                c.error("/time/tau", "τ must exceed 1/2 (ν = (τ − ½)/3 in lattice units)", json!(tau), "> 0.5");
+                c.error(
+                    "/time/tau",
+                    "τ must exceed 1/2 (ν = (τ − ½)/3 in lattice units)",
+                    json!(tau),
+                    "> 0.5",
+                );
             } else if h_ok && nu_ok {
-                dt_tau = Some((UnitSystem::dt_from_tau(d.spacing, fl.viscosity, tau), tau, "/time/tau"));
+                dt_tau =
+                    Some((UnitSystem::dt_from_tau(d.spacing, fl.viscosity, tau), tau, "/time/tau"));
             }
         }
     }
@@ -278,13 +290,17 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         } else if tau < 0.51 {
             c.warn(
                 ptr,
-                format!("τ = {tau} is close to 1/2: BGK is marginally stable here, prefer TRT or MRT"),
+                format!(
+                    "τ = {tau} is close to 1/2: BGK is marginally stable here, prefer TRT or MRT"
+                ),
                 json!(tau),
             );
         } else if tau > 2.0 {
             c.warn(
                 ptr,
-                format!("τ = {tau} is large: wall positions and time accuracy degrade (aim at τ ≤ 1.5)"),
+                format!(
+                    "τ = {tau} is large: wall positions and time accuracy degrade (aim at τ ≤ 1.5)"
+                ),
                 json!(tau),
             );
         }
@@ -294,7 +310,12 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     if let (Some((dt, _, _)), true) = (dt_tau, duration_ok) {
         let s = (t.duration / dt).round();
         if s < 1.0 {
-            c.error("/time/duration", "shorter than one time step", json!(t.duration), &format!("≥ Δt = {dt:e} s"));
+            c.error(
+                "/time/duration",
+                "shorter than one time step",
+                json!(t.duration),
+                &format!("≥ Δt = {dt:e} s"),
+            );
         } else if s > limits.max_steps as f64 {
             c.error(
                 "/time/duration",
@@ -313,15 +334,28 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         CollisionSpec::Trt => {
             let magic = fl.trt_magic.unwrap_or(3.0 / 16.0);
             if !(magic.is_finite() && magic > 0.0) {
-                c.error("/fluid/trt_magic", "Λ must be positive", json!(magic), "> 0 (3/16 walls, 1/4 stability)");
+                c.error(
+                    "/fluid/trt_magic",
+                    "Λ must be positive",
+                    json!(magic),
+                    "> 0 (3/16 walls, 1/4 stability)",
+                );
             }
             CollisionModel::Trt { magic }
         }
         CollisionSpec::Mrt => {
-            let r = fl.mrt_rates.map(|r| MrtRates { s_e: r.s_e, s_eps: r.s_eps, s_q: r.s_q }).unwrap_or_default();
+            let r = fl
+                .mrt_rates
+                .map(|r| MrtRates { s_e: r.s_e, s_eps: r.s_eps, s_q: r.s_q })
+                .unwrap_or_default();
             for (name, v) in [("s_e", r.s_e), ("s_eps", r.s_eps), ("s_q", r.s_q)] {
                 if !(v.is_finite() && v > 0.0 && v < 2.0) {
-                    c.error(&format!("/fluid/mrt_rates/{name}"), "relaxation rate out of range", json!(v), "0 < s < 2");
+                    c.error(
+                        &format!("/fluid/mrt_rates/{name}"),
+                        "relaxation rate out of range",
+                        json!(v),
+                        "0 < s < 2",
+                    );
                 }
             }
             CollisionModel::Mrt(r)
@@ -336,11 +370,22 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
 
     // Boundaries.
     let b = &d.boundaries;
-    let sides = [(Side::Left, &b.left), (Side::Right, &b.right), (Side::Bottom, &b.bottom), (Side::Top, &b.top)];
+    let sides = [
+        (Side::Left, &b.left),
+        (Side::Right, &b.right),
+        (Side::Bottom, &b.bottom),
+        (Side::Top, &b.top),
+    ];
     for (pair, (s1, s2)) in [(0, (Side::Left, Side::Right)), (1, (Side::Bottom, Side::Top))] {
         let _ = pair;
-        let p1 = matches!(sides.iter().find(|(s, _)| *s == s1).map(|x| x.1), Some(BoundarySpec::Periodic));
-        let p2 = matches!(sides.iter().find(|(s, _)| *s == s2).map(|x| x.1), Some(BoundarySpec::Periodic));
+        let p1 = matches!(
+            sides.iter().find(|(s, _)| *s == s1).map(|x| x.1),
+            Some(BoundarySpec::Periodic)
+        );
+        let p2 = matches!(
+            sides.iter().find(|(s, _)| *s == s2).map(|x| x.1),
+            Some(BoundarySpec::Periodic)
+        );
         if p1 != p2 {
             let lonely = if p1 { s1 } else { s2 };
             let other = if p1 { s2 } else { s1 };
@@ -377,7 +422,12 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             }
             BoundarySpec::PressureOutlet { pressure } => {
                 if !pressure.is_finite() {
-                    c.error(&format!("{ptr}/pressure"), "must be finite", json!(pressure), "finite gauge pressure [Pa]");
+                    c.error(
+                        &format!("{ptr}/pressure"),
+                        "must be finite",
+                        json!(pressure),
+                        "finite gauge pressure [Pa]",
+                    );
                 }
             }
             BoundarySpec::Periodic => {}
@@ -387,9 +437,11 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     // Peak velocity estimate.
     let walls_across = |axis: usize| {
         if axis == 0 {
-            matches!(b.bottom, BoundarySpec::Wall { .. }) && matches!(b.top, BoundarySpec::Wall { .. })
+            matches!(b.bottom, BoundarySpec::Wall { .. })
+                && matches!(b.top, BoundarySpec::Wall { .. })
         } else {
-            matches!(b.left, BoundarySpec::Wall { .. }) && matches!(b.right, BoundarySpec::Wall { .. })
+            matches!(b.left, BoundarySpec::Wall { .. })
+                && matches!(b.right, BoundarySpec::Wall { .. })
         }
     };
     let open_along = |axis: usize| {
@@ -451,7 +503,12 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         c.error("/monitor/every", "must be at least 1", json!(0), "≥ 1");
     }
     if !(m.density_min > 0.0 && m.density_min < 1.0) {
-        c.error("/monitor/density_min", "out of range", json!(m.density_min), "0 < density_min < 1");
+        c.error(
+            "/monitor/density_min",
+            "out of range",
+            json!(m.density_min),
+            "0 < density_min < 1",
+        );
     }
     if !(m.density_max > 1.0 && m.density_max.is_finite()) {
         c.error("/monitor/density_max", "out of range", json!(m.density_max), "> 1");
@@ -545,9 +602,9 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                         .collect();
                     Boundary::VelocityInlet { profile }
                 }
-                BoundarySpec::PressureOutlet { pressure } => {
-                    Boundary::PressureOutlet { density: units.pressure_to_lattice_density(*pressure) }
-                }
+                BoundarySpec::PressureOutlet { pressure } => Boundary::PressureOutlet {
+                    density: units.pressure_to_lattice_density(*pressure),
+                },
             }
         };
         let boundaries = Boundaries {
@@ -569,7 +626,11 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         let fluid = FluidParams { nx, ny, tau, collision, boundaries, body_force: accel };
         let monitor = MonitorConfig {
             every: m.every.max(1),
-            limits: MonitorLimits { density_min: m.density_min, density_max: m.density_max, mach_max: m.mach_max },
+            limits: MonitorLimits {
+                density_min: m.density_min,
+                density_max: m.density_max,
+                mach_max: m.mach_max,
+            },
         };
         result = Some((units, fluid, initial, monitor, derived));
     }
