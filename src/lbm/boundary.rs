@@ -160,6 +160,19 @@ fn rule<T: Real>(b: &Boundary, len: usize) -> EdgeRule<T> {
     }
 }
 
+/// Wraps an index that is at most one cell outside `0..n`.
+#[inline(always)]
+fn wrap(i: i64, n: usize) -> usize {
+    let n = n as i64;
+    (if i < 0 {
+        i + n
+    } else if i >= n {
+        i - n
+    } else {
+        i
+    }) as usize
+}
+
 impl<T: Real> Edges<T> {
     pub fn new(nx: usize, ny: usize, b: &Boundaries) -> Self {
         Edges {
@@ -184,7 +197,7 @@ impl<T: Real> Edges<T> {
     /// Source row of a population with vertical velocity `cy` arriving at row `y`, when it exists.
     #[inline]
     pub fn source_row(&self, y: usize, cy: i32) -> usize {
-        (y as i64 - cy as i64).rem_euclid(self.ny as i64) as usize
+        wrap(y as i64 - cy as i64, self.ny)
     }
 
     /// Resolves `f_i(x, y, t+1)` for one direction `i` given a reader of post-collision values
@@ -225,11 +238,7 @@ impl<T: Real> Edges<T> {
         match chosen {
             None => get(sx as usize, sy as usize, i),
             Some((_, rule, _, along)) => match rule {
-                EdgeRule::Periodic => {
-                    let wx = sx.rem_euclid(self.nx as i64) as usize;
-                    let wy = sy.rem_euclid(self.ny as i64) as usize;
-                    get(wx, wy, i)
-                }
+                EdgeRule::Periodic => get(wrap(sx, self.nx), wrap(sy, self.ny), i),
                 EdgeRule::Bounce(terms) => get(x, y, OPPOSITE[i]) + terms[along][i],
                 EdgeRule::AntiBounce(rho_w) => {
                     let (ux, uy) = *own_velocity.get_or_insert_with(|| {

@@ -6,7 +6,7 @@
 //! forcing term is `S_i = w_i [(c_i − u)/c_s² + (c_i·u) c_i/c_s⁴]·F` (their eq. 19), weighted
 //! by `(1 − ω/2)` for each relaxed part.
 
-use crate::lbm::lattice::{C, OPPOSITE, W};
+use crate::lbm::lattice::{OPPOSITE, W};
 use crate::math::Real;
 
 /// The collision model of a fluid, chosen once per run.
@@ -63,10 +63,42 @@ pub fn trt_omega_minus(omega_plus: f64, magic: f64) -> f64 {
 }
 
 /// A collision operator specialised for one run (rates precomputed in the storage float).
+///
+/// Operators work on blocks of `L` cells stored as `f[i][l]`, so that every arithmetic step is
+/// one vector operation across the block. A single cell is the block `L = 1`: the vector and the
+/// scalar path execute the same IEEE operations in the same order and agree bit for bit.
 pub trait Collide<T: Real>: Sync + Send {
-    /// Collides one cell in place. `force` is the force density on the cell (lattice units);
-    /// `None` skips the forcing term altogether.
-    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>);
+    /// Collides `L` cells in place. `force[0][l], force[1][l]` is the force density on cell
+    /// `l` (lattice units); `None` skips the forcing term altogether.
+    fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>);
+
+    /// Collides one cell in place (the block `L = 1`).
+    #[inline(always)]
+    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
+        let mut b: [[T; 1]; 9] = std::array::from_fn(|i| [f[i]]);
+        let fb = force.map(|(x, y)| [[x], [y]]);
+        self.collide_block::<1>(&mut b, fb.as_ref());
+        for i in 0..9 {
+            f[i] = b[i][0];
+        }
+    }
+}
+
+/// `c_i · v` for the D2Q9 velocity `i`, written so that it folds to at most one addition when
+/// `i` is known at compile time (exact: the components of `c_i` are 0 and ±1).
+#[inline(always)]
+pub fn dot_c<T: Real>(i: usize, vx: T, vy: T) -> T {
+    match i {
+        0 => T::ZERO,
+        1 => vx,
+        2 => vy,
+        3 => -vx,
+        4 => -vy,
+        5 => vx + vy,
+        6 => vy - vx,
+        7 => -(vx + vy),
+        _ => vx - vy,
+    }
 }
 
 /// Density and momentum `(ρ, j_x, j_y)` of a cell, summed in a fixed order.
@@ -78,47 +110,61 @@ pub fn moments<T: Real>(f: &[T; 9]) -> (T, T, T) {
     (rho, jx, jy)
 }
 
-/// Second-order equilibrium `f_i^eq = w_i ρ [1 + 3 c·u + 9/2 (c·u)² − 3/2 u²]` (Qian et al.
-/// 1992; Krüger et al. 2017, eq. 3.54).
+/// One equilibrium population `w_i ρ [1 + 3 c·u + 9/2 (c·u)² − 3/2 u²]`, given `c·u` and
+/// `3/2 u²` (Qian et al. 1992; Krüger et al. 2017, eq. 3.54).
+#[inline(always)]
+fn feq_i<T: Real>(i: usize, rho: T, cu: T, usq15: T) -> T {
+    T::from_f64(W[i]) * rho * (T::ONE + T::from_f64(3.0) * cu + T::from_f64(4.5) * cu * cu - usq15)
+}
+
+/// One Guo source term `w_i [3 (c_i·F − u·F) + 9 (c_i·u)(c_i·F)]`, given `c·u`, `c·F`, `u·F`.
+#[inline(always)]
+fn guo_i<T: Real>(i: usize, cu: T, cf: T, uf: T) -> T {
+    T::from_f64(W[i]) * (T::from_f64(3.0) * (cf - uf) + T::from_f64(9.0) * cu * cf)
+}
+
+/// Second-order equilibrium `f_i^eq(ρ, u)` of one cell.
 #[inline(always)]
 pub fn equilibrium<T: Real>(rho: T, ux: T, uy: T) -> [T; 9] {
-    let mut feq = [T::ZERO; 9];
-    let usq = T::from_f64(1.5) * (ux * ux + uy * uy);
-    for i in 0..9 {
-        let cu = T::from_f64(C[i][0] as f64) * ux + T::from_f64(C[i][1] as f64) * uy;
-        feq[i] = T::from_f64(W[i])
-            * rho
-            * (T::ONE + T::from_f64(3.0) * cu + T::from_f64(4.5) * cu * cu - usq);
-    }
-    feq
+    let usq15 = T::from_f64(1.5) * (ux * ux + uy * uy);
+    std::array::from_fn(|i| feq_i(i, rho, dot_c(i, ux, uy), usq15))
 }
 
 /// Guo's forcing term without its relaxation weight:
 /// `S_i = w_i [3 (c_i − u)·F + 9 (c_i·u)(c_i·F)]` (Guo et al. 2002, eq. 19 with `c_s² = 1/3`).
 #[inline(always)]
 pub fn guo_source<T: Real>(ux: T, uy: T, fx: T, fy: T) -> [T; 9] {
-    let mut s = [T::ZERO; 9];
     let uf = ux * fx + uy * fy;
-    for i in 0..9 {
-        let cx = T::from_f64(C[i][0] as f64);
-        let cy = T::from_f64(C[i][1] as f64);
-        let cu = cx * ux + cy * uy;
-        let cf = cx * fx + cy * fy;
-        s[i] = T::from_f64(W[i]) * (T::from_f64(3.0) * (cf - uf) + T::from_f64(9.0) * cu * cf);
-    }
-    s
+    std::array::from_fn(|i| guo_i(i, dot_c(i, ux, uy), dot_c(i, fx, fy), uf))
 }
 
-/// Velocity from density, momentum and force: `u = (j + F/2)/ρ` (Guo et al. 2002, eq. 20).
+/// Block moments: `ρ`, and `u = (j + F/2)/ρ` (Guo et al. 2002, eq. 20).
 #[inline(always)]
-fn velocity<T: Real>(forced: bool, rho: T, jx: T, jy: T, fx: T, fy: T) -> (T, T) {
-    let inv = T::ONE / rho;
-    if forced {
-        let half = T::from_f64(0.5);
-        ((jx + half * fx) * inv, (jy + half * fy) * inv)
-    } else {
-        (jx * inv, jy * inv)
+fn block_velocity<T: Real, const L: usize>(
+    f: &[[T; L]; 9],
+    force: Option<&[[T; L]; 2]>,
+) -> ([T; L], [T; L], [T; L]) {
+    let mut rho = [T::ZERO; L];
+    let mut ux = [T::ZERO; L];
+    let mut uy = [T::ZERO; L];
+    let half = T::from_f64(0.5);
+    for l in 0..L {
+        let cell: [T; 9] = std::array::from_fn(|i| f[i][l]);
+        let (r, jx, jy) = moments(&cell);
+        let inv = T::ONE / r;
+        rho[l] = r;
+        match force {
+            Some(fc) => {
+                ux[l] = (jx + half * fc[0][l]) * inv;
+                uy[l] = (jy + half * fc[1][l]) * inv;
+            }
+            None => {
+                ux[l] = jx * inv;
+                uy[l] = jy * inv;
+            }
+        }
     }
+    (rho, ux, uy)
 }
 
 /// BGK: `f_i ← f_i − ω (f_i − f_i^eq) + (1 − ω/2) S_i`, `ω = 1/τ`.
@@ -138,22 +184,41 @@ impl<T: Real> Bgk<T> {
 
 impl<T: Real> Collide<T> for Bgk<T> {
     #[inline(always)]
-    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
-        let forced = force.is_some();
-        let (fx, fy) = force.unwrap_or((T::ZERO, T::ZERO));
-        let (rho, jx, jy) = moments(f);
-        let (ux, uy) = velocity(forced, rho, jx, jy, fx, fy);
-        let feq = equilibrium(rho, ux, uy);
-        if forced {
-            let s = guo_source(ux, uy, fx, fy);
-            for i in 0..9 {
-                f[i] = f[i] + self.omega * (feq[i] - f[i]) + self.force_weight * s[i];
-            }
-        } else {
-            for i in 0..9 {
-                f[i] = f[i] + self.omega * (feq[i] - f[i]);
+    fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
+        let (rho, ux, uy) = block_velocity(f, force);
+        let mut usq15 = [T::ZERO; L];
+        let mut uf = [T::ZERO; L];
+        for l in 0..L {
+            usq15[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
+            if let Some(fc) = force {
+                uf[l] = ux[l] * fc[0][l] + uy[l] * fc[1][l];
             }
         }
+        macro_rules! relax {
+            ($i:literal) => {
+                for l in 0..L {
+                    let cu = dot_c($i, ux[l], uy[l]);
+                    let feq = feq_i($i, rho[l], cu, usq15[l]);
+                    let relaxed = f[$i][l] + self.omega * (feq - f[$i][l]);
+                    f[$i][l] = match force {
+                        Some(fc) => {
+                            let cf = dot_c($i, fc[0][l], fc[1][l]);
+                            relaxed + self.force_weight * guo_i($i, cu, cf, uf[l])
+                        }
+                        None => relaxed,
+                    };
+                }
+            };
+        }
+        relax!(0);
+        relax!(1);
+        relax!(2);
+        relax!(3);
+        relax!(4);
+        relax!(5);
+        relax!(6);
+        relax!(7);
+        relax!(8);
     }
 }
 
@@ -184,37 +249,48 @@ impl<T: Real> Trt<T> {
 
 impl<T: Real> Collide<T> for Trt<T> {
     #[inline(always)]
-    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
-        let forced = force.is_some();
-        let (fx, fy) = force.unwrap_or((T::ZERO, T::ZERO));
-        let (rho, jx, jy) = moments(f);
-        let (ux, uy) = velocity(forced, rho, jx, jy, fx, fy);
-        let feq = equilibrium(rho, ux, uy);
-        let s = if forced { guo_source(ux, uy, fx, fy) } else { [T::ZERO; 9] };
+    fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
+        let (rho, ux, uy) = block_velocity(f, force);
         let half = T::from_f64(0.5);
-        let out0 = f[0] - self.omega_p * (f[0] - feq[0])
-            + if forced { self.weight_p * s[0] } else { T::ZERO };
-        let mut out = [T::ZERO; 9];
-        out[0] = out0;
+        let mut usq15 = [T::ZERO; L];
+        let mut uf = [T::ZERO; L];
+        for l in 0..L {
+            usq15[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
+            if let Some(fc) = force {
+                uf[l] = ux[l] * fc[0][l] + uy[l] * fc[1][l];
+            }
+        }
+        for l in 0..L {
+            let feq0 = feq_i(0, rho[l], T::ZERO, usq15[l]);
+            let mut v = f[0][l] - self.omega_p * (f[0][l] - feq0);
+            if force.is_some() {
+                v += self.weight_p * guo_i(0, T::ZERO, T::ZERO, uf[l]);
+            }
+            f[0][l] = v;
+        }
         for i in [1usize, 2, 5, 6] {
             let o = OPPOSITE[i];
-            let fp = half * (f[i] + f[o]);
-            let fm = half * (f[i] - f[o]);
-            let ep = half * (feq[i] + feq[o]);
-            let em = half * (feq[i] - feq[o]);
-            let dp = self.omega_p * (fp - ep);
-            let dm = self.omega_m * (fm - em);
-            let (mut ai, mut ao) = (f[i] - dp - dm, f[o] - dp + dm);
-            if forced {
-                let sp = half * (s[i] + s[o]);
-                let sm = half * (s[i] - s[o]);
-                ai += self.weight_p * sp + self.weight_m * sm;
-                ao += self.weight_p * sp - self.weight_m * sm;
+            for l in 0..L {
+                let cu = dot_c(i, ux[l], uy[l]);
+                let e_i = feq_i(i, rho[l], cu, usq15[l]);
+                let e_o = feq_i(o, rho[l], -cu, usq15[l]);
+                let (fi, fo) = (f[i][l], f[o][l]);
+                let dp = self.omega_p * (half * (fi + fo) - half * (e_i + e_o));
+                let dm = self.omega_m * (half * (fi - fo) - half * (e_i - e_o));
+                let (mut ai, mut ao) = (fi - dp - dm, fo - dp + dm);
+                if let Some(fc) = force {
+                    let cf = dot_c(i, fc[0][l], fc[1][l]);
+                    let s_i = guo_i(i, cu, cf, uf[l]);
+                    let s_o = guo_i(o, -cu, -cf, uf[l]);
+                    let sp = half * (s_i + s_o);
+                    let sm = half * (s_i - s_o);
+                    ai += self.weight_p * sp + self.weight_m * sm;
+                    ao += self.weight_p * sp - self.weight_m * sm;
+                }
+                f[i][l] = ai;
+                f[o][l] = ao;
             }
-            out[i] = ai;
-            out[o] = ao;
         }
-        *f = out;
     }
 }
 
@@ -243,81 +319,86 @@ impl<T: Real> Mrt<T> {
 
 impl<T: Real> Collide<T> for Mrt<T> {
     #[inline(always)]
-    fn collide(&self, f: &mut [T; 9], force: Option<(T, T)>) {
-        let forced = force.is_some();
-        let (fx, fy) = force.unwrap_or((T::ZERO, T::ZERO));
+    fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
         let two = T::from_f64(2.0);
         let three = T::from_f64(3.0);
         let four = T::from_f64(4.0);
         let half = T::from_f64(0.5);
-        let axis = f[1] + f[2] + f[3] + f[4];
-        let diag = f[5] + f[6] + f[7] + f[8];
-        let rho = f[0] + axis + diag;
-        let e = -four * f[0] - axis + two * diag;
-        let eps = four * f[0] - two * axis + diag;
-        let dx = f[5] - f[6] - f[7] + f[8];
-        let dy = f[5] + f[6] - f[7] - f[8];
-        let jx = f[1] - f[3] + dx;
-        let jy = f[2] - f[4] + dy;
-        let qx = two * (f[3] - f[1]) + dx;
-        let qy = two * (f[4] - f[2]) + dy;
-        let pxx = f[1] - f[2] + f[3] - f[4];
-        let pxy = f[5] - f[6] + f[7] - f[8];
+        for l in 0..L {
+            let axis = f[1][l] + f[2][l] + f[3][l] + f[4][l];
+            let diag = f[5][l] + f[6][l] + f[7][l] + f[8][l];
+            let rho = f[0][l] + axis + diag;
+            let e = -four * f[0][l] - axis + two * diag;
+            let eps = four * f[0][l] - two * axis + diag;
+            let dx = f[5][l] - f[6][l] - f[7][l] + f[8][l];
+            let dy = f[5][l] + f[6][l] - f[7][l] - f[8][l];
+            let jx = f[1][l] - f[3][l] + dx;
+            let jy = f[2][l] - f[4][l] + dy;
+            let qx = two * (f[3][l] - f[1][l]) + dx;
+            let qy = two * (f[4][l] - f[2][l]) + dy;
+            let pxx = f[1][l] - f[2][l] + f[3][l] - f[4][l];
+            let pxy = f[5][l] - f[6][l] + f[7][l] - f[8][l];
 
-        let (ux, uy) = velocity(forced, rho, jx, jy, fx, fy);
-        let u2 = ux * ux + uy * uy;
-        let e_eq = rho * (three * u2 - two);
-        let eps_eq = rho * (T::ONE - three * u2);
-        let qx_eq = -rho * ux;
-        let qy_eq = -rho * uy;
-        let pxx_eq = rho * (ux * ux - uy * uy);
-        let pxy_eq = rho * ux * uy;
+            let inv = T::ONE / rho;
+            let (ux, uy) = match force {
+                Some(fc) => ((jx + half * fc[0][l]) * inv, (jy + half * fc[1][l]) * inv),
+                None => (jx * inv, jy * inv),
+            };
+            let u2 = ux * ux + uy * uy;
+            let e_eq = rho * (three * u2 - two);
+            let eps_eq = rho * (T::ONE - three * u2);
+            let qx_eq = -rho * ux;
+            let qy_eq = -rho * uy;
+            let pxx_eq = rho * (ux * ux - uy * uy);
+            let pxy_eq = rho * ux * uy;
 
-        let mut de = -self.s_e * (e - e_eq);
-        let mut deps = -self.s_eps * (eps - eps_eq);
-        let mut dqx = -self.s_q * (qx - qx_eq);
-        let mut dqy = -self.s_q * (qy - qy_eq);
-        let mut dxx = -self.s_nu * (pxx - pxx_eq);
-        let mut dxy = -self.s_nu * (pxy - pxy_eq);
-        let (mut djx, mut djy) = (T::ZERO, T::ZERO);
-        if forced {
-            // Moments of Guo's source: (0, 6u·F, −6u·F, Fx, −Fx, Fy, −Fy,
-            // 2(uxFx − uyFy), uxFy + uyFx).
-            let uf = ux * fx + uy * fy;
-            let six = T::from_f64(6.0);
-            de += (T::ONE - half * self.s_e) * six * uf;
-            deps -= (T::ONE - half * self.s_eps) * six * uf;
-            dqx -= (T::ONE - half * self.s_q) * fx;
-            dqy -= (T::ONE - half * self.s_q) * fy;
-            dxx += (T::ONE - half * self.s_nu) * two * (ux * fx - uy * fy);
-            dxy += (T::ONE - half * self.s_nu) * (ux * fy + uy * fx);
-            djx = fx;
-            djy = fy;
+            let mut de = -self.s_e * (e - e_eq);
+            let mut deps = -self.s_eps * (eps - eps_eq);
+            let mut dqx = -self.s_q * (qx - qx_eq);
+            let mut dqy = -self.s_q * (qy - qy_eq);
+            let mut dxx = -self.s_nu * (pxx - pxx_eq);
+            let mut dxy = -self.s_nu * (pxy - pxy_eq);
+            let (mut djx, mut djy) = (T::ZERO, T::ZERO);
+            if let Some(fc) = force {
+                // Moments of Guo's source: (0, 6u·F, −6u·F, Fx, −Fx, Fy, −Fy,
+                // 2(uxFx − uyFy), uxFy + uyFx).
+                let (fx, fy) = (fc[0][l], fc[1][l]);
+                let uf = ux * fx + uy * fy;
+                let six = T::from_f64(6.0);
+                de += (T::ONE - half * self.s_e) * six * uf;
+                deps -= (T::ONE - half * self.s_eps) * six * uf;
+                dqx -= (T::ONE - half * self.s_q) * fx;
+                dqy -= (T::ONE - half * self.s_q) * fy;
+                dxx += (T::ONE - half * self.s_nu) * two * (ux * fx - uy * fy);
+                dxy += (T::ONE - half * self.s_nu) * (ux * fy + uy * fx);
+                djx = fx;
+                djy = fy;
+            }
+            let a_e = de / T::from_f64(36.0);
+            let a_eps = deps / T::from_f64(36.0);
+            let a_jx = djx / T::from_f64(6.0);
+            let a_jy = djy / T::from_f64(6.0);
+            let a_qx = dqx / T::from_f64(12.0);
+            let a_qy = dqy / T::from_f64(12.0);
+            let a_xx = dxx / four;
+            let a_xy = dxy / four;
+
+            let axis_c = -a_e - two * a_eps;
+            let diag_c = two * a_e + a_eps;
+            let xs = a_jx - two * a_qx;
+            let ys = a_jy - two * a_qy;
+            let xd = a_jx + a_qx;
+            let yd = a_jy + a_qy;
+            f[0][l] += four * (a_eps - a_e);
+            f[1][l] += axis_c + xs + a_xx;
+            f[2][l] += axis_c + ys - a_xx;
+            f[3][l] += axis_c - xs + a_xx;
+            f[4][l] += axis_c - ys - a_xx;
+            f[5][l] += diag_c + xd + yd + a_xy;
+            f[6][l] += diag_c - xd + yd - a_xy;
+            f[7][l] += diag_c - xd - yd + a_xy;
+            f[8][l] += diag_c + xd - yd - a_xy;
         }
-        let a_e = de / T::from_f64(36.0);
-        let a_eps = deps / T::from_f64(36.0);
-        let a_jx = djx / T::from_f64(6.0);
-        let a_jy = djy / T::from_f64(6.0);
-        let a_qx = dqx / T::from_f64(12.0);
-        let a_qy = dqy / T::from_f64(12.0);
-        let a_xx = dxx / four;
-        let a_xy = dxy / four;
-
-        let axis_c = -a_e - two * a_eps;
-        let diag_c = two * a_e + a_eps;
-        let xs = a_jx - two * a_qx;
-        let ys = a_jy - two * a_qy;
-        let xd = a_jx + a_qx;
-        let yd = a_jy + a_qy;
-        f[0] += four * (a_eps - a_e);
-        f[1] += axis_c + xs + a_xx;
-        f[2] += axis_c + ys - a_xx;
-        f[3] += axis_c - xs + a_xx;
-        f[4] += axis_c - ys - a_xx;
-        f[5] += diag_c + xd + yd + a_xy;
-        f[6] += diag_c - xd + yd - a_xy;
-        f[7] += diag_c - xd - yd + a_xy;
-        f[8] += diag_c + xd - yd - a_xy;
     }
 }
 

@@ -19,11 +19,23 @@ use crate::math::Real;
 const LANES: usize = 8;
 
 /// Where the force density on each cell comes from (lattice units).
-pub(crate) trait ForceSource<T>: Sync {
+pub(crate) trait ForceSource<T: Real>: Sync {
     /// `false` when no force acts anywhere (the forcing term is compiled out).
     const FORCED: bool;
     /// Force density on the cell with linear index `y·nx + x`.
     fn at(&self, cell: usize) -> (T, T);
+
+    /// Force densities of the `L` cells starting at linear index `cell`, as `[fx, fy]`.
+    #[inline(always)]
+    fn block<const L: usize>(&self, cell: usize) -> [[T; L]; 2] {
+        let mut out = [[T::ZERO; L]; 2];
+        for l in 0..L {
+            let (fx, fy) = self.at(cell + l);
+            out[0][l] = fx;
+            out[1][l] = fy;
+        }
+        out
+    }
 }
 
 /// No force at all.
@@ -152,13 +164,8 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         for i in 0..Q {
             blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
         }
-        for l in 0..LANES {
-            let mut f: [T; Q] = std::array::from_fn(|i| blk[i][l]);
-            op.collide(&mut f, F::FORCED.then(|| force.at(base + k + l)));
-            for i in 0..Q {
-                blk[i][l] = f[i];
-            }
-        }
+        let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
+        op.collide_block(&mut blk, fb.as_ref());
         for i in 0..Q {
             let start = i * nx + 1 + k;
             row[start..start + LANES].copy_from_slice(&blk[i]);
