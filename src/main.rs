@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use slurry::coupling::{Control, Frame, Observer, RunStatus};
-use slurry::lbm::{Boundaries, CollisionModel, FluidParams, LbmSolver, MrtRates};
+use slurry::lbm::{Boundaries, CollisionModel, FluidParams, LbmSolver, MrtRates, Streaming};
 use slurry::output::RunSummary;
 use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimits};
 
@@ -73,6 +73,9 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Streaming pattern.
+        #[arg(long, value_enum, default_value_t = BenchStreaming::InPlace)]
+        streaming: BenchStreaming,
         /// Repetitions (the best and the median are reported).
         #[arg(long, default_value_t = 5)]
         repeat: usize,
@@ -82,6 +85,12 @@ enum Command {
     },
     /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
     Schema,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchStreaming {
+    Pull,
+    InPlace,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -116,8 +125,12 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
         Command::Run { scenario, summary, set, quiet, max_memory_mib } => {
             run_cmd(&scenario, summary.as_deref(), &set, quiet, max_memory_mib)
         }
-        Command::Bench { nx, ny, steps, collision, threads, repeat, json } => {
-            bench_cmd(nx, ny, steps, collision, threads, repeat, json)
+        Command::Bench { nx, ny, steps, collision, threads, streaming, repeat, json } => {
+            let streaming = match streaming {
+                BenchStreaming::Pull => Streaming::Pull,
+                BenchStreaming::InPlace => Streaming::InPlace,
+            };
+            bench_cmd(&BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json })
         }
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&scenario::json_schema())?);
@@ -279,15 +292,19 @@ fn run_cmd(
     }
 }
 
-fn bench_cmd(
+struct BenchArgs {
     nx: usize,
     ny: usize,
     steps: u64,
     collision: BenchCollision,
     threads: Option<usize>,
+    streaming: Streaming,
     repeat: usize,
     json: bool,
-) -> Result<ExitCode> {
+}
+
+fn bench_cmd(a: &BenchArgs) -> Result<ExitCode> {
+    let BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json } = *a;
     let threads =
         threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
@@ -304,7 +321,7 @@ fn bench_cmd(
         boundaries: Boundaries::periodic(),
         body_force: [0.0, 0.0],
     };
-    let mut solver = LbmSolver::<f64>::new(params, |x, y| {
+    let mut solver = LbmSolver::<f64>::with_streaming(params, streaming, |x, y| {
         let kx = 2.0 * std::f64::consts::PI / nx as f64;
         let ky = 2.0 * std::f64::consts::PI / ny as f64;
         (1.0, 0.01 * (ky * y as f64).sin(), 0.01 * (kx * x as f64).sin())
@@ -327,6 +344,7 @@ fn bench_cmd(
     rates.sort_by(|a, b| a.total_cmp(b));
     let best = rates[rates.len() - 1];
     let median = rates[rates.len() / 2];
+    // Each update reads and writes nine f64 populations.
     let bytes_per_update = 2.0 * 9.0 * 8.0;
     let name = match collision {
         BenchCollision::Bgk => "bgk",
@@ -336,15 +354,16 @@ fn bench_cmd(
     if json {
         let out = serde_json::json!({
             "nx": nx, "ny": ny, "steps": steps, "repeat": repeat, "collision": name,
-            "threads": threads, "precision": "f64", "streaming": "pull",
+            "threads": threads, "precision": "f64", "streaming": streaming.name(),
             "mlups_best": best, "mlups_median": median,
             "bandwidth_gbs_best": best * 1e6 * bytes_per_update / 1e9,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
-            "{nx}×{ny} {name} f64 pull, {threads} threads: {best:.1} MLUPS best, {median:.1} median \
+            "{nx}×{ny} {name} f64 {}, {threads} threads: {best:.1} MLUPS best, {median:.1} median \
              ({:.1} GB/s of populations)",
+            streaming.name(),
             best * 1e6 * bytes_per_update / 1e9
         );
     }

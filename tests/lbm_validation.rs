@@ -6,7 +6,9 @@
 //! Λ = 3/16, which puts the bounce-back wall exactly half-way for Poiseuille flow (Ginzburg,
 //! Verhaeghe & d'Humières 2008, Commun. Comput. Phys. 3:427).
 
-use slurry::lbm::{Boundaries, Boundary, CollisionModel, FluidParams, LbmSolver, MrtRates};
+use slurry::lbm::{
+    Boundaries, Boundary, CollisionModel, FluidParams, LbmSolver, MrtRates, Streaming,
+};
 
 fn channel(
     ny: usize,
@@ -262,32 +264,43 @@ fn inlet_and_outlet_balance_mass_and_develop_poiseuille_flow() {
 
 #[test]
 fn serial_and_parallel_runs_are_bit_identical() {
-    let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
-        pool.install(|| {
-            let params = FluidParams {
-                nx: 128,
-                ny: 400,
-                tau: 0.55,
-                collision: CollisionModel::Mrt(MrtRates::default()),
-                boundaries: Boundaries {
-                    left: Boundary::VelocityInlet { profile: vec![[0.03, 0.0]; 400] },
-                    right: Boundary::PressureOutlet { density: 1.0 },
-                    bottom: Boundary::Wall { velocity: [0.0, 0.0] },
-                    top: Boundary::Wall { velocity: [0.02, 0.0] },
-                },
-                body_force: [1e-6, 0.0],
-            };
-            let mut s =
-                LbmSolver::<f64>::new(params, |x, y| (1.0, 0.0, 1e-3 * ((x * y) % 7) as f64))
-                    .expect("valid");
-            for _ in 0..60 {
-                s.step();
-            }
-            s.distributions().clone()
-        })
-    };
-    let one = run(1);
-    let two = run(2);
-    assert!(one.as_slice().iter().zip(two.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits()));
+    // Both streaming patterns: pull (with an outlet) and in place (walls and an inlet).
+    let scenes = [
+        (Boundary::PressureOutlet { density: 1.0 }, Streaming::Pull),
+        (Boundary::Wall { velocity: [0.0, 0.0] }, Streaming::InPlace),
+    ];
+    for (right, streaming) in scenes {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+            pool.install(|| {
+                let params = FluidParams {
+                    nx: 128,
+                    ny: 400,
+                    tau: 0.55,
+                    collision: CollisionModel::Mrt(MrtRates::default()),
+                    boundaries: Boundaries {
+                        left: Boundary::VelocityInlet { profile: vec![[0.03, 0.0]; 400] },
+                        right: right.clone(),
+                        bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+                        top: Boundary::Wall { velocity: [0.02, 0.0] },
+                    },
+                    body_force: [1e-6, 0.0],
+                };
+                let mut s =
+                    LbmSolver::<f64>::new(params, |x, y| (1.0, 0.0, 1e-3 * ((x * y) % 7) as f64))
+                        .expect("valid");
+                assert_eq!(s.streaming(), streaming);
+                for _ in 0..61 {
+                    s.step();
+                }
+                s.distributions()
+            })
+        };
+        let one = run(1);
+        let two = run(2);
+        assert!(
+            one.as_slice().iter().zip(two.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{streaming:?}"
+        );
+    }
 }

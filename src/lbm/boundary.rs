@@ -200,6 +200,49 @@ impl<T: Real> Edges<T> {
         wrap(y as i64 - cy as i64, self.ny)
     }
 
+    /// Where the population `f_i(x, y, t+1)` comes from: the source cell `x − c_i` (wrapped
+    /// across periodic sides), or the rule of the side it crosses.
+    #[inline(always)]
+    pub fn link(&self, x: usize, y: usize, i: usize) -> Link<T> {
+        let sx = x as i64 - C[i][0] as i64;
+        let sy = y as i64 - C[i][1] as i64;
+        let cross_x = if sx < 0 {
+            Some((&self.left, &self.left_b, y))
+        } else if sx >= self.nx as i64 {
+            Some((&self.right, &self.right_b, y))
+        } else {
+            None
+        };
+        let cross_y = if sy < 0 {
+            Some((&self.bottom, &self.bottom_b, x))
+        } else if sy >= self.ny as i64 {
+            Some((&self.top, &self.top_b, x))
+        } else {
+            None
+        };
+        let chosen = match (cross_x, cross_y) {
+            (None, None) => None,
+            (Some(a), None) | (None, Some(a)) => Some(a),
+            (Some(a), Some(b)) => Some(if b.1.priority() >= a.1.priority() { b } else { a }),
+        };
+        match chosen {
+            None => Link::Cell(sx as usize, sy as usize),
+            Some((rule, _, along)) => match rule {
+                EdgeRule::Periodic => Link::Cell(wrap(sx, self.nx), wrap(sy, self.ny)),
+                EdgeRule::Bounce(terms) => Link::Bounce(terms[along][i]),
+                EdgeRule::AntiBounce(rho_w) => Link::AntiBounce(*rho_w),
+            },
+        }
+    }
+
+    /// `true` when some side is a pressure outlet (anti-bounce-back), which needs every
+    /// post-collision population of its cell at once.
+    pub fn has_anti_bounce(&self) -> bool {
+        [&self.left, &self.right, &self.bottom, &self.top]
+            .iter()
+            .any(|r| matches!(r, EdgeRule::AntiBounce(_)))
+    }
+
     /// Resolves `f_i(x, y, t+1)` for one direction `i` given a reader of post-collision values
     /// `get(x, y, i)`, the force density `force` on the cell in the last collision, and a slot
     /// for the cell's own velocity `u = (Σ f* c − F/2)/ρ` used by anti-bounce-back (computed
@@ -214,54 +257,40 @@ impl<T: Real> Edges<T> {
         force: (T, T),
         own_velocity: &mut Option<(T, T)>,
     ) -> T {
-        let sx = x as i64 - C[i][0] as i64;
-        let sy = y as i64 - C[i][1] as i64;
-        let cross_x = if sx < 0 {
-            Some((Side::Left, &self.left, &self.left_b, y))
-        } else if sx >= self.nx as i64 {
-            Some((Side::Right, &self.right, &self.right_b, y))
-        } else {
-            None
-        };
-        let cross_y = if sy < 0 {
-            Some((Side::Bottom, &self.bottom, &self.bottom_b, x))
-        } else if sy >= self.ny as i64 {
-            Some((Side::Top, &self.top, &self.top_b, x))
-        } else {
-            None
-        };
-        let chosen = match (cross_x, cross_y) {
-            (None, None) => None,
-            (Some(a), None) | (None, Some(a)) => Some(a),
-            (Some(a), Some(b)) => Some(if b.2.priority() >= a.2.priority() { b } else { a }),
-        };
-        match chosen {
-            None => get(sx as usize, sy as usize, i),
-            Some((_, rule, _, along)) => match rule {
-                EdgeRule::Periodic => get(wrap(sx, self.nx), wrap(sy, self.ny), i),
-                EdgeRule::Bounce(terms) => get(x, y, OPPOSITE[i]) + terms[along][i],
-                EdgeRule::AntiBounce(rho_w) => {
-                    let (ux, uy) = *own_velocity.get_or_insert_with(|| {
-                        let mut rho = T::ZERO;
-                        let mut jx = T::ZERO;
-                        let mut jy = T::ZERO;
-                        for k in 0..9 {
-                            let v = get(x, y, k);
-                            rho += v;
-                            jx += T::from_f64(C[k][0] as f64) * v;
-                            jy += T::from_f64(C[k][1] as f64) * v;
-                        }
-                        let half = T::from_f64(0.5);
-                        ((jx - half * force.0) / rho, (jy - half * force.1) / rho)
-                    });
-                    let cu = T::from_f64(C[i][0] as f64) * ux + T::from_f64(C[i][1] as f64) * uy;
-                    let usq = ux * ux + uy * uy;
-                    let w = T::from_f64(2.0 * W[i]);
-                    -get(x, y, OPPOSITE[i])
-                        + w * *rho_w
-                            * (T::ONE + T::from_f64(4.5) * cu * cu - T::from_f64(1.5) * usq)
-                }
-            },
+        match self.link(x, y, i) {
+            Link::Cell(sx, sy) => get(sx, sy, i),
+            Link::Bounce(term) => get(x, y, OPPOSITE[i]) + term,
+            Link::AntiBounce(rho_w) => {
+                let (ux, uy) = *own_velocity.get_or_insert_with(|| {
+                    let mut rho = T::ZERO;
+                    let mut jx = T::ZERO;
+                    let mut jy = T::ZERO;
+                    for k in 0..9 {
+                        let v = get(x, y, k);
+                        rho += v;
+                        jx += T::from_f64(C[k][0] as f64) * v;
+                        jy += T::from_f64(C[k][1] as f64) * v;
+                    }
+                    let half = T::from_f64(0.5);
+                    ((jx - half * force.0) / rho, (jy - half * force.1) / rho)
+                });
+                let cu = T::from_f64(C[i][0] as f64) * ux + T::from_f64(C[i][1] as f64) * uy;
+                let usq = ux * ux + uy * uy;
+                let w = T::from_f64(2.0 * W[i]);
+                -get(x, y, OPPOSITE[i])
+                    + w * rho_w * (T::ONE + T::from_f64(4.5) * cu * cu - T::from_f64(1.5) * usq)
+            }
         }
     }
+}
+
+/// Where a population arriving at a cell comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Link<T> {
+    /// From this cell (inside the domain, or the periodic image).
+    Cell(usize, usize),
+    /// Bounced back at a wall or inlet: the cell's own opposite population plus this term.
+    Bounce(T),
+    /// Anti-bounce-back at a pressure outlet of this lattice density.
+    AntiBounce(T),
 }

@@ -6,7 +6,7 @@
 //! forcing term is `S_i = w_i [(c_i − u)/c_s² + (c_i·u) c_i/c_s⁴]·F` (their eq. 19), weighted
 //! by `(1 − ω/2)` for each relaxed part.
 
-use crate::lbm::lattice::{OPPOSITE, W};
+use crate::lbm::lattice::W;
 use crate::math::Real;
 
 /// The collision model of a fluid, chosen once per run.
@@ -268,29 +268,35 @@ impl<T: Real> Collide<T> for Trt<T> {
             }
             f[0][l] = v;
         }
-        for i in [1usize, 2, 5, 6] {
-            let o = OPPOSITE[i];
-            for l in 0..L {
-                let cu = dot_c(i, ux[l], uy[l]);
-                let e_i = feq_i(i, rho[l], cu, usq15[l]);
-                let e_o = feq_i(o, rho[l], -cu, usq15[l]);
-                let (fi, fo) = (f[i][l], f[o][l]);
-                let dp = self.omega_p * (half * (fi + fo) - half * (e_i + e_o));
-                let dm = self.omega_m * (half * (fi - fo) - half * (e_i - e_o));
-                let (mut ai, mut ao) = (fi - dp - dm, fo - dp + dm);
-                if let Some(fc) = force {
-                    let cf = dot_c(i, fc[0][l], fc[1][l]);
-                    let s_i = guo_i(i, cu, cf, uf[l]);
-                    let s_o = guo_i(o, -cu, -cf, uf[l]);
-                    let sp = half * (s_i + s_o);
-                    let sm = half * (s_i - s_o);
-                    ai += self.weight_p * sp + self.weight_m * sm;
-                    ao += self.weight_p * sp - self.weight_m * sm;
+        macro_rules! pair {
+            ($i:literal, $o:literal) => {
+                for l in 0..L {
+                    let cu = dot_c($i, ux[l], uy[l]);
+                    let e_i = feq_i($i, rho[l], cu, usq15[l]);
+                    let e_o = feq_i($o, rho[l], -cu, usq15[l]);
+                    let (fi, fo) = (f[$i][l], f[$o][l]);
+                    let dp = self.omega_p * (half * (fi + fo) - half * (e_i + e_o));
+                    let dm = self.omega_m * (half * (fi - fo) - half * (e_i - e_o));
+                    let (mut ai, mut ao) = (fi - dp - dm, fo - dp + dm);
+                    if let Some(fc) = force {
+                        let cf = dot_c($i, fc[0][l], fc[1][l]);
+                        let s_i = guo_i($i, cu, cf, uf[l]);
+                        let s_o = guo_i($o, -cu, -cf, uf[l]);
+                        let sp = half * (s_i + s_o);
+                        let sm = half * (s_i - s_o);
+                        ai += self.weight_p * sp + self.weight_m * sm;
+                        ao += self.weight_p * sp - self.weight_m * sm;
+                    }
+                    f[$i][l] = ai;
+                    f[$o][l] = ao;
                 }
-                f[i][l] = ai;
-                f[o][l] = ao;
-            }
+            };
         }
+        // The four pairs (i, ī) of the Lallemand–Luo ordering.
+        pair!(1, 3);
+        pair!(2, 4);
+        pair!(5, 7);
+        pair!(6, 8);
     }
 }
 

@@ -32,7 +32,7 @@ impl<T: Real> Distributions<T> {
     }
 
     #[inline(always)]
-    fn index(&self, x: usize, y: usize, i: usize) -> usize {
+    pub(crate) fn index(&self, x: usize, y: usize, i: usize) -> usize {
         (y * Q + i) * self.nx + x
     }
 

@@ -76,7 +76,7 @@ impl<T: Real> ForceSource<T> for FieldForce<'_, T> {
 }
 
 /// Rows handed to one rayon task.
-fn rows_per_task(nx: usize, ny: usize) -> usize {
+pub(crate) fn rows_per_task(nx: usize, ny: usize) -> usize {
     // Aim at ~16k cells per task: big enough to amortise scheduling, small enough to balance.
     (16_384 / nx.max(1)).clamp(1, ny.max(1))
 }

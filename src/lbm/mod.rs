@@ -12,6 +12,7 @@
 pub mod boundary;
 pub mod collision;
 pub mod distributions;
+mod inplace;
 mod kernel;
 pub mod lattice;
 pub mod monitor;
@@ -72,6 +73,25 @@ pub enum LbmError {
     },
 }
 
+/// How populations move between cells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Streaming {
+    /// Two buffers, fused pull stream–collide (any boundary).
+    Pull,
+    /// One buffer, the AA pattern (half the memory and traffic; not with pressure outlets).
+    InPlace,
+}
+
+impl Streaming {
+    /// Name as in benchmarks (`pull`, `in_place`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Streaming::Pull => "pull",
+            Streaming::InPlace => "in_place",
+        }
+    }
+}
+
 /// Per-cell force density written by couplings (lattice units), added to the body force.
 #[derive(Clone, Debug)]
 pub struct ForceField<T> {
@@ -124,6 +144,7 @@ pub struct LbmSolver<T: Real = f64> {
     op: Operator<T>,
     force_field: Option<ForceField<T>>,
     steps: u64,
+    streaming: Streaming,
 }
 
 impl<T: Real> LbmSolver<T> {
@@ -132,6 +153,25 @@ impl<T: Real> LbmSolver<T> {
     /// force `F`, so that the reported velocity at step 0 is exactly `u`.
     pub fn new(
         params: FluidParams,
+        initial: impl Fn(usize, usize) -> (f64, f64, f64),
+    ) -> Result<Self, LbmError> {
+        let outlets = [
+            &params.boundaries.left,
+            &params.boundaries.right,
+            &params.boundaries.bottom,
+            &params.boundaries.top,
+        ]
+        .iter()
+        .any(|b| matches!(b, Boundary::PressureOutlet { .. }));
+        let streaming = if outlets { Streaming::Pull } else { Streaming::InPlace };
+        Self::with_streaming(params, streaming, initial)
+    }
+
+    /// As [`LbmSolver::new`] with a chosen streaming pattern ([`Streaming::InPlace`] is the
+    /// default where the boundaries allow it).
+    pub fn with_streaming(
+        params: FluidParams,
+        streaming: Streaming,
         initial: impl Fn(usize, usize) -> (f64, f64, f64),
     ) -> Result<Self, LbmError> {
         let (nx, ny) = (params.nx, params.ny);
@@ -163,15 +203,19 @@ impl<T: Real> LbmSolver<T> {
                 }
             }
         }
-        Ok(LbmSolver {
-            edges: Edges::new(nx, ny, &params.boundaries),
-            scratch: Distributions::zeros(nx, ny),
-            f,
-            op,
-            params,
-            force_field: None,
-            steps: 0,
-        })
+        let edges = Edges::new(nx, ny, &params.boundaries);
+        let (f, scratch) = match streaming {
+            Streaming::Pull => (f, Distributions::zeros(nx, ny)),
+            Streaming::InPlace => {
+                if edges.has_anti_bounce() {
+                    return Err(LbmError::InvalidParams(
+                        "in-place streaming cannot apply pressure outlets".into(),
+                    ));
+                }
+                (inplace::streamed(&f, &edges), Distributions::zeros(0, 0))
+            }
+        };
+        Ok(LbmSolver { edges, scratch, f, op, params, force_field: None, steps: 0, streaming })
     }
 
     /// The parameters the solver was built with.
@@ -184,9 +228,23 @@ impl<T: Real> LbmSolver<T> {
         self.steps
     }
 
-    /// The post-collision populations at the current step.
-    pub fn distributions(&self) -> &Distributions<T> {
-        &self.f
+    /// The post-collision populations at the current step, in the row-blocked layout.
+    pub fn distributions(&self) -> Distributions<T> {
+        match self.streaming {
+            Streaming::Pull => self.f.clone(),
+            Streaming::InPlace => {
+                let (nx, ny) = (self.params.nx, self.params.ny);
+                let mut d = Distributions::zeros(nx, ny);
+                for y in 0..ny {
+                    for x in 0..nx {
+                        for (i, v) in self.post_collision(x, y).iter().enumerate() {
+                            d.set(x, y, i, *v);
+                        }
+                    }
+                }
+                d
+            }
+        }
     }
 
     /// The per-cell force field, created (zeroed) on first use.
@@ -211,31 +269,50 @@ impl<T: Real> LbmSolver<T> {
         let [bx, by] = self.params.body_force;
         let body = (T::from_f64(bx), T::from_f64(by));
         let uniform = bx != 0.0 || by != 0.0;
+        let even = self.steps % 2 == 0;
         macro_rules! sweep {
+            ($op:expr, $force:expr) => {
+                match self.streaming {
+                    Streaming::Pull => {
+                        stream_collide(&self.f, &mut self.scratch, &self.edges, $op, $force);
+                        std::mem::swap(&mut self.f, &mut self.scratch);
+                    }
+                    Streaming::InPlace if even => inplace::even_step(&mut self.f, $op, $force),
+                    Streaming::InPlace => inplace::odd_step(&mut self.f, &self.edges, $op, $force),
+                }
+            };
+        }
+        macro_rules! with_force {
             ($op:expr) => {
                 match &self.force_field {
-                    Some(ff) => {
-                        let src = FieldForce { fx: &ff.fx, fy: &ff.fy, body };
-                        stream_collide(&self.f, &mut self.scratch, &self.edges, $op, &src)
-                    }
-                    None if uniform => stream_collide(
-                        &self.f,
-                        &mut self.scratch,
-                        &self.edges,
-                        $op,
-                        &UniformForce(body.0, body.1),
-                    ),
-                    None => stream_collide(&self.f, &mut self.scratch, &self.edges, $op, &NoForce),
+                    Some(ff) => sweep!($op, &FieldForce { fx: &ff.fx, fy: &ff.fy, body }),
+                    None if uniform => sweep!($op, &UniformForce(body.0, body.1)),
+                    None => sweep!($op, &NoForce),
                 }
             };
         }
         match &self.op {
-            Operator::Bgk(op) => sweep!(op),
-            Operator::Trt(op) => sweep!(op),
-            Operator::Mrt(op) => sweep!(op),
+            Operator::Bgk(op) => with_force!(op),
+            Operator::Trt(op) => with_force!(op),
+            Operator::Mrt(op) => with_force!(op),
         }
-        std::mem::swap(&mut self.f, &mut self.scratch);
         self.steps += 1;
+    }
+
+    /// The streaming pattern in use.
+    pub fn streaming(&self) -> Streaming {
+        self.streaming
+    }
+
+    /// Post-collision populations `f*_i(x, y)` at the current step, whatever the streaming.
+    #[inline]
+    pub fn post_collision(&self, x: usize, y: usize) -> [T; Q] {
+        match self.streaming {
+            Streaming::Pull => self.f.cell(x, y),
+            Streaming::InPlace => {
+                inplace::post_collision(&self.f, &self.edges, x, y, self.steps % 2 == 1)
+            }
+        }
     }
 
     /// Total force density on cell `(x, y)`: body force plus field (lattice units). The
@@ -255,7 +332,7 @@ impl<T: Real> LbmSolver<T> {
 
     /// Density and velocity `(ρ, u_x, u_y)` of cell `(x, y)` at the current step.
     pub fn macroscopic(&self, x: usize, y: usize) -> (f64, f64, f64) {
-        let f = self.f.cell(x, y);
+        let f = self.post_collision(x, y);
         let (rho, jx, jy) = collision::moments(&f);
         let (rho, jx, jy) = (rho.to_f64(), jx.to_f64(), jy.to_f64());
         let (fx, fy) = self.force_at(x, y);
@@ -269,7 +346,8 @@ impl<T: Real> LbmSolver<T> {
             let (fx, fy) = self.force_at(cell % nx, cell / nx);
             ((jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
         };
-        monitor::scan(self.f.as_slice(), nx, self.params.ny, &velocity, limits)
+        let cell = |x: usize, y: usize| self.post_collision(x, y);
+        monitor::scan(&cell, nx, self.params.ny, &velocity, limits)
     }
 
     /// Field statistics, or [`LbmError::Diverged`] with a hint if a cell is outside `limits`.

@@ -101,20 +101,20 @@ struct Partial {
     rho_max: f64,
 }
 
-/// Scans a lattice given row-blocked post-collision populations and a velocity correction
+/// Scans a lattice given a reader of each cell's post-collision populations and a velocity
+/// correction
 /// `(ρ, j) → u` that removes the half force. Returns the stats, and the first violation if any.
 pub(crate) fn scan<T: Real>(
-    data: &[T],
+    cell: &(impl Fn(usize, usize) -> [T; Q] + Sync),
     nx: usize,
     ny: usize,
     velocity: &(impl Fn(usize, f64, f64, f64) -> (f64, f64) + Sync),
     limits: &MonitorLimits,
 ) -> (FieldStats, Option<Violation>) {
     let mach2_max = limits.mach_max * limits.mach_max / 3.0;
-    let rows: Vec<(Partial, Option<Violation>)> = data
-        .par_chunks(Q * nx)
-        .enumerate()
-        .map(|(y, row)| {
+    let rows: Vec<(Partial, Option<Violation>)> = (0..ny)
+        .into_par_iter()
+        .map(|y| {
             let mut p = Partial {
                 mass: 0.0,
                 ke: 0.0,
@@ -129,8 +129,9 @@ pub(crate) fn scan<T: Real>(
                 let mut rho = 0.0;
                 let mut jx = 0.0;
                 let mut jy = 0.0;
+                let f = cell(x, y);
                 for i in 0..Q {
-                    let v = row[i * nx + x].to_f64();
+                    let v = f[i].to_f64();
                     rho += v;
                     jx += C[i][0] as f64 * v;
                     jy += C[i][1] as f64 * v;

@@ -1,0 +1,327 @@
+//! In-place streaming with the AA pattern (Bailey, Myre, Walsh, Lilja & Saar 2009, "Accelerating
+//! lattice Boltzmann fluid flow simulations using graphics processors", ICPP, §III): one
+//! population buffer instead of two, so each update moves half the memory of a two-buffer pull.
+//!
+//! Steps alternate:
+//! - **even** (local): cell `x` reads `f_i` from its own slot `A[x][i]`, collides, and writes
+//!   `f*_i` to its own slot `A[x][ī]`;
+//! - **odd** (streaming both ways): cell `x` reads `f_i = A[x − c_i][ī]`, collides, and writes
+//!   `f*_i` to `A[x + c_i][i]`.
+//!
+//! Across a wall or inlet the odd step reads `A[x][i] + t_i` (the cell's own `f*_ī` plus the
+//! moving-wall term) and writes `A[x][ī] = f*_i + t_ī`; across a periodic side it wraps. These
+//! are the same IEEE operations, on the same values, as the pull kernel's bounce-back, so after
+//! an odd number of steps `A[x][ī]` equals the pull kernel's `f*_i(x)` bit for bit (tested
+//! below). Anti-bounce-back outlets need all of a cell's post-collision populations at once,
+//! which the odd step cannot see; scenes with outlets use the pull kernel.
+//!
+//! The odd step is the only code in the crate that writes through raw pointers: each population
+//! slot `A[z][j]` is read and written during an odd step by exactly one cell, `z − c_j` (the
+//! "AA exclusivity" property), so rows can be updated in parallel without two threads ever
+//! touching the same slot.
+#![allow(unsafe_code)]
+
+use rayon::prelude::*;
+
+use crate::lbm::boundary::{Edges, Link};
+use crate::lbm::collision::Collide;
+use crate::lbm::distributions::Distributions;
+use crate::lbm::kernel::{ForceSource, rows_per_task};
+use crate::lbm::lattice::{C, OPPOSITE, Q};
+use crate::math::Real;
+
+const LANES: usize = 8;
+
+/// The buffer `A[x][i]` after streaming the post-collision `f*` once without colliding: the
+/// state an even step expects. Used once, to start from an initial condition.
+pub(crate) fn streamed<T: Real>(post: &Distributions<T>, edges: &Edges<T>) -> Distributions<T> {
+    let (nx, ny) = (post.nx(), post.ny());
+    let mut out = Distributions::zeros(nx, ny);
+    let get = |x: usize, y: usize, i: usize| post.get(x, y, i);
+    for y in 0..ny {
+        for x in 0..nx {
+            let mut own = None;
+            for i in 0..Q {
+                let v = edges.pull(&get, x, y, i, (T::ZERO, T::ZERO), &mut own);
+                out.set(x, y, i, v);
+            }
+        }
+    }
+    out
+}
+
+/// The post-collision populations `f*_i(x, y)` held by the buffer, given whether an odd number
+/// of steps has been taken. After an odd count they sit in the cell's own mirrored slots; after
+/// an even count they have been pushed to the neighbours (and, across walls, back into the
+/// cell with the wall term added, which is subtracted here).
+pub(crate) fn post_collision<T: Real>(
+    a: &Distributions<T>,
+    edges: &Edges<T>,
+    x: usize,
+    y: usize,
+    odd_count: bool,
+) -> [T; Q] {
+    std::array::from_fn(|k| {
+        if odd_count {
+            a.get(x, y, OPPOSITE[k])
+        } else {
+            match edges.link(x, y, OPPOSITE[k]) {
+                Link::Cell(dx, dy) => a.get(dx, dy, k),
+                Link::Bounce(term) | Link::AntiBounce(term) => a.get(x, y, OPPOSITE[k]) - term,
+            }
+        }
+    })
+}
+
+/// The local half of the pattern: collide every cell in place, writing `f*_i` into slot `ī`.
+pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    a: &mut Distributions<T>,
+    op: &Op,
+    force: &F,
+) {
+    let (nx, ny) = (a.nx(), a.ny());
+    let rows = rows_per_task(nx, ny);
+    a.as_mut_slice().par_chunks_mut(rows * Q * nx).enumerate().for_each(|(block, chunk)| {
+        for (r, row) in chunk.chunks_exact_mut(Q * nx).enumerate() {
+            let base = (block * rows + r) * nx;
+            let mut k = 0;
+            while k + LANES <= nx {
+                let mut blk = [[T::ZERO; LANES]; Q];
+                for i in 0..Q {
+                    blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
+                }
+                let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
+                op.collide_block(&mut blk, fb.as_ref());
+                for i in 0..Q {
+                    let o = OPPOSITE[i] * nx + k;
+                    row[o..o + LANES].copy_from_slice(&blk[i]);
+                }
+                k += LANES;
+            }
+            while k < nx {
+                let mut f: [T; Q] = std::array::from_fn(|i| row[i * nx + k]);
+                op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
+                for i in 0..Q {
+                    row[OPPOSITE[i] * nx + k] = f[i];
+                }
+                k += 1;
+            }
+        }
+    });
+}
+
+/// A raw pointer that may cross threads; see the module docs for why that is sound here.
+#[derive(Clone, Copy)]
+struct Shared<T>(*mut T);
+
+// SAFETY: the pointer is only used by `odd_step`, whose callers hold `&mut` to the buffer for
+// the whole sweep, and in which every slot is read and written by exactly one cell (AA
+// exclusivity), hence by exactly one thread.
+unsafe impl<T: Send> Send for Shared<T> {}
+// SAFETY: as above; no slot is accessed from two threads, so sharing the pointer is race-free.
+unsafe impl<T: Sync> Sync for Shared<T> {}
+
+/// The streaming half of the pattern: pull from the neighbours' mirrored slots, collide, push
+/// into the neighbours' slots. Scenes with pressure outlets must not use it.
+pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    a: &mut Distributions<T>,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    debug_assert!(!edges.has_anti_bounce(), "the AA pattern cannot apply anti-bounce-back");
+    let (nx, ny) = (a.nx(), a.ny());
+    let len = a.as_slice().len();
+    // The layout's indexing (see `Distributions::index`), on the raw buffer.
+    let idx = |x: usize, y: usize, i: usize| (y * Q + i) * nx + x;
+    let ptr = Shared(a.as_mut_slice().as_mut_ptr());
+    let rows = rows_per_task(nx, ny);
+    let tasks = ny.div_ceil(rows);
+    (0..tasks).into_par_iter().for_each(|task| {
+        let ptr = ptr;
+        for y in task * rows..((task + 1) * rows).min(ny) {
+            let full = nx >= 3 && edges.row_has_full_neighbours(y);
+            if !full {
+                for x in 0..nx {
+                    odd_cell(ptr, len, &idx, edges, x, y, op, force);
+                }
+                continue;
+            }
+            odd_cell(ptr, len, &idx, edges, 0, y, op, force);
+            let n = nx - 2;
+            let reads: [usize; Q] = std::array::from_fn(|i| {
+                idx((1 - C[i][0]) as usize, edges.source_row(y, C[i][1]), OPPOSITE[i])
+            });
+            let writes: [usize; Q] = std::array::from_fn(|i| {
+                idx((1 + C[i][0]) as usize, edges.source_row(y, -C[i][1]), i)
+            });
+            let base = y * nx + 1;
+            let mut k = 0;
+            while k + LANES <= n {
+                odd_block::<T, Op, F, LANES>(ptr, len, &reads, &writes, k, base, op, force);
+                k += LANES;
+            }
+            while k < n {
+                odd_block::<T, Op, F, 1>(ptr, len, &reads, &writes, k, base, op, force);
+                k += 1;
+            }
+            odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
+        }
+    });
+}
+
+/// `L` interior cells `1 + k ..` of a row whose neighbours all exist: plain offsets, no
+/// boundary resolution.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
+    ptr: Shared<T>,
+    len: usize,
+    reads: &[usize; Q],
+    writes: &[usize; Q],
+    k: usize,
+    base: usize,
+    op: &Op,
+    force: &F,
+) {
+    let mut blk = [[T::ZERO; L]; Q];
+    for i in 0..Q {
+        assert!(reads[i] + k + L <= len);
+        // SAFETY: `reads[i] + k .. + L` lies inside the buffer (checked), and these slots
+        // `A[x − c_i][ī]` belong to cells `1 + k .. 1 + k + L` of this row (AA exclusivity),
+        // which only this thread updates.
+        unsafe {
+            std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
+        }
+    }
+    let fb = F::FORCED.then(|| force.block::<L>(base + k));
+    op.collide_block(&mut blk, fb.as_ref());
+    for i in 0..Q {
+        assert!(writes[i] + k + L <= len);
+        // SAFETY: in bounds (checked); the slots `A[x + c_i][i]` belong to the same cells,
+        // whose reads are all done.
+        unsafe {
+            std::ptr::copy_nonoverlapping(blk[i].as_ptr(), ptr.0.add(writes[i] + k), L);
+        }
+    }
+}
+
+/// One cell of the odd step through the generic boundary resolver.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    ptr: Shared<T>,
+    len: usize,
+    idx: &impl Fn(usize, usize, usize) -> usize,
+    edges: &Edges<T>,
+    x: usize,
+    y: usize,
+    op: &Op,
+    force: &F,
+) {
+    let read = |k: usize| {
+        assert!(k < len);
+        // SAFETY: `k < len` (checked), and the slot belongs to cell (x, y), which only this
+        // thread updates during the sweep.
+        unsafe { *ptr.0.add(k) }
+    };
+    let write = |k: usize, v: T| {
+        assert!(k < len);
+        // SAFETY: as for `read`; the cell's reads are all done before its writes.
+        unsafe { *ptr.0.add(k) = v }
+    };
+    let mut f: [T; Q] = std::array::from_fn(|i| match edges.link(x, y, i) {
+        Link::Cell(sx, sy) => read(idx(sx, sy, OPPOSITE[i])),
+        Link::Bounce(term) | Link::AntiBounce(term) => read(idx(x, y, i)) + term,
+    });
+    op.collide(&mut f, F::FORCED.then(|| force.at(y * edges.nx + x)));
+    for i in 0..Q {
+        match edges.link(x, y, OPPOSITE[i]) {
+            Link::Cell(dx, dy) => write(idx(dx, dy, i), f[i]),
+            Link::Bounce(term) | Link::AntiBounce(term) => {
+                write(idx(x, y, OPPOSITE[i]), f[i] + term)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lbm::boundary::{Boundaries, Boundary};
+    use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt, equilibrium};
+    use crate::lbm::kernel::{FieldForce, stream_collide};
+
+    fn noisy(nx: usize, ny: usize) -> Distributions<f64> {
+        let mut d = Distributions::zeros(nx, ny);
+        let mut s = 99u64;
+        for y in 0..ny {
+            for x in 0..nx {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let a = ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.02;
+                let feq = equilibrium(1.0 + a, 0.02 * a.signum(), -0.7 * a);
+                for i in 0..Q {
+                    d.set(x, y, i, feq[i]);
+                }
+            }
+        }
+        d
+    }
+
+    fn compare<Op: Collide<f64>>(b: &Boundaries, op: &Op, nx: usize, ny: usize) {
+        let edges = Edges::<f64>::new(nx, ny, b);
+        let start = noisy(nx, ny);
+        let fx: Vec<f64> = (0..nx * ny).map(|k| 1e-5 * (k % 7) as f64).collect();
+        let fy: Vec<f64> = (0..nx * ny).map(|k| -1e-5 * (k % 5) as f64).collect();
+        let force = FieldForce { fx: &fx, fy: &fy, body: (1e-6, 0.0) };
+        let mut pull = start.clone();
+        let mut scratch = Distributions::zeros(nx, ny);
+        let mut aa = streamed(&start, &edges);
+        for step in 1..=7u32 {
+            stream_collide(&pull, &mut scratch, &edges, op, &force);
+            std::mem::swap(&mut pull, &mut scratch);
+            if step % 2 == 1 {
+                even_step(&mut aa, op, &force);
+            } else {
+                odd_step(&mut aa, &edges, op, &force);
+            }
+            let odd = step % 2 == 1;
+            for y in 0..ny {
+                for x in 0..nx {
+                    let got = post_collision(&aa, &edges, x, y, odd);
+                    let want = pull.cell(x, y);
+                    if odd {
+                        assert_eq!(got, want, "step {step} cell ({x}, {y})");
+                    } else {
+                        for i in 0..Q {
+                            assert!((got[i] - want[i]).abs() <= 1e-16, "step {step} ({x},{y}) {i}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn in_place_equals_pull_bit_for_bit() {
+        let channel = Boundaries {
+            left: Boundary::Periodic,
+            right: Boundary::Periodic,
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.05, 0.0] },
+        };
+        let closed = Boundaries {
+            left: Boundary::VelocityInlet { profile: vec![[0.02, 0.01]; 13] },
+            right: Boundary::Wall { velocity: [0.0, -0.01] },
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Periodic,
+        };
+        let closed = Boundaries { bottom: Boundary::Periodic, ..closed };
+        for b in [Boundaries::periodic(), channel, closed] {
+            compare(&b, &Bgk::new(0.7), 37, 13);
+            compare(&b, &Trt::new(0.7, 3.0 / 16.0), 37, 13);
+            compare(&b, &Mrt::new(0.7, MrtRates::default()), 37, 13);
+            compare(&b, &Trt::new(0.6, 0.25), 2, 5);
+        }
+    }
+}
