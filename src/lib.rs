@@ -3,13 +3,14 @@
 //! # Layout
 //! Modules depend inward only:
 //! - [`math`], [`units`]: numeric primitives and SI ↔ lattice conversion;
-//! - [`lbm`]: the fluid solver (no particles);
+//! - [`lbm`]: the fluid solver (no particles); [`dem`]: the disks (no fluid);
 //! - [`coupling`]: the time loop, its stages and the [`coupling::Observer`] that sees each step;
 //! - [`scenario`]: the JSON scenario, its validation into typed values, and building a run.
 //!
 //! The solver core does no I/O; everything it reports goes through the observer.
 
 pub mod coupling;
+pub mod dem;
 pub mod lbm;
 pub mod math;
 pub mod output;

@@ -1,0 +1,141 @@
+//! Uniform cell list for disk–disk contact candidates (a hash grid; Allen & Tildesley,
+//! *Computer Simulation of Liquids*, 1987, §5.3), with minimum-image distances on periodic
+//! axes. The pairs come out sorted, so the contact order never depends on hashing.
+
+use std::collections::HashMap;
+
+use crate::math::Vec2;
+
+/// A uniform grid of square cells, at least one largest diameter wide.
+#[derive(Clone, Debug)]
+pub struct CellList {
+    cell: f64,
+}
+
+/// Separation `b − a` with the minimum image on periodic axes.
+pub fn separation(a: Vec2, b: Vec2, periodic: [Option<f64>; 2]) -> Vec2 {
+    let mut d = b - a;
+    if let Some(l) = periodic[0] {
+        d.x -= l * (d.x / l).round();
+    }
+    if let Some(l) = periodic[1] {
+        d.y -= l * (d.y / l).round();
+    }
+    d
+}
+
+impl CellList {
+    /// A grid with cells of side `cell` [m] (at least the largest diameter).
+    pub fn new(cell: f64) -> Self {
+        CellList { cell }
+    }
+
+    /// Every pair `(i, j)`, `i < j`, whose disks overlap or touch, sorted.
+    pub fn pairs(
+        &self,
+        pos: &[Vec2],
+        radius: &[f64],
+        periodic: [Option<f64>; 2],
+    ) -> Vec<(usize, usize)> {
+        let n = pos.len();
+        let mut out = Vec::new();
+        if n < 2 {
+            return out;
+        }
+        // Cells per periodic axis; too few cells to tell neighbours apart → brute force.
+        let bins: Vec<Option<i64>> =
+            periodic.iter().map(|l| l.map(|l| (l / self.cell).floor() as i64)).collect();
+        if bins.iter().any(|b| matches!(b, Some(k) if *k < 3)) {
+            return brute_force(pos, radius, periodic);
+        }
+        // On a periodic axis the cells tile the period exactly (k cells of L/k ≥ `cell`).
+        let size: Vec<f64> = (0..2)
+            .map(|a| match (periodic[a], bins[a]) {
+                (Some(l), Some(k)) => l / k as f64,
+                _ => self.cell,
+            })
+            .collect();
+        let wrap = |c: i64, axis: usize| match bins[axis] {
+            Some(k) => c.rem_euclid(k),
+            None => c,
+        };
+        let key = |p: Vec2| -> (i64, i64) {
+            (wrap((p.x / size[0]).floor() as i64, 0), wrap((p.y / size[1]).floor() as i64, 1))
+        };
+        let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        for (i, p) in pos.iter().enumerate() {
+            grid.entry(key(*p)).or_default().push(i);
+        }
+        for i in 0..n {
+            let (cx, cy) = key(pos[i]);
+            let mut visited: Vec<(i64, i64)> = Vec::with_capacity(9);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let c = (wrap(cx + dx, 0), wrap(cy + dy, 1));
+                    if visited.contains(&c) {
+                        continue;
+                    }
+                    visited.push(c);
+                    if let Some(members) = grid.get(&c) {
+                        for &j in members {
+                            if j > i
+                                && separation(pos[i], pos[j], periodic).norm()
+                                    <= radius[i] + radius[j]
+                            {
+                                out.push((i, j));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+}
+
+/// All overlapping or touching pairs by checking every pair (the oracle for the grid).
+pub fn brute_force(
+    pos: &[Vec2],
+    radius: &[f64],
+    periodic: [Option<f64>; 2],
+) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for i in 0..pos.len() {
+        for j in i + 1..pos.len() {
+            if separation(pos[i], pos[j], periodic).norm() <= radius[i] + radius[j] {
+                out.push((i, j));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_equals_brute_force() {
+        // 400 disks of mixed sizes in a 1 × 0.6 box, periodic in x; wrapped binning with
+        // floored coordinates, so cells along x wrap but y does not.
+        let mut s = 7u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for periodic in [[None, None], [Some(1.0), None], [Some(1.0), Some(0.6)]] {
+            let mut pos = Vec::new();
+            let mut rad = Vec::new();
+            for _ in 0..400 {
+                pos.push(Vec2::new(rnd(), 0.6 * rnd()));
+                rad.push(0.01 + 0.02 * rnd());
+            }
+            let grid = CellList::new(2.0 * 0.03).pairs(&pos, &rad, periodic);
+            let brute = brute_force(&pos, &rad, periodic);
+            assert!(!brute.is_empty());
+            assert_eq!(grid, brute, "{periodic:?}");
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! DEM behaviour against exact results: restitution of a spring–dashpot impact, conservation
+//! of momentum in disk–disk collisions, and the sub-step rule.
+
+use super::*;
+
+fn model(e: f64, mu: f64) -> ContactModel {
+    ContactModel::new(2e6, e, mu, 1.0 / 3.0)
+}
+
+fn params(e: f64, mu: f64, walls: WallSet) -> DemParams {
+    DemParams {
+        contact: model(e, mu),
+        gravity: Vec2::ZERO,
+        global_damping: 0.0,
+        walls,
+        periodic: [None, None],
+        max_overlap_fraction: 0.1,
+    }
+}
+
+fn disk(x: f64, y: f64, vx: f64, vy: f64) -> Disk {
+    Disk {
+        radius: 1e-3,
+        density: 2500.0,
+        position: Vec2::new(x, y),
+        velocity: Vec2::new(vx, vy),
+        angle: 0.0,
+        omega: 0.0,
+        fixed: false,
+    }
+}
+
+#[test]
+fn a_disk_dropped_on_a_wall_rebounds_with_the_requested_restitution() {
+    // Linear spring–dashpot: e = exp(−ζπ/√(1 − ζ²)) exactly if the contact ends when δ = 0;
+    // the no-attraction clip ends it slightly earlier, so e comes out a little higher.
+    // Tolerance 2 % (issue requirement) with 50 steps per contact, the default of the
+    // automatic sub-stepping (measured: 0.12 %, 1.3 %, 0.8 % for e = 0.9, 0.5, 0.1).
+    for e in [0.9, 0.5, 0.1] {
+        let walls = WallSet { bottom: Some(0.0), ..Default::default() };
+        let mut set = ParticleSet::default();
+        set.push(disk(0.0, 1.05e-3, 0.0, -0.1));
+        let mut dem = DemSolver::new(params(e, 0.0, walls), set);
+        // A wall contact has m* = m, so it lasts √2 times the disk–disk contact time.
+        let h = dem.contact_time() * 2f64.sqrt() / 50.0;
+        for _ in 0..2000 {
+            dem.substep(h, &[], &[]).expect("step");
+        }
+        let v = dem.particles().velocity(0).y;
+        assert!(v > 0.0, "e = {e}: not rebounding, v = {v}");
+        let got = v / 0.1;
+        assert!((got / e - 1.0).abs() < 0.02, "e = {e}: rebound ratio {got}");
+    }
+}
+
+#[test]
+fn disk_collisions_conserve_momentum_to_round_off() {
+    // Oblique impacts with friction and spin: linear and angular momentum (about the origin)
+    // are conserved by equal and opposite contact forces.
+    let mut set = ParticleSet::default();
+    set.push(disk(0.0, 0.0, 0.2, 0.01));
+    set.push(Disk { radius: 1.5e-3, omega: 30.0, ..disk(4e-3, 1e-3, -0.1, 0.0) });
+    set.push(disk(8e-3, -0.5e-3, -0.3, 0.02));
+    let mut dem = DemSolver::new(params(0.7, 0.4, WallSet::default()), set);
+    let angular = |d: &DemSolver| -> f64 {
+        let p = d.particles();
+        (0..p.len())
+            .map(|i| p.inertia(i) * p.omega(i) + p.mass(i) * p.position(i).cross(p.velocity(i)))
+            .sum()
+    };
+    let p0 = dem.particles().momentum();
+    let l0 = angular(&dem);
+    let h = dem.contact_time() / 40.0;
+    let mut contacts = 0;
+    for _ in 0..4000 {
+        dem.substep(h, &[], &[]).expect("step");
+        if dem.particles().contact_force(0) != Vec2::ZERO {
+            contacts += 1;
+        }
+    }
+    assert!(contacts > 0, "no collision happened");
+    let p1 = dem.particles().momentum();
+    let scale = p0.norm();
+    assert!((p1 - p0).norm() < 1e-13 * scale, "Δp = {:?}", p1 - p0);
+    assert!((angular(&dem) - l0).abs() < 1e-12 * l0.abs().max(scale * 1e-3), "ΔL");
+}
+
+#[test]
+fn substeps_resolve_each_contact_with_at_least_twenty_steps() {
+    let mut set = ParticleSet::default();
+    set.push(disk(0.0, 0.0, 0.0, 0.0));
+    set.push(disk(0.01, 0.0, 0.0, 0.0));
+    let dem = DemSolver::new(params(0.5, 0.0, WallSet::default()), set);
+    let dt = 1e-4;
+    let n = dem.substeps_for(dt, 20.0);
+    assert!(dt / n as f64 <= dem.contact_time() / 20.0 * (1.0 + 1e-12));
+    assert!(dt / (n - 1).max(1) as f64 > dem.contact_time() / 20.0 || n == 1);
+}
+
+#[test]
+fn an_overlap_beyond_the_limit_is_reported() {
+    let mut set = ParticleSet::default();
+    set.push(disk(0.0, 0.0, 0.0, 0.0));
+    set.push(disk(1.5e-3, 0.0, 0.0, 0.0));
+    let mut dem = DemSolver::new(params(0.5, 0.0, WallSet::default()), set);
+    match dem.substep(1e-7, &[], &[]) {
+        Err(DemError::OverlapTooDeep { a: 0, b, .. }) => assert_eq!(b, "1"),
+        other => panic!("expected an overlap error, got {other:?}"),
+    }
+}
+
+#[test]
+fn gravity_and_hydrodynamic_forces_accelerate_free_disks_only() {
+    let mut set = ParticleSet::default();
+    set.push(disk(0.0, 0.5, 0.0, 0.0));
+    set.push(Disk { fixed: true, ..disk(0.2, 0.5, 0.0, 0.0) });
+    let mut p = params(0.5, 0.0, WallSet::default());
+    p.gravity = Vec2::new(0.0, -9.81);
+    let mut dem = DemSolver::new(p, set);
+    let m = dem.particles().mass(0);
+    let hydro = [Vec2::new(m * 1.0, 0.0), Vec2::new(1.0, 1.0)];
+    dem.advance(0.1, 10, &hydro, &[0.0, 0.0]).expect("advance");
+    let v = dem.particles().velocity(0);
+    assert!((v.x - 0.1).abs() < 1e-12 && (v.y + 0.981).abs() < 1e-12, "{v:?}");
+    // Constant acceleration: x = a t²/2 exactly with velocity Verlet.
+    assert!((dem.particles().position(0).y - (0.5 - 0.5 * 9.81 * 0.01)).abs() < 1e-12);
+    assert_eq!(dem.particles().velocity(1), Vec2::ZERO);
+    assert_eq!(dem.particles().position(1), Vec2::new(0.2, 0.5));
+}
