@@ -4,6 +4,8 @@
 //! Modules depend inward only:
 //! - [`math`], [`units`]: numeric primitives and SI ↔ lattice conversion;
 //! - [`lbm`]: the fluid solver (no particles); [`dem`]: the disks (no fluid);
+//! - [`ibm`], [`imb`]: the two fluid–particle coupling methods' building blocks, taking
+//!   particle geometry as plain slices;
 //! - [`coupling`]: the time loop, its stages and the [`coupling::Observer`] that sees each step;
 //! - [`scenario`]: the JSON scenario, its validation into typed values, and building a run.
 //!
@@ -11,6 +13,8 @@
 
 pub mod coupling;
 pub mod dem;
+pub mod ibm;
+pub mod imb;
 pub mod lbm;
 pub mod math;
 pub mod output;
