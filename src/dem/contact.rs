@@ -17,8 +17,9 @@ pub fn restitution_damping_ratio(e: f64) -> f64 {
 
 /// Rebound speed ratio and contact duration (in units of `1/ω₀`) of a never-attractive
 /// spring–dashpot with damping ratio `ζ`: `δ'' = −δ − 2ζδ'`, `δ(0) = 0`, `δ'(0) = 1`, until the
-/// force `δ + 2ζδ'` falls to zero. Integrated with classical Runge–Kutta at `Δt = 10⁻³`
-/// (error ~10⁻¹², far below the DEM's own time error).
+/// force `δ + 2ζδ'` falls to zero. Integrated with classical Runge–Kutta at `Δt = 10⁻³` and
+/// a linear interpolation of the force zero (error ~10⁻⁷ in `e`, ~10⁻⁴ in the duration at
+/// ζ = 20; far below the DEM's own time error).
 fn clipped_rebound(zeta: f64) -> (f64, f64) {
     let rhs = |d: f64, v: f64| (v, -d - 2.0 * zeta * v);
     let (mut d, mut v, mut t) = (0.0f64, 1.0f64, 0.0f64);
@@ -47,8 +48,9 @@ fn clipped_rebound(zeta: f64) -> (f64, f64) {
 /// Damping ratio `ζ` for which the never-attractive spring–dashpot rebounds with restitution
 /// `e`, and its contact duration in units of `1/ω₀`. The contact lets go when `k δ + γ δ̇`
 /// reaches zero, slightly before `δ` does, so it needs more damping than the textbook
-/// `ζ = −ln e/√(π² + ln² e)`; below e ≈ 0.2 it needs `ζ > 1`. The realised `e(ζ)` falls
-/// monotonically, and a bisection inverts it.
+/// `ζ = −ln e/√(π² + ln² e)` (e = 0.2 needs ζ ≈ 0.73; below e ≈ 0.135 it needs ζ > 1). The
+/// realised `e(ζ)` falls monotonically on `[0, 20]`, and a bisection inverts it; targets below
+/// e ≈ 6e-4 (ζ = 20) are clamped there.
 pub fn clipped_damping_ratio(e: f64) -> (f64, f64) {
     if e >= 1.0 {
         return (0.0, std::f64::consts::PI);

@@ -59,8 +59,8 @@ pub struct DemParams {
     pub contact: ContactModel,
     /// Gravity [m/s²] (default (0, −9.81)).
     pub gravity: Vec2,
-    /// Global damping coefficient α [1/s]: a force `−α m v` (seed paper, eq. for `m a = −c v + …`;
-    /// default 0).
+    /// Global damping coefficient α [1/s]: a force `−α m v` and a torque `−α I ω` (the seed
+    /// paper's `m a = −c v + …`; default 0).
     pub global_damping: f64,
     /// Walls of the box.
     pub walls: WallSet,
@@ -120,8 +120,8 @@ impl DemSolver {
         &self.params
     }
 
-    /// The shortest contact duration among the particles (and walls) [s]:
-    /// `t_c = π / (ω₀ √(1 − ζ²))`, `ω₀ = √(k_n/m*)` (physics references §8.1).
+    /// The shortest disk–disk contact duration [s] (a wall contact lasts √2 times longer):
+    /// the duration of the never-attractive contact, [`ContactModel::duration`].
     pub fn contact_time(&self) -> f64 {
         let p = &self.particles;
         let mut m_min = f64::INFINITY;
@@ -227,12 +227,6 @@ impl DemSolver {
                 if extrapolate { v.scale(2.0) - self.start_velocity[i] } else { v }
             })
             .collect();
-        let omg: Vec<f64> = (0..n_p)
-            .map(|i| {
-                let w = self.particles.omega[i];
-                if extrapolate { 2.0 * w - self.start_omega[i] } else { w }
-            })
-            .collect();
         let p = &mut self.particles;
         for i in 0..p.len() {
             p.contact_force[i] = Vec2::ZERO;
@@ -250,17 +244,17 @@ impl DemSolver {
             let d = neighbors::separation(p.position[i], p.position[j], self.params.periodic);
             let dist = d.norm();
             let overlap = p.radius[i] + p.radius[j] - dist;
-            if overlap <= 0.0 || dist == 0.0 {
+            if overlap <= 0.0 {
                 continue;
             }
             let rmin = p.radius[i].min(p.radius[j]);
-            if overlap > limit * rmin {
+            if overlap > limit * rmin || dist == 0.0 {
                 return Err(DemError::OverlapTooDeep {
                     a: p.id(i).0,
                     b: p.id(j).0.to_string(),
                     overlap,
                     limit: 100.0 * limit,
-                    time: self.time,
+                    time: self.time + h,
                 });
             }
             let n = d.scale(1.0 / dist);
@@ -270,9 +264,10 @@ impl DemSolver {
             let (li, lj) = (p.radius[i] - 0.5 * overlap, p.radius[j] - 0.5 * overlap);
             // Relative velocity of the contact point (j relative to i).
             let t = Vec2::new(-n.y, n.x);
-            let vrel = vel[j] - vel[i];
-            let vn = vrel.dot(n);
-            let vt = vrel.dot(t) - (omg[i] * li + omg[j] * lj);
+            // The normal dashpot sees the end-of-step velocity; the tangential spring stretches
+            // with the half-step velocity the positions moved with.
+            let vn = (vel[j] - vel[i]).dot(n);
+            let vt = (p.velocity[j] - p.velocity[i]).dot(t) - (p.omega[i] * li + p.omega[j] * lj);
             let xi = self.history.get(&key).copied().unwrap_or(0.0);
             let (fn_mag, ft, xi_new) = model.force(overlap, vn, vt, xi, m_star, h);
             seen.insert(key, xi_new);
@@ -294,21 +289,22 @@ impl DemSolver {
                         b: format!("wall {}", WallSet::name(k)),
                         overlap,
                         limit: 100.0 * limit,
-                        time: self.time,
+                        time: self.time + h,
                     });
                 }
                 // The wall is a resting body of infinite mass on the far side: the contact
                 // normal from the disk to the wall is `n = −normal`, tangent `t = (−n_y, n_x)`.
                 let n = Vec2::new(-normal.x, -normal.y);
                 let t = Vec2::new(-n.y, n.x);
+                let lever = p.radius[i] - 0.5 * overlap;
                 let vn = -vel[i].dot(n);
-                let vt = -vel[i].dot(t) - omg[i] * p.radius[i];
+                let vt = -p.velocity[i].dot(t) - p.omega[i] * lever;
                 let key = (p.id(i).0, WALL + k as u32);
                 let xi = self.history.get(&key).copied().unwrap_or(0.0);
                 let (fn_mag, ft, xi_new) = model.force(overlap, vn, vt, xi, p.mass(i), h);
                 seen.insert(key, xi_new);
                 p.contact_force[i] = p.contact_force[i] + n.scale(-fn_mag) + t.scale(ft);
-                p.contact_torque[i] += p.radius[i] * ft;
+                p.contact_torque[i] += lever * ft;
             }
         }
         self.history = seen;

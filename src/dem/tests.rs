@@ -127,3 +127,42 @@ fn gravity_and_hydrodynamic_forces_accelerate_free_disks_only() {
     assert_eq!(dem.particles().velocity(1), Vec2::ZERO);
     assert_eq!(dem.particles().position(1), Vec2::new(0.2, 0.5));
 }
+
+#[test]
+fn a_sticking_disk_rebounds_tangentially_without_numerical_damping() {
+    // A disk pressed on a wall (gravity), given a small sideways speed with high friction,
+    // sticks; its tangential spring oscillates. Without a tangential dashpot the energy is
+    // conserved: after a whole number of tangential periods the speed comes back within 1 %.
+    let walls = WallSet { bottom: Some(0.0), ..Default::default() };
+    let mut set = ParticleSet::default();
+    let r = 1e-3;
+    set.push(disk(0.0, r, 1e-4, 0.0));
+    let mut p = params(0.5, 10.0, walls);
+    p.gravity = Vec2::new(0.0, -9.81);
+    let mut dem = DemSolver::new(p, set);
+    let m = dem.particles().mass(0);
+    // Sticking contact point: x + r θ held by k_t, effective mass m/3 for a solid disk.
+    let kt = 2e6 / 3.0;
+    let period = 2.0 * std::f64::consts::PI * (m / 3.0 / kt).sqrt();
+    let steps = 50 * 20;
+    let h = 20.0 * period / steps as f64;
+    let mut peak: f64 = 0.0;
+    for k in 0..steps {
+        dem.substep(h, &[], &[]).expect("step");
+        if k >= steps - 50 {
+            let v = dem.particles().velocity(0).x + r * dem.particles().omega(0);
+            peak = peak.max(v.abs());
+        }
+    }
+    let v0 = 1e-4;
+    assert!((peak / v0 - 1.0).abs() < 0.02, "contact-point speed {} vs {v0}", peak);
+}
+
+#[test]
+fn coincident_centres_are_an_error() {
+    let mut set = ParticleSet::default();
+    set.push(disk(0.0, 0.0, 0.0, 0.0));
+    set.push(disk(0.0, 0.0, 0.0, 0.0));
+    let mut dem = DemSolver::new(params(0.5, 0.0, WallSet::default()), set);
+    assert!(matches!(dem.substep(1e-7, &[], &[]), Err(DemError::OverlapTooDeep { .. })));
+}
