@@ -52,6 +52,10 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Write every reported frame's moving particles as CSV (t, id, x, y, vx, vy, omega,
+        /// fx, fy; SI units).
+        #[arg(long)]
+        trace: Option<PathBuf>,
         /// Largest lattice memory accepted [MiB].
         #[arg(long, default_value_t = 4096)]
         max_memory_mib: u64,
@@ -122,8 +126,8 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
         Command::Validate { scenario, json, set, max_memory_mib } => {
             validate_cmd(&scenario, json, &set, max_memory_mib)
         }
-        Command::Run { scenario, summary, set, quiet, max_memory_mib } => {
-            run_cmd(&scenario, summary.as_deref(), &set, quiet, max_memory_mib)
+        Command::Run { scenario, summary, set, quiet, trace, max_memory_mib } => {
+            run_cmd(&scenario, summary.as_deref(), &set, quiet, trace.as_deref(), max_memory_mib)
         }
         Command::Bench { nx, ny, steps, collision, threads, streaming, repeat, json } => {
             let streaming = match streaming {
@@ -209,17 +213,43 @@ fn validate_cmd(path: &Path, json: bool, set: &[String], mem: u64) -> Result<Exi
     }
 }
 
-/// Prints progress lines to stderr at most every two seconds.
+/// Prints progress lines to stderr at most every two seconds, and optionally traces the
+/// moving particles to CSV.
 struct Progress {
     total: u64,
     start: Instant,
     last: Instant,
     cells: f64,
+    quiet: bool,
+    trace: Option<std::io::BufWriter<std::fs::File>>,
 }
 
 impl Observer for Progress {
-    type Error = std::convert::Infallible;
+    type Error = std::io::Error;
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error> {
+        use std::io::Write;
+        if let (Some(w), Some(pp)) = (self.trace.as_mut(), frame.particles) {
+            let p = pp.dem().particles();
+            for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
+                let s = pp.state(i);
+                writeln!(
+                    w,
+                    "{:.9e},{},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}",
+                    frame.sim_time,
+                    s.id,
+                    s.position.x,
+                    s.position.y,
+                    s.velocity.x,
+                    s.velocity.y,
+                    s.omega,
+                    s.hydro_force.x,
+                    s.hydro_force.y
+                )?;
+            }
+        }
+        if self.quiet {
+            return Ok(Control::Continue);
+        }
         let now = Instant::now();
         if now.duration_since(self.last).as_secs_f64() >= 2.0 || frame.step == self.total {
             self.last = now;
@@ -245,6 +275,7 @@ fn run_cmd(
     summary: Option<&Path>,
     set: &[String],
     quiet: bool,
+    trace: Option<&Path>,
     mem: u64,
 ) -> Result<ExitCode> {
     let v = match load(path, set, mem)? {
@@ -260,7 +291,18 @@ fn run_cmd(
         }
     }
     let mut sim = v.build().context("building the simulation")?;
-    let report = if quiet {
+    let trace = match trace {
+        Some(t) => {
+            use std::io::Write;
+            let mut w = std::io::BufWriter::new(
+                std::fs::File::create(t).with_context(|| format!("creating {}", t.display()))?,
+            );
+            writeln!(w, "t,id,x,y,vx,vy,omega,fx,fy")?;
+            Some(w)
+        }
+        None => None,
+    };
+    let report = if quiet && trace.is_none() {
         sim.run(&mut slurry::coupling::NullObserver)
     } else {
         let now = Instant::now();
@@ -269,8 +311,15 @@ fn run_cmd(
             start: now,
             last: now,
             cells: (v.derived.nx * v.derived.ny) as f64,
+            quiet,
+            trace,
         };
-        sim.run(&mut p)
+        let r = sim.run(&mut p);
+        if let Some(mut w) = p.trace.take() {
+            use std::io::Write;
+            w.flush()?;
+        }
+        r
     };
     let s = RunSummary::new(&v, &report);
     if let Some(p) = summary {

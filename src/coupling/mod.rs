@@ -9,8 +9,109 @@ use std::time::{Duration, Instant};
 pub use observer::{Control, FnObserver, Frame, NullObserver, Observer};
 pub use stage::{Stage, StageTimings};
 
+use crate::dem::{DemError, DemSolver};
+use crate::imb::{DiskGeometry, ImbCoupling};
 use crate::lbm::{FieldStats, LbmError, LbmSolver, MonitorLimits};
+use crate::math::Vec2;
 use crate::units::UnitSystem;
+
+/// The particles of a run and their coupling to the fluid (immersed moving boundary).
+#[derive(Clone, Debug)]
+pub struct ParticlePhase {
+    dem: DemSolver,
+    imb: ImbCoupling,
+    substeps: u32,
+    all_fixed: bool,
+    mapped: bool,
+    exchange: Vec<[f64; 2]>,
+    force_lattice: Vec<Vec2>,
+    torque_lattice: Vec<f64>,
+    hydro_force: Vec<Vec2>,
+    hydro_torque: Vec<f64>,
+    peak_speed: f64,
+    first_contact: Vec<Option<f64>>,
+}
+
+impl ParticlePhase {
+    /// Particles `dem` coupled by `imb`, with `substeps` DEM steps per fluid step.
+    pub fn new(dem: DemSolver, imb: ImbCoupling, substeps: u32) -> Self {
+        let n = dem.particles().len();
+        let all_fixed = (0..n).all(|i| dem.particles().is_fixed(i));
+        ParticlePhase {
+            dem,
+            imb,
+            substeps: substeps.max(1),
+            all_fixed,
+            mapped: false,
+            exchange: Vec::new(),
+            force_lattice: vec![Vec2::ZERO; n],
+            torque_lattice: vec![0.0; n],
+            hydro_force: vec![Vec2::ZERO; n],
+            hydro_torque: vec![0.0; n],
+            peak_speed: 0.0,
+            first_contact: vec![None; n],
+        }
+    }
+
+    /// The DEM state.
+    pub fn dem(&self) -> &DemSolver {
+        &self.dem
+    }
+
+    /// Hydrodynamic force on each particle at the last step [N/m].
+    pub fn hydro_force(&self) -> &[Vec2] {
+        &self.hydro_force
+    }
+
+    /// Hydrodynamic torque on each particle at the last step [N·m/m].
+    pub fn hydro_torque(&self) -> &[f64] {
+        &self.hydro_torque
+    }
+
+    /// Largest particle speed seen so far [m/s].
+    pub fn peak_speed(&self) -> f64 {
+        self.peak_speed
+    }
+
+    /// DEM sub-steps per fluid step.
+    pub fn substeps(&self) -> u32 {
+        self.substeps
+    }
+
+    /// Number of lattice cells covered at the last mapping.
+    pub fn covered_cells(&self) -> usize {
+        self.imb.cells().len()
+    }
+
+    fn map(&mut self, units: &UnitSystem) {
+        let p = self.dem.particles();
+        let n = p.len();
+        let h = units.h;
+        let centre: Vec<Vec2> = (0..n).map(|i| p.position(i).scale(1.0 / h)).collect();
+        let radius: Vec<f64> = (0..n).map(|i| p.radius(i) / h).collect();
+        let velocity: Vec<Vec2> = (0..n).map(|i| p.velocity(i).scale(units.dt / h)).collect();
+        let omega: Vec<f64> = (0..n).map(|i| p.omega(i) * units.dt).collect();
+        self.imb.map(&DiskGeometry {
+            centre: &centre,
+            radius: &radius,
+            velocity: &velocity,
+            omega: &omega,
+        });
+        self.mapped = true;
+    }
+
+    fn reduce(&mut self, units: &UnitSystem) {
+        let p = self.dem.particles();
+        let centre: Vec<Vec2> = (0..p.len()).map(|i| p.position(i).scale(1.0 / units.h)).collect();
+        self.imb.reduce(&self.exchange, &centre, &mut self.force_lattice, &mut self.torque_lattice);
+        for i in 0..p.len() {
+            let f = self.force_lattice[i];
+            self.hydro_force[i] =
+                Vec2::new(units.force_per_depth_to_si(f.x), units.force_per_depth_to_si(f.y));
+            self.hydro_torque[i] = units.torque_per_depth_to_si(self.torque_lattice[i]);
+        }
+    }
+}
 
 /// How often and how strictly the run is watched.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,6 +139,8 @@ pub enum RunStatus {
     Diverged(LbmError),
     /// The observer failed.
     Failed(String),
+    /// The particles misbehaved (overlap too deep, non-finite state).
+    ParticlesFailed(DemError),
 }
 
 impl RunStatus {
@@ -47,7 +150,7 @@ impl RunStatus {
             RunStatus::Completed => "completed",
             RunStatus::Stopped => "stopped",
             RunStatus::Diverged(_) => "diverged",
-            RunStatus::Failed(_) => "failed",
+            RunStatus::Failed(_) | RunStatus::ParticlesFailed(_) => "failed",
         }
     }
 
@@ -58,6 +161,7 @@ impl RunStatus {
             RunStatus::Stopped => Some("stopped by request".into()),
             RunStatus::Diverged(e) => Some(e.to_string()),
             RunStatus::Failed(m) => Some(m.clone()),
+            RunStatus::ParticlesFailed(e) => Some(e.to_string()),
         }
     }
 }
@@ -81,11 +185,82 @@ pub struct RunReport {
     pub mass_drift: f64,
     /// Wall time per stage.
     pub timings: StageTimings,
+    /// The particles at the end, when the scene has any.
+    pub particles: Option<ParticleReport>,
+}
+
+/// The state of one particle (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleState {
+    /// Particle id.
+    pub id: u32,
+    /// Centre [m].
+    pub position: Vec2,
+    /// Velocity [m/s].
+    pub velocity: Vec2,
+    /// Angle [rad].
+    pub angle: f64,
+    /// Angular velocity [rad/s].
+    pub omega: f64,
+    /// Hydrodynamic force [N/m].
+    pub hydro_force: Vec2,
+    /// Hydrodynamic torque [N·m/m].
+    pub hydro_torque: f64,
+    /// Time of the particle's first contact with a wall or another disk [s], if any (to the
+    /// fluid step).
+    pub first_contact: Option<f64>,
+}
+
+/// What a run reports about its particles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParticleReport {
+    /// Number of particles.
+    pub count: usize,
+    /// DEM sub-steps per fluid step.
+    pub substeps: u32,
+    /// Lattice cells covered at the last step.
+    pub covered_cells: usize,
+    /// Largest particle speed seen [m/s].
+    pub peak_speed: f64,
+    /// Sum of the hydrodynamic forces on all particles [N/m].
+    pub total_hydro_force: Vec2,
+    /// Final state of each moving particle (fixed ones are left out).
+    pub moving: Vec<ParticleState>,
+}
+
+impl ParticlePhase {
+    /// The state of particle `i` (SI units).
+    pub fn state(&self, i: usize) -> ParticleState {
+        let p = self.dem.particles();
+        ParticleState {
+            id: p.id(i).0,
+            position: p.position(i),
+            velocity: p.velocity(i),
+            angle: p.angle(i),
+            omega: p.omega(i),
+            hydro_force: self.hydro_force[i],
+            hydro_torque: self.hydro_torque[i],
+            first_contact: self.first_contact[i],
+        }
+    }
+
+    fn report(&self) -> ParticleReport {
+        let p = self.dem.particles();
+        ParticleReport {
+            count: p.len(),
+            substeps: self.substeps,
+            covered_cells: self.imb.cells().len(),
+            peak_speed: self.peak_speed,
+            total_hydro_force: self.hydro_force.iter().fold(Vec2::ZERO, |a, b| a + *b),
+            moving: (0..p.len()).filter(|&i| !p.is_fixed(i)).map(|i| self.state(i)).collect(),
+        }
+    }
 }
 
 /// A runnable simulation: the fluid, its scales and its schedule.
 pub struct Simulation {
     fluid: LbmSolver<f64>,
+    particles: Option<ParticlePhase>,
     units: UnitSystem,
     total_steps: u64,
     monitor: MonitorConfig,
@@ -107,6 +282,7 @@ impl Simulation {
         let (stats, _) = fluid.scan(&monitor.limits);
         Simulation {
             fluid,
+            particles: None,
             units,
             total_steps,
             monitor: MonitorConfig { every: monitor.every.max(1), ..monitor },
@@ -115,6 +291,17 @@ impl Simulation {
             initial_mass: stats.mass,
             last_stats: stats,
         }
+    }
+
+    /// Adds particles coupled to the fluid.
+    pub fn with_particles(mut self, particles: ParticlePhase) -> Self {
+        self.particles = Some(particles);
+        self
+    }
+
+    /// The particles, if the scene has any.
+    pub fn particles(&self) -> Option<&ParticlePhase> {
+        self.particles.as_ref()
     }
 
     /// The fluid solver.
@@ -150,15 +337,16 @@ impl Simulation {
             final_stats: self.last_stats,
             mass_drift: (self.last_stats.mass - self.initial_mass) / self.initial_mass,
             timings: self.timings.clone(),
+            particles: self.particles.as_ref().map(ParticlePhase::report),
         }
     }
 
     fn run_loop<O: Observer>(&mut self, observer: &mut O) -> RunStatus {
         while self.fluid.steps() < self.total_steps {
-            let t0 = Instant::now();
-            self.fluid.step();
+            if let Err(e) = self.coupled_step() {
+                return RunStatus::ParticlesFailed(e);
+            }
             let t1 = Instant::now();
-            self.timings.add(Stage::Fluid, t1 - t0);
             let step = self.fluid.steps();
             let last = step == self.total_steps;
             let mut stats = None;
@@ -181,6 +369,7 @@ impl Simulation {
                     dt: self.units.dt,
                     units: &self.units,
                     fluid: &self.fluid,
+                    particles: self.particles.as_ref(),
                     stats: stats.as_ref(),
                     timings: &self.timings,
                 };
@@ -194,6 +383,41 @@ impl Simulation {
             }
         }
         RunStatus::Completed
+    }
+
+    /// One step of the stages that move the physics (1–4 of [`stage`]).
+    fn coupled_step(&mut self) -> Result<(), DemError> {
+        let Some(pp) = self.particles.as_mut() else {
+            let t0 = Instant::now();
+            self.fluid.step();
+            self.timings.add(Stage::Fluid, t0.elapsed());
+            return Ok(());
+        };
+        let t0 = Instant::now();
+        if !(pp.all_fixed && pp.mapped) {
+            pp.map(&self.units);
+        }
+        let t1 = Instant::now();
+        self.timings.add(Stage::MapSolids, t1 - t0);
+        self.fluid.step_with_solids(pp.imb.cells(), &mut pp.exchange);
+        let t2 = Instant::now();
+        self.timings.add(Stage::Fluid, t2 - t1);
+        pp.reduce(&self.units);
+        let t3 = Instant::now();
+        self.timings.add(Stage::HydroForces, t3 - t2);
+        if !pp.all_fixed {
+            pp.dem.advance(self.units.dt, pp.substeps, &pp.hydro_force, &pp.hydro_torque)?;
+            let p = pp.dem.particles();
+            let now = (self.fluid.steps()) as f64 * self.units.dt;
+            for i in 0..p.len() {
+                pp.peak_speed = pp.peak_speed.max(p.velocity(i).norm());
+                if pp.first_contact[i].is_none() && p.contact_force(i) != Vec2::ZERO {
+                    pp.first_contact[i] = Some(now);
+                }
+            }
+        }
+        self.timings.add(Stage::Dem, t3.elapsed());
+        Ok(())
     }
 
     /// Wall time per stage so far.

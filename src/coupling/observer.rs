@@ -26,6 +26,8 @@ pub struct Frame<'a> {
     pub units: &'a UnitSystem,
     /// The fluid, for observers that read fields.
     pub fluid: &'a LbmSolver<f64>,
+    /// The particles and their hydrodynamic forces, when the scene has any.
+    pub particles: Option<&'a crate::coupling::ParticlePhase>,
     /// Field statistics, present on monitor steps.
     pub stats: Option<&'a FieldStats>,
     /// Accumulated wall time per stage so far.

@@ -1,16 +1,28 @@
 //! The stages of one coupled step, in execution order, and their accumulated wall times.
 //!
-//! 1. [`Stage::Fluid`]: fused stream–collide with forcing.
-//! 2. [`Stage::Monitor`]: divergence check and field statistics (every `monitor.every` steps).
-//! 3. [`Stage::Observe`]: the observer (recording, progress).
+//! 1. [`Stage::MapSolids`]: particle geometry → covered cells (skipped for fixed particles
+//!    after the first step, and for scenes without particles).
+//! 2. [`Stage::Fluid`]: fused stream–collide with forcing; covered cells collide as
+//!    partially saturated cells.
+//! 3. [`Stage::HydroForces`]: per-cell forces reduced to a force and torque per particle.
+//! 4. [`Stage::Dem`]: DEM sub-steps with the hydrodynamic forces held fixed (skipped when every
+//!    particle is fixed).
+//! 5. [`Stage::Monitor`]: divergence check and field statistics (every `monitor.every` steps).
+//! 6. [`Stage::Observe`]: the observer (recording, progress).
 
 use std::time::Duration;
 
 /// One stage of the step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
+    /// Particle geometry mapped onto the lattice.
+    MapSolids,
     /// Fused stream–collide sweep.
     Fluid,
+    /// Hydrodynamic force and torque per particle.
+    HydroForces,
+    /// DEM sub-steps.
+    Dem,
     /// Divergence monitor and statistics.
     Monitor,
     /// Observer callbacks.
@@ -19,12 +31,22 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in execution order.
-    pub const ALL: [Stage; 3] = [Stage::Fluid, Stage::Monitor, Stage::Observe];
+    pub const ALL: [Stage; 6] = [
+        Stage::MapSolids,
+        Stage::Fluid,
+        Stage::HydroForces,
+        Stage::Dem,
+        Stage::Monitor,
+        Stage::Observe,
+    ];
 
     /// The stage's name in summaries (`fluid`, `monitor`, `observe`).
     pub fn name(self) -> &'static str {
         match self {
+            Stage::MapSolids => "map_solids",
             Stage::Fluid => "fluid",
+            Stage::HydroForces => "hydro_forces",
+            Stage::Dem => "dem",
             Stage::Monitor => "monitor",
             Stage::Observe => "observe",
         }
@@ -34,7 +56,7 @@ impl Stage {
 /// Wall time accumulated per stage.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StageTimings {
-    totals: [Duration; 3],
+    totals: [Duration; 6],
 }
 
 impl StageTimings {

@@ -68,6 +68,9 @@ pub struct DemParams {
     pub periodic: [Option<f64>; 2],
     /// Largest overlap accepted, as a fraction of the smaller radius (default 0.1).
     pub max_overlap_fraction: f64,
+    /// Density of the surrounding fluid [kg/m³]: gravity acts on `(ρ_s − ρ_f) π r²` (the
+    /// buoyancy that a fluid without a hydrostatic gradient does not supply; default 0).
+    pub fluid_density: f64,
 }
 
 /// The DEM solver: the particles, their contact histories, and scratch for the neighbour
@@ -209,7 +212,9 @@ impl DemSolver {
             let m = p.mass(i);
             let fh = hydro_force.get(i).copied().unwrap_or(Vec2::ZERO);
             let th = hydro_torque.get(i).copied().unwrap_or(0.0);
-            let f = p.contact_force[i] + fh + g.scale(m) - p.velocity[i].scale(alpha * m);
+            let buoyant =
+                m - self.params.fluid_density * std::f64::consts::PI * p.radius[i] * p.radius[i];
+            let f = p.contact_force[i] + fh + g.scale(buoyant) - p.velocity[i].scale(alpha * m);
             p.velocity[i] = p.velocity[i] + f.scale(h / m);
             let t = p.contact_torque[i] + th - alpha * p.inertia(i) * p.omega[i];
             p.omega[i] += h * t / p.inertia(i);

@@ -15,6 +15,7 @@ fn params(e: f64, mu: f64, walls: WallSet) -> DemParams {
         walls,
         periodic: [None, None],
         max_overlap_fraction: 0.1,
+        fluid_density: 0.0,
     }
 }
 

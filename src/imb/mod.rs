@@ -6,6 +6,122 @@ pub mod solid_fraction;
 
 pub use solid_fraction::{cell_fraction, for_each_covered_cell};
 
+use std::collections::HashMap;
+
+use crate::lbm::SolidCell;
+use crate::math::Vec2;
+
+/// Disks as the coupling sees them, in lattice units (`h = Δt = 1`).
+#[derive(Clone, Copy, Debug)]
+pub struct DiskGeometry<'a> {
+    /// Centres.
+    pub centre: &'a [Vec2],
+    /// Radii.
+    pub radius: &'a [f64],
+    /// Velocities.
+    pub velocity: &'a [Vec2],
+    /// Angular velocities (rad per step).
+    pub omega: &'a [f64],
+}
+
+/// The map from disks to partially saturated cells, and the reduction of the cells' forces to
+/// forces and torques on the disks.
+#[derive(Clone, Debug)]
+pub struct ImbCoupling {
+    weighting: Weighting,
+    tau: f64,
+    nx: usize,
+    ny: usize,
+    periodic: [bool; 2],
+    cells: Vec<SolidCell>,
+    owner: Vec<usize>,
+}
+
+impl ImbCoupling {
+    /// A coupling on an `nx × ny` lattice with relaxation time `τ`.
+    pub fn new(weighting: Weighting, tau: f64, nx: usize, ny: usize, periodic: [bool; 2]) -> Self {
+        ImbCoupling { weighting, tau, nx, ny, periodic, cells: Vec::new(), owner: Vec::new() }
+    }
+
+    /// The covered cells of the last mapping.
+    pub fn cells(&self) -> &[SolidCell] {
+        &self.cells
+    }
+
+    /// Maps the disks onto the lattice: exact solid fraction `ε` of each covered cell, weight
+    /// `B(ε, τ)`, and the rigid-body velocity `V + ω × (x − X)` at the cell centre. A cell
+    /// covered by two disks (at a contact) goes to the one covering more of it.
+    pub fn map(&mut self, disks: &DiskGeometry<'_>) {
+        self.cells.clear();
+        self.owner.clear();
+        let mut seen: HashMap<(usize, usize), usize> = HashMap::new();
+        for k in 0..disks.centre.len() {
+            let c = disks.centre[k];
+            let (v, w) = (disks.velocity[k], disks.omega[k]);
+            for_each_covered_cell(c.x, c.y, disks.radius[k], |i, j, eps| {
+                let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
+                let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
+                let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
+                let cell = SolidCell {
+                    x,
+                    y,
+                    weight: self.weighting.weight(eps, self.tau),
+                    velocity: [v.x - w * ry, v.y + w * rx],
+                };
+                match seen.get(&(x, y)) {
+                    Some(&idx) if self.cells[idx].weight >= cell.weight => {}
+                    Some(&idx) => {
+                        self.cells[idx] = cell;
+                        self.owner[idx] = k;
+                    }
+                    None => {
+                        seen.insert((x, y), self.cells.len());
+                        self.cells.push(cell);
+                        self.owner.push(k);
+                    }
+                }
+            });
+        }
+    }
+
+    /// Sums the per-cell forces on the solid (`exchange`, in the order of [`Self::cells`]) into a
+    /// force and a torque about the centre per disk (lattice units), in cell order.
+    pub fn reduce(
+        &self,
+        exchange: &[[f64; 2]],
+        centres: &[Vec2],
+        force: &mut [Vec2],
+        torque: &mut [f64],
+    ) {
+        force.iter_mut().for_each(|f| *f = Vec2::ZERO);
+        torque.iter_mut().for_each(|t| *t = 0.0);
+        for ((cell, &k), fs) in self.cells.iter().zip(&self.owner).zip(exchange) {
+            let c = centres[k];
+            let mut r = Vec2::new(cell.x as f64 + 0.5 - c.x, cell.y as f64 + 0.5 - c.y);
+            // Minimum image across periodic sides.
+            if self.periodic[0] {
+                r.x -= self.nx as f64 * (r.x / self.nx as f64).round();
+            }
+            if self.periodic[1] {
+                r.y -= self.ny as f64 * (r.y / self.ny as f64).round();
+            }
+            let f = Vec2::new(fs[0], fs[1]);
+            force[k] = force[k] + f;
+            torque[k] += r.cross(f);
+        }
+    }
+}
+
+fn wrap(i: i64, n: usize, periodic: bool) -> Option<usize> {
+    if periodic {
+        Some(i.rem_euclid(n as i64) as usize)
+    } else if (0..n as i64).contains(&i) {
+        Some(i as usize)
+    } else {
+        None
+    }
+}
+
 /// Weighting of the solid collision term by the solid fraction `ε`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Weighting {

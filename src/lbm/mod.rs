@@ -16,6 +16,7 @@ mod inplace;
 mod kernel;
 pub mod lattice;
 pub mod monitor;
+pub mod psm;
 
 use thiserror::Error;
 
@@ -23,10 +24,11 @@ pub use boundary::{Boundaries, Boundary, Side};
 pub use collision::{CollisionModel, MrtRates};
 pub use distributions::Distributions;
 pub use monitor::{FieldStats, MonitorLimits, Quantity, Violation};
+pub use psm::SolidCell;
 
 use crate::math::Real;
 use boundary::Edges;
-use collision::{Bgk, Mrt, Trt, equilibrium};
+use collision::{Bgk, Collide, Mrt, Trt, equilibrium};
 use kernel::{FieldForce, NoForce, UniformForce, stream_collide};
 use lattice::Q;
 
@@ -297,6 +299,70 @@ impl<T: Real> LbmSolver<T> {
             Operator::Mrt(op) => with_force!(op),
         }
         self.steps += 1;
+    }
+
+    /// One step in which the cells `solids` collide as partially saturated cells
+    /// ([`psm::collide_psm`]); `exchange[k]` receives the force on the solid from cell `k`
+    /// (lattice units). The sweep runs as usual; the covered cells are then recomputed from
+    /// their pre-collision populations, gathered before the sweep.
+    pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
+        let pre: Vec<[T; Q]> = solids.iter().map(|c| self.pre_collision(c.x, c.y)).collect();
+        let even = self.steps % 2 == 0;
+        self.step();
+        exchange.clear();
+        for (cell, f) in solids.iter().zip(&pre) {
+            let force = self.force_at(cell.x, cell.y);
+            let mut fluid = *f;
+            let tf = (T::from_f64(force.0), T::from_f64(force.1));
+            let forced = force != (0.0, 0.0);
+            match &self.op {
+                Operator::Bgk(op) => op.collide(&mut fluid, forced.then_some(tf)),
+                Operator::Trt(op) => op.collide(&mut fluid, forced.then_some(tf)),
+                Operator::Mrt(op) => op.collide(&mut fluid, forced.then_some(tf)),
+            }
+            let (out, fs) = psm::collide_psm(f, &fluid, force, cell);
+            for (i, v) in out.iter().enumerate() {
+                self.write_output(cell.x, cell.y, i, *v, even);
+            }
+            exchange.push(fs);
+        }
+    }
+
+    /// Pre-collision populations `f_i(x, y)` of the coming step (streamed, boundary rules
+    /// applied).
+    fn pre_collision(&self, x: usize, y: usize) -> [T; Q] {
+        match self.streaming {
+            Streaming::Pull => {
+                let get = |gx: usize, gy: usize, i: usize| self.f.get(gx, gy, i);
+                let (fx, fy) = self.force_at(x, y);
+                let force = (T::from_f64(fx), T::from_f64(fy));
+                let mut own = None;
+                std::array::from_fn(|i| self.edges.pull(&get, x, y, i, force, &mut own))
+            }
+            Streaming::InPlace if self.steps % 2 == 0 => self.f.cell(x, y),
+            Streaming::InPlace => std::array::from_fn(|i| match self.edges.link(x, y, i) {
+                boundary::Link::Cell(sx, sy) => self.f.get(sx, sy, lattice::OPPOSITE[i]),
+                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t) => {
+                    self.f.get(x, y, i) + t
+                }
+            }),
+        }
+    }
+
+    /// Overwrites the post-collision population `i` of cell `(x, y)` written by the step just
+    /// taken (`even`: whether it was an even step of the in-place pattern).
+    fn write_output(&mut self, x: usize, y: usize, i: usize, v: T, even: bool) {
+        let o = lattice::OPPOSITE[i];
+        match self.streaming {
+            Streaming::Pull => self.f.set(x, y, i, v),
+            Streaming::InPlace if even => self.f.set(x, y, o, v),
+            Streaming::InPlace => match self.edges.link(x, y, o) {
+                boundary::Link::Cell(dx, dy) => self.f.set(dx, dy, i, v),
+                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t) => {
+                    self.f.set(x, y, o, v + t)
+                }
+            },
+        }
     }
 
     /// The streaming pattern in use.

@@ -37,6 +37,41 @@ pub struct FluidSummary {
     pub density_range: [f64; 2],
 }
 
+/// One particle at the end of the run (SI units).
+#[derive(Clone, Debug, Serialize)]
+pub struct ParticleSummary {
+    /// Particle id.
+    pub id: u32,
+    /// Centre [m].
+    pub position: [f64; 2],
+    /// Velocity [m/s].
+    pub velocity: [f64; 2],
+    /// Angular velocity [rad/s].
+    pub omega: f64,
+    /// Hydrodynamic force [N/m].
+    pub hydro_force: [f64; 2],
+    /// Time of the first contact with a wall or another disk [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_contact: Option<f64>,
+}
+
+/// The particles at the end of the run.
+#[derive(Clone, Debug, Serialize)]
+pub struct ParticlesSummary {
+    /// Number of particles.
+    pub count: usize,
+    /// DEM sub-steps per fluid step.
+    pub substeps: u32,
+    /// Lattice cells covered at the last step.
+    pub covered_cells: usize,
+    /// Largest particle speed seen [m/s].
+    pub peak_speed: f64,
+    /// Sum of the hydrodynamic forces on all particles [N/m].
+    pub total_hydro_force: [f64; 2],
+    /// Final state of each moving particle.
+    pub moving: Vec<ParticleSummary>,
+}
+
 /// The run summary written by `slurry run --summary`.
 #[derive(Clone, Debug, Serialize)]
 pub struct RunSummary {
@@ -65,6 +100,9 @@ pub struct RunSummary {
     pub derived: Derived,
     /// Validation warnings.
     pub warnings: Vec<Issue>,
+    /// The particles, when the scene has any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub particles: Option<ParticlesSummary>,
 }
 
 impl RunSummary {
@@ -107,6 +145,25 @@ impl RunSummary {
             stage_times,
             derived: v.derived.clone(),
             warnings: v.warnings.clone(),
+            particles: r.particles.as_ref().map(|p| ParticlesSummary {
+                count: p.count,
+                substeps: p.substeps,
+                covered_cells: p.covered_cells,
+                peak_speed: p.peak_speed,
+                total_hydro_force: [p.total_hydro_force.x, p.total_hydro_force.y],
+                moving: p
+                    .moving
+                    .iter()
+                    .map(|s| ParticleSummary {
+                        id: s.id,
+                        position: [s.position.x, s.position.y],
+                        velocity: [s.velocity.x, s.velocity.y],
+                        omega: s.omega,
+                        hydro_force: [s.hydro_force.x, s.hydro_force.y],
+                        first_contact: s.first_contact,
+                    })
+                    .collect(),
+            }),
         }
     }
 }

@@ -14,9 +14,13 @@ use thiserror::Error;
 
 pub use overrides::{OverrideError, apply_override};
 pub use schema::ScenarioFile;
-pub use validate::{Derived, InitialState, Issue, Severity, Validated, ValidationLimits, validate};
+pub use validate::{
+    Derived, InitialState, Issue, ParticlesConfig, Severity, Validated, ValidationLimits, validate,
+};
 
-use crate::coupling::Simulation;
+use crate::coupling::{ParticlePhase, Simulation};
+use crate::dem::{DemParams, DemSolver, ParticleSet, WallSet};
+use crate::imb::ImbCoupling;
 use crate::lbm::{LbmError, LbmSolver};
 
 /// Why a scenario was not accepted.
@@ -99,6 +103,7 @@ pub fn from_json(text: &str, limits: &ValidationLimits) -> Result<Validated, Sce
 pub const BUNDLED: &[(&str, &str)] = &[
     ("poiseuille-channel", include_str!("../../scenarios/poiseuille-channel.json")),
     ("inlet-outlet-channel", include_str!("../../scenarios/inlet-outlet-channel.json")),
+    ("settling-disk", include_str!("../../scenarios/settling-disk.json")),
 ];
 
 /// The text of a bundled scenario.
@@ -117,7 +122,43 @@ impl Validated {
     pub fn build(&self) -> Result<Simulation, LbmError> {
         let initial = self.initial.clone();
         let fluid = LbmSolver::<f64>::new(self.fluid.clone(), |x, y| initial.at(x, y))?;
-        Ok(Simulation::new(fluid, self.units, self.derived.steps, self.monitor, self.observe_every))
+        let sim = Simulation::new(
+            fluid,
+            self.units,
+            self.derived.steps,
+            self.monitor,
+            self.observe_every,
+        );
+        let Some(pc) = &self.particles else { return Ok(sim) };
+        let b = &self.fluid.boundaries;
+        let (w, h) = (self.file.domain.width, self.file.domain.height);
+        let wall = |periodic: bool, at: f64| (!periodic).then_some(at);
+        let (px, py) = (b.left.is_periodic(), b.bottom.is_periodic());
+        let params = DemParams {
+            contact: pc.contact,
+            gravity: pc.gravity,
+            global_damping: pc.global_damping,
+            walls: WallSet {
+                left: wall(px, 0.0),
+                right: wall(px, w),
+                bottom: wall(py, 0.0),
+                top: wall(py, h),
+            },
+            periodic: [px.then_some(w), py.then_some(h)],
+            max_overlap_fraction: 0.1,
+            fluid_density: self.file.fluid.density,
+        };
+        let mut set = ParticleSet::default();
+        for d in &pc.disks {
+            set.push(*d);
+        }
+        let dem = DemSolver::new(params, set);
+        let substeps = pc
+            .substeps
+            .unwrap_or_else(|| dem.substeps_for(self.units.dt, DemSolver::STEPS_PER_CONTACT));
+        let imb =
+            ImbCoupling::new(pc.weighting, self.fluid.tau, self.fluid.nx, self.fluid.ny, [px, py]);
+        Ok(sim.with_particles(ParticlePhase::new(dem, imb, substeps)))
     }
 
     /// The accepted scenario as JSON (defaults filled in).

@@ -26,6 +26,19 @@ pub struct ScenarioFile {
     pub fluid: FluidSpec,
     /// Time step and duration.
     pub time: TimeSpec,
+    /// Disks in the fluid (default: none). Each item is one disk or a generator.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub particles: Vec<ParticleSpec>,
+    /// How the disks and the fluid exchange momentum (default: IMB).
+    #[serde(default)]
+    pub coupling: CouplingSpec,
+    /// Contact law between disks and with walls (defaults in [`ContactSpec`]).
+    #[serde(default)]
+    pub contact: ContactSpec,
+    /// Gravity acting on the disks [m/s²] (default (0, −9.81)); the fluid carries no
+    /// hydrostatic gradient, so the disks feel it reduced by buoyancy, `(ρ_s − ρ_f) π r² g`.
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 2],
     /// What the run reports (default: every step).
     #[serde(default)]
     pub output: OutputSpec,
@@ -273,4 +286,127 @@ fn default_density_max() -> f64 {
 }
 fn default_mach_max() -> f64 {
     crate::lbm::MACH_STABILITY_LIMIT
+}
+
+fn default_gravity() -> [f64; 2] {
+    [0.0, -9.81]
+}
+
+/// A disk, or a generator of many.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema, PartialEq)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ParticleSpec {
+    /// One disk.
+    Disk {
+        /// Centre [m].
+        position: [f64; 2],
+        /// Radius [m].
+        radius: f64,
+        /// Density [kg/m³].
+        density: f64,
+        /// Initial velocity [m/s] (default 0).
+        #[serde(default)]
+        velocity: [f64; 2],
+        /// Initial angular velocity [rad/s], counter-clockwise (default 0).
+        #[serde(default)]
+        omega: f64,
+        /// Held in place (default false).
+        #[serde(default)]
+        fixed: bool,
+    },
+    /// A rectangular array of equal disks: centres `origin + (i·pitch_x, j·pitch_y)`.
+    Lattice {
+        /// Centre of the first disk [m].
+        origin: [f64; 2],
+        /// Centre-to-centre spacing along x and y [m].
+        pitch: [f64; 2],
+        /// Disks along x and y.
+        count: [u32; 2],
+        /// Radius [m].
+        radius: f64,
+        /// Density [kg/m³].
+        density: f64,
+        /// Held in place (default true: a fixed bed).
+        #[serde(default = "default_true")]
+        fixed: bool,
+    },
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// Coupling method between disks and fluid.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CouplingMethodSpec {
+    /// Immersed moving boundary (Noble & Torczynski partially saturated cells).
+    #[default]
+    Imb,
+    /// Implicit flexible-forcing immersed boundary (not yet available).
+    Ibm,
+}
+
+/// Weighting of the IMB solid term.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum WeightingSpec {
+    /// `B = ε(τ − ½)/((1 − ε) + (τ − ½))`.
+    #[default]
+    NobleTorczynski,
+    /// `B = ε`.
+    Linear,
+}
+
+/// Coupling settings.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSpec {
+    /// Method (default `imb`).
+    #[serde(default)]
+    pub method: CouplingMethodSpec,
+    /// IMB weighting (default `noble_torczynski`).
+    #[serde(default)]
+    pub weighting: WeightingSpec,
+}
+
+/// Contact law settings (linear spring–dashpot with Coulomb friction).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// Normal stiffness per unit depth [Pa]; by default the heaviest disk hitting a wall at
+    /// 0.1 m/s overlaps by 1 % of the smallest diameter.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<f64>,
+    /// Restitution coefficient (default 0.5).
+    #[serde(default = "default_restitution")]
+    pub restitution: f64,
+    /// Coulomb friction coefficient (default 0.3).
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+    /// DEM sub-steps per fluid step; by default enough for 50 steps per contact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub substeps: Option<u32>,
+    /// Global damping coefficient α [1/s] (force −α m v; default 0).
+    #[serde(default)]
+    pub global_damping: f64,
+}
+
+impl Default for ContactSpec {
+    fn default() -> Self {
+        ContactSpec {
+            stiffness: None,
+            restitution: default_restitution(),
+            friction: default_friction(),
+            substeps: None,
+            global_damping: 0.0,
+        }
+    }
+}
+
+fn default_restitution() -> f64 {
+    0.5
+}
+fn default_friction() -> f64 {
+    0.3
 }

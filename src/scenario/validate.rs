@@ -4,12 +4,18 @@
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use super::schema::{BoundarySpec, CollisionSpec, InitialSpec, ProfileSpec, ScenarioFile, VERSION};
+use super::schema::{
+    BoundarySpec, CollisionSpec, CouplingMethodSpec, InitialSpec, ParticleSpec, ProfileSpec,
+    ScenarioFile, VERSION, WeightingSpec,
+};
 use crate::coupling::MonitorConfig;
+use crate::dem::{ContactModel, Disk};
+use crate::imb::Weighting;
 use crate::lbm::{
     Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT,
     MonitorLimits, MrtRates, Side,
 };
+use crate::math::Vec2;
 use crate::units::{UnitSystem, cell_reynolds};
 
 /// How serious an issue is.
@@ -125,6 +131,69 @@ pub struct Validated {
     pub derived: Derived,
     /// Warnings (the scenario is valid).
     pub warnings: Vec<Issue>,
+    /// The disks and their coupling, when the scene has any.
+    pub particles: Option<ParticlesConfig>,
+}
+
+/// Validated particle settings (SI units).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParticlesConfig {
+    /// Every disk, generators expanded, in order.
+    pub disks: Vec<Disk>,
+    /// Contact law.
+    pub contact: ContactModel,
+    /// DEM sub-steps per fluid step, if fixed by the scenario.
+    pub substeps: Option<u32>,
+    /// IMB weighting.
+    pub weighting: Weighting,
+    /// Gravity [m/s²].
+    pub gravity: Vec2,
+    /// Global damping [1/s].
+    pub global_damping: f64,
+}
+
+/// Expands the particle list, each disk tagged with the pointer of the item it came from.
+fn expand_particles(items: &[ParticleSpec]) -> Vec<(String, Disk)> {
+    let mut out = Vec::new();
+    for (k, item) in items.iter().enumerate() {
+        let ptr = format!("/particles/{k}");
+        match item {
+            ParticleSpec::Disk { position, radius, density, velocity, omega, fixed } => out.push((
+                ptr,
+                Disk {
+                    radius: *radius,
+                    density: *density,
+                    position: Vec2::from(*position),
+                    velocity: Vec2::from(*velocity),
+                    angle: 0.0,
+                    omega: *omega,
+                    fixed: *fixed,
+                },
+            )),
+            ParticleSpec::Lattice { origin, pitch, count, radius, density, fixed } => {
+                for j in 0..count[1] {
+                    for i in 0..count[0] {
+                        out.push((
+                            ptr.clone(),
+                            Disk {
+                                radius: *radius,
+                                density: *density,
+                                position: Vec2::new(
+                                    origin[0] + i as f64 * pitch[0],
+                                    origin[1] + j as f64 * pitch[1],
+                                ),
+                                velocity: Vec2::ZERO,
+                                angle: 0.0,
+                                omega: 0.0,
+                                fixed: *fixed,
+                            },
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The initial fluid state, in lattice units.
@@ -520,6 +589,137 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         c.error("/output/every", "must be at least 1", json!(0), "≥ 1");
     }
 
+    // Particles.
+    let mut particles = None;
+    if !file.particles.is_empty() {
+        if file.coupling.method == CouplingMethodSpec::Ibm {
+            c.error(
+                "/coupling/method",
+                "the immersed boundary coupling is not available in this version",
+                json!("ibm"),
+                "imb",
+            );
+        }
+        if file.particles.len() > 100_000 {
+            c.error("/particles", "too many items", json!(file.particles.len()), "≤ 100000");
+        }
+        let disks = expand_particles(&file.particles);
+        if disks.len() > 100_000 {
+            c.error(
+                "/particles",
+                format!("{} disks", disks.len()),
+                json!(disks.len()),
+                "≤ 100000 disks",
+            );
+        }
+        let periodic_x = matches!(b.left, BoundarySpec::Periodic);
+        let periodic_y = matches!(b.bottom, BoundarySpec::Periodic);
+        let mut ok = true;
+        for (ptr, disk) in &disks {
+            if !(disk.radius.is_finite() && disk.radius > 0.0) {
+                c.error(&format!("{ptr}/radius"), "must be positive", json!(disk.radius), "> 0");
+                ok = false;
+                continue;
+            }
+            if !(disk.density.is_finite() && disk.density > 0.0) {
+                c.error(&format!("{ptr}/density"), "must be positive", json!(disk.density), "> 0");
+                ok = false;
+            }
+            let p = disk.position;
+            let r = disk.radius;
+            if h_ok {
+                let dh = 2.0 * r / d.spacing;
+                if dh < 4.0 {
+                    c.error(
+                        &format!("{ptr}/radius"),
+                        format!("the disk spans D/h = {dh:.2} cells, too few to resolve"),
+                        json!(r),
+                        &format!("D/h ≥ 4: radius ≥ {:e} m", 2.0 * d.spacing),
+                    );
+                    ok = false;
+                } else if dh < 10.0 {
+                    c.warn(
+                        &format!("{ptr}/radius"),
+                        format!("D/h = {dh:.2}: forces are known to be inaccurate below 10 cells per diameter"),
+                        json!(r),
+                    );
+                }
+            }
+            let inside =
+                |v: f64, len: f64, periodic: bool| periodic || (v - r >= 0.0 && v + r <= len);
+            if !(p.x.is_finite() && p.y.is_finite())
+                || !inside(p.x, d.width, periodic_x)
+                || !inside(p.y, d.height, periodic_y)
+            {
+                c.error(
+                    &format!("{ptr}/position"),
+                    format!("disk at ({}, {}) with radius {r} overlaps a wall or lies outside the domain", p.x, p.y),
+                    json!([p.x, p.y]),
+                    &format!("r ≤ x ≤ {} − r and r ≤ y ≤ {} − r on wall sides", d.width, d.height),
+                );
+                ok = false;
+            }
+        }
+        if ok {
+            let pos: Vec<Vec2> = disks.iter().map(|(_, d)| d.position).collect();
+            let rad: Vec<f64> = disks.iter().map(|(_, d)| d.radius).collect();
+            let periodic = [periodic_x.then_some(d.width), periodic_y.then_some(d.height)];
+            let cell = 2.0 * rad.iter().copied().fold(0.0, f64::max);
+            for (i, j) in crate::dem::CellList::new(cell).pairs(&pos, &rad, periodic) {
+                let gap = crate::dem::neighbors::separation(pos[i], pos[j], periodic).norm()
+                    - rad[i]
+                    - rad[j];
+                if gap < -1e-9 * rad[i].min(rad[j]) {
+                    c.error(
+                        &disks[j].0,
+                        format!("disk {j} overlaps disk {i} by {:.3e} m at the start", -gap),
+                        json!([pos[j].x, pos[j].y]),
+                        "disks apart or touching",
+                    );
+                    break;
+                }
+            }
+        }
+        let cs = &file.contact;
+        if !(cs.restitution > 0.0 && cs.restitution <= 1.0) {
+            c.error("/contact/restitution", "out of range", json!(cs.restitution), "0 < e ≤ 1");
+        }
+        if !(cs.friction >= 0.0 && cs.friction.is_finite()) {
+            c.error("/contact/friction", "out of range", json!(cs.friction), "≥ 0");
+        }
+        if let Some(k) = cs.stiffness {
+            c.positive("/contact/stiffness", k, "the stiffness");
+        }
+        if cs.substeps == Some(0) {
+            c.error("/contact/substeps", "must be at least 1", json!(0), "≥ 1");
+        }
+        if !(cs.global_damping >= 0.0 && cs.global_damping.is_finite()) {
+            c.error("/contact/global_damping", "out of range", json!(cs.global_damping), "≥ 0");
+        }
+        c.finite_vec("/gravity", file.gravity);
+        if ok && c.issues.iter().all(|i| i.severity != Severity::Error) {
+            let stiffness = cs.stiffness.unwrap_or_else(|| {
+                let m_max = disks
+                    .iter()
+                    .map(|(_, d)| d.density * std::f64::consts::PI * d.radius * d.radius)
+                    .fold(0.0, f64::max);
+                let d_min = disks.iter().map(|(_, d)| 2.0 * d.radius).fold(f64::INFINITY, f64::min);
+                m_max * (0.1 / (0.01 * d_min)).powi(2)
+            });
+            particles = Some(ParticlesConfig {
+                disks: disks.into_iter().map(|(_, d)| d).collect(),
+                contact: ContactModel::new(stiffness, cs.restitution, cs.friction, 1.0 / 3.0),
+                substeps: cs.substeps,
+                weighting: match file.coupling.weighting {
+                    WeightingSpec::NobleTorczynski => Weighting::NobleTorczynski,
+                    WeightingSpec::Linear => Weighting::Linear,
+                },
+                gravity: Vec2::from(file.gravity),
+                global_damping: cs.global_damping,
+            });
+        }
+    }
+
     // Mach, Reynolds and memory: only once the lattice is known.
     let mut result = None;
     if let (Some(nx), Some(ny), Some((dt, tau, dt_ptr)), true) = (nx, ny, dt_tau, rho_ok) {
@@ -648,6 +848,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             monitor,
             derived,
             warnings: c.issues,
+            particles,
         }),
         None => Err(c.issues),
     }

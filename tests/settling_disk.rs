@@ -1,0 +1,42 @@
+//! A disk settling in a closed box (Wan & Turek 2006, as in the seed paper §3.2), coupled by
+//! the immersed moving boundary, at half the seed's resolution (D/h = 12.5).
+//!
+//! Reference (physics references §1.3, Wan & Turek 2006 data as re-plotted by Rezaee; second
+//! curve Koblitz et al. 2017): terminal speed 5.45–5.57 cm/s; the disk reaches the floor, its
+//! centre at the rest height 0.14–0.15 cm, at t = 0.79–0.80 s. Tolerances: 3 % on the peak
+//! speed of 5.5 cm/s, ±0.03 s on the landing time (the acceptance figures).
+
+use std::convert::Infallible;
+
+use slurry::coupling::{Control, FnObserver, Frame, RunStatus};
+use slurry::scenario::{self, ValidationLimits};
+
+#[test]
+fn settling_disk_matches_wan_and_turek_at_half_resolution() {
+    let mut v =
+        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    scenario::apply_override(&mut v, "domain.spacing=0.0002").expect("override");
+    scenario::apply_override(&mut v, "output.every=1").expect("override");
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    assert_eq!(valid.derived.nx, 100);
+    let mut sim = valid.build().expect("build");
+    let mut track: Vec<(f64, f64, f64)> = Vec::new();
+    let mut obs = FnObserver(|f: &Frame<'_>| -> Result<Control, Infallible> {
+        let pp = f.particles.expect("particles");
+        let s = pp.state(0);
+        track.push((f.sim_time, s.position.y, s.velocity.y));
+        Ok(Control::Continue)
+    });
+    let report = sim.run(&mut obs);
+    assert_eq!(report.status, RunStatus::Completed);
+    let peak = track.iter().map(|t| -t.2).fold(0.0, f64::max);
+    assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
+    let landing = track.iter().find(|t| t.1 < 0.0015).map(|t| t.0).expect("the disk lands");
+    assert!((0.76..=0.83).contains(&landing), "landing at {landing} s");
+    // It stays on the floor, at rest, without crossing it.
+    let last = track.last().expect("frames");
+    assert!(last.1 >= 0.00125 * 0.9 && last.2.abs() < 1e-3, "final {last:?}");
+    // Symmetry: released on the centre line, it stays there.
+    let x = sim.particles().expect("particles").state(0).position.x;
+    assert!((x - 0.01).abs() < 1e-9, "drifted to x = {x}");
+}
