@@ -415,8 +415,8 @@ impl Simulation {
                     pp.first_contact[i] = Some(now);
                 }
             }
+            self.timings.add(Stage::Dem, t3.elapsed());
         }
-        self.timings.add(Stage::Dem, t3.elapsed());
         Ok(())
     }
 

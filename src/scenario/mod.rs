@@ -104,6 +104,8 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("poiseuille-channel", include_str!("../../scenarios/poiseuille-channel.json")),
     ("inlet-outlet-channel", include_str!("../../scenarios/inlet-outlet-channel.json")),
     ("settling-disk", include_str!("../../scenarios/settling-disk.json")),
+    ("packed-bed", include_str!("../../scenarios/packed-bed.json")),
+    ("channel-migration", include_str!("../../scenarios/channel-migration.json")),
 ];
 
 /// The text of a bundled scenario.
