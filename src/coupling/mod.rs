@@ -1,6 +1,7 @@
 //! The time loop: one [`Simulation`] owns the solvers, runs the stages of each step in their
 //! documented order ([`stage`]), checks for divergence, and reports to an [`Observer`].
 
+pub mod ibm_phase;
 pub mod observer;
 pub mod stage;
 
@@ -10,6 +11,8 @@ pub use observer::{Control, FnObserver, Frame, NullObserver, Observer};
 pub use stage::{Stage, StageTimings};
 
 use crate::dem::{DemError, DemSolver};
+pub use ibm_phase::{IbmCoupling, InternalMass};
+
 use crate::imb::{DiskGeometry, ImbCoupling};
 use crate::lbm::{FieldStats, LbmError, LbmSolver, MonitorLimits};
 use crate::math::Vec2;
@@ -19,7 +22,7 @@ use crate::units::UnitSystem;
 #[derive(Clone, Debug)]
 pub struct ParticlePhase {
     dem: DemSolver,
-    imb: ImbCoupling,
+    method: Method,
     substeps: u32,
     all_fixed: bool,
     mapped: bool,
@@ -32,14 +35,23 @@ pub struct ParticlePhase {
     first_contact: Vec<Option<f64>>,
 }
 
+/// The coupling method of the particles.
+#[derive(Clone, Debug)]
+pub enum Method {
+    /// Immersed moving boundary (partially saturated cells).
+    Imb(ImbCoupling),
+    /// Immersed boundary, implicit flexible forcing.
+    Ibm(Box<IbmCoupling>),
+}
+
 impl ParticlePhase {
-    /// Particles `dem` coupled by `imb`, with `substeps` DEM steps per fluid step.
-    pub fn new(dem: DemSolver, imb: ImbCoupling, substeps: u32) -> Self {
+    /// Particles `dem` coupled by `method`, with `substeps` DEM steps per fluid step.
+    pub fn new(dem: DemSolver, method: Method, substeps: u32) -> Self {
         let n = dem.particles().len();
         let all_fixed = (0..n).all(|i| dem.particles().is_fixed(i));
         ParticlePhase {
             dem,
-            imb,
+            method,
             substeps: substeps.max(1),
             all_fixed,
             mapped: false,
@@ -78,12 +90,24 @@ impl ParticlePhase {
         self.substeps
     }
 
-    /// Number of lattice cells covered at the last mapping.
+    /// Number of lattice cells covered at the last mapping (IMB; 0 for IBM).
     pub fn covered_cells(&self) -> usize {
-        self.imb.cells().len()
+        match &self.method {
+            Method::Imb(imb) => imb.cells().len(),
+            Method::Ibm(_) => 0,
+        }
+    }
+
+    /// IBM convergence of the last step, per particle (empty for IMB).
+    pub fn ibm_convergence(&self) -> &[crate::ibm::BodyConvergence] {
+        match &self.method {
+            Method::Ibm(ibm) => &ibm.convergence,
+            Method::Imb(_) => &[],
+        }
     }
 
     fn map(&mut self, units: &UnitSystem) {
+        let Method::Imb(imb) = &mut self.method else { return };
         let p = self.dem.particles();
         let n = p.len();
         let h = units.h;
@@ -91,7 +115,7 @@ impl ParticlePhase {
         let radius: Vec<f64> = (0..n).map(|i| p.radius(i) / h).collect();
         let velocity: Vec<Vec2> = (0..n).map(|i| p.velocity(i).scale(units.dt / h)).collect();
         let omega: Vec<f64> = (0..n).map(|i| p.omega(i) * units.dt).collect();
-        self.imb.map(&DiskGeometry {
+        imb.map(&DiskGeometry {
             centre: &centre,
             radius: &radius,
             velocity: &velocity,
@@ -102,8 +126,11 @@ impl ParticlePhase {
 
     fn reduce(&mut self, units: &UnitSystem) {
         let p = self.dem.particles();
-        let centre: Vec<Vec2> = (0..p.len()).map(|i| p.position(i).scale(1.0 / units.h)).collect();
-        self.imb.reduce(&self.exchange, &centre, &mut self.force_lattice, &mut self.torque_lattice);
+        if let Method::Imb(imb) = &self.method {
+            let centre: Vec<Vec2> =
+                (0..p.len()).map(|i| p.position(i).scale(1.0 / units.h)).collect();
+            imb.reduce(&self.exchange, &centre, &mut self.force_lattice, &mut self.torque_lattice);
+        }
         for i in 0..p.len() {
             let f = self.force_lattice[i];
             self.hydro_force[i] =
@@ -211,6 +238,21 @@ pub struct ParticleState {
     pub first_contact: Option<f64>,
 }
 
+/// IBM iteration statistics of a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IbmReport {
+    /// Steps taken.
+    pub steps: u64,
+    /// Mean iterations per step.
+    pub iterations_mean: f64,
+    /// Most iterations in a step.
+    pub iterations_max: u32,
+    /// Steps in which some particle did not reach the tolerance.
+    pub unconverged_steps: u64,
+    /// Largest final marker slip (lattice velocity).
+    pub residual_max: f64,
+}
+
 /// What a run reports about its particles.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParticleReport {
@@ -220,6 +262,8 @@ pub struct ParticleReport {
     pub substeps: u32,
     /// Lattice cells covered at the last step.
     pub covered_cells: usize,
+    /// IBM iteration statistics (IBM runs only).
+    pub ibm: Option<IbmReport>,
     /// Largest particle speed seen [m/s].
     pub peak_speed: f64,
     /// Sum of the hydrodynamic forces on all particles [N/m].
@@ -249,7 +293,17 @@ impl ParticlePhase {
         ParticleReport {
             count: p.len(),
             substeps: self.substeps,
-            covered_cells: self.imb.cells().len(),
+            covered_cells: self.covered_cells(),
+            ibm: match &self.method {
+                Method::Ibm(ibm) => Some(IbmReport {
+                    steps: ibm.steps,
+                    iterations_mean: ibm.iterations_sum as f64 / ibm.steps.max(1) as f64,
+                    iterations_max: ibm.iterations_max,
+                    unconverged_steps: ibm.unconverged_steps,
+                    residual_max: ibm.residual_max,
+                }),
+                Method::Imb(_) => None,
+            },
             peak_speed: self.peak_speed,
             total_hydro_force: self.hydro_force.iter().fold(Vec2::ZERO, |a, b| a + *b),
             moving: (0..p.len()).filter(|&i| !p.is_fixed(i)).map(|i| self.state(i)).collect(),
@@ -394,14 +448,33 @@ impl Simulation {
             return Ok(());
         };
         let t0 = Instant::now();
-        if !(pp.all_fixed && pp.mapped) {
-            pp.map(&self.units);
+        let (h, dt) = (self.units.h, self.units.dt);
+        match &mut pp.method {
+            Method::Imb(_) => {
+                if !(pp.all_fixed && pp.mapped) {
+                    pp.map(&self.units);
+                }
+            }
+            Method::Ibm(ibm) => ibm.force(pp.dem.particles(), &mut self.fluid, h, dt),
         }
         let t1 = Instant::now();
         self.timings.add(Stage::MapSolids, t1 - t0);
-        self.fluid.step_with_solids(pp.imb.cells(), &mut pp.exchange);
+        match &pp.method {
+            Method::Imb(imb) => self.fluid.step_with_solids(imb.cells(), &mut pp.exchange),
+            Method::Ibm(_) => self.fluid.step(),
+        }
         let t2 = Instant::now();
         self.timings.add(Stage::Fluid, t2 - t1);
+        if let Method::Ibm(ibm) = &mut pp.method {
+            ibm.hydro(
+                pp.dem.particles(),
+                &self.fluid,
+                h,
+                dt,
+                &mut pp.force_lattice,
+                &mut pp.torque_lattice,
+            );
+        }
         pp.reduce(&self.units);
         let t3 = Instant::now();
         self.timings.add(Stage::HydroForces, t3 - t2);

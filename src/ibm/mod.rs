@@ -4,9 +4,11 @@
 //! the DEM types.
 
 pub mod delta;
+pub mod forcing;
 pub mod markers;
 pub mod transfer;
 
 pub use delta::DeltaKernel;
+pub use forcing::{BodyConvergence, ForcingConfig, ForcingResult, MarkerState, solve};
 pub use markers::Markers;
 pub use transfer::{Grid, interpolate, spread};

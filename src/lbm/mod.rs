@@ -328,6 +328,15 @@ impl<T: Real> LbmSolver<T> {
         }
     }
 
+    /// Density and momentum `(ρ, j_x, j_y)` of the populations that the coming step will
+    /// collide at cell `(x, y)` (streamed, boundary rules applied; lattice units). The
+    /// velocity the collision will use is `(j + F/2)/ρ` with the force `F` on the cell then.
+    pub fn streamed_moments(&self, x: usize, y: usize) -> (f64, f64, f64) {
+        let f = self.pre_collision(x, y);
+        let (rho, jx, jy) = collision::moments(&f);
+        (rho.to_f64(), jx.to_f64(), jy.to_f64())
+    }
+
     /// Pre-collision populations `f_i(x, y)` of the coming step (streamed, boundary rules
     /// applied).
     fn pre_collision(&self, x: usize, y: usize) -> [T; Q] {

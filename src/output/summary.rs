@@ -68,8 +68,24 @@ pub struct ParticlesSummary {
     pub peak_speed: f64,
     /// Sum of the hydrodynamic forces on all particles [N/m].
     pub total_hydro_force: [f64; 2],
+    /// IBM iterations (IBM runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm: Option<IbmSummary>,
     /// Final state of each moving particle.
     pub moving: Vec<ParticleSummary>,
+}
+
+/// IBM iteration statistics.
+#[derive(Clone, Debug, Serialize)]
+pub struct IbmSummary {
+    /// Mean iterations per step.
+    pub iterations_mean: f64,
+    /// Most iterations in one step.
+    pub iterations_max: u32,
+    /// Steps in which some particle missed the tolerance.
+    pub unconverged_steps: u64,
+    /// Largest final marker slip (lattice velocity).
+    pub residual_max: f64,
 }
 
 /// The run summary written by `slurry run --summary`.
@@ -151,6 +167,12 @@ impl RunSummary {
                 covered_cells: p.covered_cells,
                 peak_speed: p.peak_speed,
                 total_hydro_force: [p.total_hydro_force.x, p.total_hydro_force.y],
+                ibm: p.ibm.map(|b| IbmSummary {
+                    iterations_mean: b.iterations_mean,
+                    iterations_max: b.iterations_max,
+                    unconverged_steps: b.unconverged_steps,
+                    residual_max: b.residual_max,
+                }),
                 moving: p
                     .moving
                     .iter()

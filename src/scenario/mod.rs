@@ -18,7 +18,7 @@ pub use validate::{
     Derived, InitialState, Issue, ParticlesConfig, Severity, Validated, ValidationLimits, validate,
 };
 
-use crate::coupling::{ParticlePhase, Simulation};
+use crate::coupling::{IbmCoupling, Method, ParticlePhase, Simulation};
 use crate::dem::{DemParams, DemSolver, ParticleSet, WallSet};
 use crate::imb::ImbCoupling;
 use crate::lbm::{LbmError, LbmSolver};
@@ -158,9 +158,34 @@ impl Validated {
         let substeps = pc
             .substeps
             .unwrap_or_else(|| dem.substeps_for(self.units.dt, DemSolver::STEPS_PER_CONTACT));
-        let imb =
-            ImbCoupling::new(pc.weighting, self.fluid.tau, self.fluid.nx, self.fluid.ny, [px, py]);
-        Ok(sim.with_particles(ParticlePhase::new(dem, imb, substeps)))
+        let method = match &pc.ibm {
+            None => Method::Imb(ImbCoupling::new(
+                pc.weighting,
+                self.fluid.tau,
+                self.fluid.nx,
+                self.fluid.ny,
+                [px, py],
+            )),
+            Some(ibm) => {
+                let radii: Vec<f64> = pc.disks.iter().map(|d| d.radius / self.units.h).collect();
+                let counts: Vec<usize> = radii
+                    .iter()
+                    .map(|r| {
+                        ibm.markers.unwrap_or_else(|| crate::ibm::markers::default_count(2.0 * r))
+                    })
+                    .collect();
+                let grid =
+                    crate::ibm::Grid { nx: self.fluid.nx, ny: self.fluid.ny, periodic: [px, py] };
+                Method::Ibm(Box::new(IbmCoupling::new(
+                    ibm.forcing,
+                    ibm.internal,
+                    &radii,
+                    &counts,
+                    grid,
+                )))
+            }
+        };
+        Ok(sim.with_particles(ParticlePhase::new(dem, method, substeps)))
     }
 
     /// The accepted scenario as JSON (defaults filled in).

@@ -343,7 +343,7 @@ pub enum CouplingMethodSpec {
     /// Immersed moving boundary (Noble & Torczynski partially saturated cells).
     #[default]
     Imb,
-    /// Implicit flexible-forcing immersed boundary (not yet available).
+    /// Implicit flexible-forcing immersed boundary (Dash et al. 2014).
     Ibm,
 }
 
@@ -359,7 +359,7 @@ pub enum WeightingSpec {
 }
 
 /// Coupling settings.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema)]
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSpec {
     /// Method (default `imb`).
@@ -368,6 +368,68 @@ pub struct CouplingSpec {
     /// IMB weighting (default `noble_torczynski`).
     #[serde(default)]
     pub weighting: WeightingSpec,
+    /// IBM markers per disk (default ⌈π D/h⌉, spacing ≈ h).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub markers: Option<usize>,
+    /// IBM delta kernel (default `peskin4`).
+    #[serde(default)]
+    pub kernel: KernelSpec,
+    /// IBM slip tolerance (lattice velocity, default 1e-5).
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// IBM iteration limit (default 100).
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: u32,
+    /// How the fluid inside an IBM particle enters its force (default `grid`).
+    #[serde(default)]
+    pub internal_mass: InternalMassSpec,
+}
+
+impl Default for CouplingSpec {
+    fn default() -> Self {
+        CouplingSpec {
+            method: CouplingMethodSpec::default(),
+            weighting: WeightingSpec::default(),
+            markers: None,
+            kernel: KernelSpec::default(),
+            tolerance: default_tolerance(),
+            max_iterations: default_max_iterations(),
+            internal_mass: InternalMassSpec::default(),
+        }
+    }
+}
+
+fn default_tolerance() -> f64 {
+    1e-5
+}
+fn default_max_iterations() -> u32 {
+    100
+}
+
+/// IBM delta kernel.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum KernelSpec {
+    /// 2-point hat.
+    Hat2,
+    /// 3-point Roma.
+    Roma3,
+    /// 4-point Peskin.
+    #[default]
+    Peskin4,
+    /// 4-point cosine.
+    Cosine4,
+}
+
+/// Internal-fluid treatment of IBM particles.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum InternalMassSpec {
+    /// `∫ u dV` on the grid, weighted by the solid fraction.
+    #[default]
+    Grid,
+    /// `∫ u dV ≈ V_p U_p` (unstable below ρ_s/ρ_f ≈ 1.2).
+    Rigid,
 }
 
 /// Contact law settings (linear spring–dashpot with Coulomb friction).

@@ -5,11 +5,13 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use super::schema::{
-    BoundarySpec, CollisionSpec, CouplingMethodSpec, InitialSpec, ParticleSpec, ProfileSpec,
-    ScenarioFile, VERSION, WeightingSpec,
+    BoundarySpec, CollisionSpec, CouplingMethodSpec, InitialSpec, InternalMassSpec, KernelSpec,
+    ParticleSpec, ProfileSpec, ScenarioFile, VERSION, WeightingSpec,
 };
+use crate::coupling::InternalMass;
 use crate::coupling::MonitorConfig;
 use crate::dem::{ContactModel, Disk};
+use crate::ibm::{DeltaKernel, ForcingConfig};
 use crate::imb::Weighting;
 use crate::lbm::{
     Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT,
@@ -150,6 +152,19 @@ pub struct ParticlesConfig {
     pub gravity: Vec2,
     /// Global damping [1/s].
     pub global_damping: f64,
+    /// IBM settings, when the coupling is IBM (IMB otherwise).
+    pub ibm: Option<IbmConfig>,
+}
+
+/// Validated IBM settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IbmConfig {
+    /// Markers per disk, if fixed by the scenario.
+    pub markers: Option<usize>,
+    /// The forcing iteration.
+    pub forcing: ForcingConfig,
+    /// Internal-fluid treatment.
+    pub internal: InternalMass,
 }
 
 /// Expands the particle list, each disk tagged with the pointer of the item it came from.
@@ -592,13 +607,47 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     // Particles.
     let mut particles = None;
     if !file.particles.is_empty() {
-        if file.coupling.method == CouplingMethodSpec::Ibm {
-            c.error(
-                "/coupling/method",
-                "the immersed boundary coupling is not available in this version",
-                json!("ibm"),
-                "imb",
-            );
+        let cp = &file.coupling;
+        let mut ibm = None;
+        if cp.method == CouplingMethodSpec::Ibm {
+            if !(cp.tolerance.is_finite() && cp.tolerance > 0.0) {
+                c.error(
+                    "/coupling/tolerance",
+                    "must be positive",
+                    json!(cp.tolerance),
+                    "> 0 (lattice velocity)",
+                );
+            }
+            if cp.max_iterations == 0 {
+                c.error("/coupling/max_iterations", "must be at least 1", json!(0), "≥ 1");
+            }
+            if let Some(n) = cp.markers {
+                if n < 3 {
+                    c.error(
+                        "/coupling/markers",
+                        "a disk needs at least 3 markers",
+                        json!(n),
+                        "≥ 3",
+                    );
+                }
+            }
+            ibm = Some(IbmConfig {
+                markers: cp.markers,
+                forcing: ForcingConfig {
+                    kernel: match cp.kernel {
+                        KernelSpec::Hat2 => DeltaKernel::Hat2,
+                        KernelSpec::Roma3 => DeltaKernel::Roma3,
+                        KernelSpec::Peskin4 => DeltaKernel::Peskin4,
+                        KernelSpec::Cosine4 => DeltaKernel::Cosine4,
+                    },
+                    tolerance: cp.tolerance,
+                    max_iterations: cp.max_iterations,
+                },
+                internal: match cp.internal_mass {
+                    InternalMassSpec::Grid => InternalMass::Grid,
+                    InternalMassSpec::Rigid => InternalMass::Rigid,
+                },
+            });
         }
         if file.particles.len() > 100_000 {
             c.error("/particles", "too many items", json!(file.particles.len()), "≤ 100000");
@@ -627,6 +676,49 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             }
             let p = disk.position;
             let r = disk.radius;
+            if let (Some(ibm), true) = (&ibm, h_ok) {
+                let n = ibm
+                    .markers
+                    .unwrap_or_else(|| crate::ibm::markers::default_count(2.0 * r / d.spacing));
+                let spacing = 2.0 * std::f64::consts::PI * r / n as f64 / d.spacing;
+                if spacing < 0.25 {
+                    c.error(
+                        "/coupling/markers",
+                        format!("markers {spacing:.3} h apart: the forcing system is singular"),
+                        json!(n),
+                        &format!(
+                            "≤ {} markers on this disk (spacing ≥ h/4)",
+                            (4.0 * std::f64::consts::PI * r / d.spacing).floor()
+                        ),
+                    );
+                } else if spacing > 2.0 {
+                    c.warn(
+                        "/coupling/markers",
+                        format!(
+                            "markers {spacing:.2} h apart: fluid leaks between them (aim at ≈ h)"
+                        ),
+                        json!(n),
+                    );
+                } else if spacing < 0.5 {
+                    c.warn(
+                        "/coupling/markers",
+                        format!(
+                            "markers {spacing:.2} h apart: dense markers slow the forcing iteration"
+                        ),
+                        json!(n),
+                    );
+                }
+                if ibm.internal == InternalMass::Rigid && disk.density / fl.density < 1.2 {
+                    c.warn(
+                        "/coupling/internal_mass",
+                        format!(
+                            "the rigid-body approximation is unstable at ρ_s/ρ_f = {:.3} < 1.2",
+                            disk.density / fl.density
+                        ),
+                        json!("rigid"),
+                    );
+                }
+            }
             if h_ok {
                 let dh = 2.0 * r / d.spacing;
                 if dh < 4.0 {
@@ -716,6 +808,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                 },
                 gravity: Vec2::from(file.gravity),
                 global_damping: cs.global_damping,
+                ibm,
             });
         }
     }
