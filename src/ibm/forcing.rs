@@ -30,6 +30,20 @@ pub struct ForcingConfig {
     pub tolerance: f64,
     /// Iteration limit (default 100).
     pub max_iterations: u32,
+    /// Scaling of each correction.
+    pub relaxation: Relaxation,
+}
+
+/// How each marker's correction is scaled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Relaxation {
+    /// None: `δU_l` spread as it is (the seed paper's algorithm). The fixed-point iteration
+    /// diverges when markers are sparse (`Δs φ(0)² ≳ 2`) and crawls when they are dense.
+    None,
+    /// Jacobi: `δU_l / A_ll`-style scaling by the row sum `r_l = Σ_x δ_l(x) Σ_k δ_k(x) Δs_k` of
+    /// the interpolation–spreading operator `A = D E`, so that the largest eigenvalue of the
+    /// scaled operator is at most one (after Zhang et al. 2020's `ω ≈ 1/‖A‖∞`). The default.
+    Jacobi,
 }
 
 /// A marker for one step: position, desired velocity, arc length, owner.
@@ -106,6 +120,25 @@ pub fn solve(
     let mut conv = vec![BodyConvergence::default(); n_bodies];
     let mut iterations = 0;
     let mut du = vec![Vec2::ZERO; nodes.len()];
+    // Row sums of A = D E for the Jacobi scaling.
+    let scale: Vec<f64> = match cfg.relaxation {
+        Relaxation::None => vec![1.0; markers.len()],
+        Relaxation::Jacobi => {
+            let mut s_node = vec![0.0; nodes.len()];
+            for (m, st) in markers.iter().zip(&stencils) {
+                for &(k, w) in st {
+                    s_node[k] += w * m.ds;
+                }
+            }
+            stencils
+                .iter()
+                .map(|st| {
+                    let r: f64 = st.iter().map(|&(k, w)| w * s_node[k]).sum();
+                    if r > 0.0 { 1.0 / r } else { 1.0 }
+                })
+                .collect()
+        }
+    };
     loop {
         // Interpolate and measure the slip (gather over markers).
         let slip: Vec<(Vec2, f64)> = markers
@@ -138,7 +171,8 @@ pub fn solve(
         iterations += 1;
         // Spread the slip in marker order, correct the velocity, accumulate forces.
         du.iter_mut().for_each(|d| *d = Vec2::ZERO);
-        for ((m, st), (s, rl)) in markers.iter().zip(&stencils).zip(&slip) {
+        for (((m, st), (s, rl)), a) in markers.iter().zip(&stencils).zip(&slip).zip(&scale) {
+            let s = s.scale(*a);
             for &(k, w) in st {
                 du[k] = du[k] + s.scale(w * m.ds);
             }
@@ -186,8 +220,12 @@ mod tests {
                 }
             })
             .collect();
-        let cfg =
-            ForcingConfig { kernel: DeltaKernel::Peskin4, tolerance: 1e-5, max_iterations: 500 };
+        let cfg = ForcingConfig {
+            kernel: DeltaKernel::Peskin4,
+            tolerance: 1e-5,
+            max_iterations: 500,
+            relaxation: Relaxation::None,
+        };
         let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
         let out = solve(&grid, &cfg, &markers, &[Vec2::new(32.0, 32.0)], &rest);
         assert!(out.convergence[0].converged, "{:?}", out.convergence[0]);
@@ -198,5 +236,41 @@ mod tests {
         // The Eulerian and Lagrangian forces agree (uniform density).
         let eul = out.node_force.iter().fold(Vec2::ZERO, |a, (_, f)| a + *f);
         assert!((eul - out.body_force[0]).norm() < 1e-12 * out.body_force[0].norm());
+    }
+
+    #[test]
+    fn jacobi_scaling_converges_where_the_plain_iteration_diverges() {
+        // Five markers on a ring of radius 12.5 (spacing 15.7 cells): the plain iteration
+        // overshoots and diverges; the Jacobi-scaled one converges.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let (r, n) = (12.5, 5);
+        let markers: Vec<MarkerState> = (0..n)
+            .map(|l| {
+                let a = 2.0 * std::f64::consts::PI * l as f64 / n as f64;
+                MarkerState {
+                    position: Vec2::new(32.0 + r * a.cos(), 32.0 + r * a.sin()),
+                    velocity: Vec2::new(0.0, -0.01),
+                    ds: 2.0 * std::f64::consts::PI * r / n as f64,
+                    body: 0,
+                }
+            })
+            .collect();
+        let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
+        let centre = [Vec2::new(32.0, 32.0)];
+        let mut cfg = ForcingConfig {
+            kernel: DeltaKernel::Peskin4,
+            tolerance: 1e-5,
+            max_iterations: 100,
+            relaxation: Relaxation::None,
+        };
+        let plain = solve(&grid, &cfg, &markers, &centre, &rest);
+        assert!(
+            !plain.convergence[0].converged && plain.convergence[0].residual > 1.0,
+            "{:?}",
+            plain.convergence[0]
+        );
+        cfg.relaxation = Relaxation::Jacobi;
+        let jacobi = solve(&grid, &cfg, &markers, &centre, &rest);
+        assert!(jacobi.convergence[0].converged, "{:?}", jacobi.convergence[0]);
     }
 }

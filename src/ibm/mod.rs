@@ -9,6 +9,6 @@ pub mod markers;
 pub mod transfer;
 
 pub use delta::DeltaKernel;
-pub use forcing::{BodyConvergence, ForcingConfig, ForcingResult, MarkerState, solve};
+pub use forcing::{BodyConvergence, ForcingConfig, ForcingResult, MarkerState, Relaxation, solve};
 pub use markers::Markers;
 pub use transfer::{Grid, interpolate, spread};

@@ -383,6 +383,20 @@ pub struct CouplingSpec {
     /// How the fluid inside an IBM particle enters its force (default `grid`).
     #[serde(default)]
     pub internal_mass: InternalMassSpec,
+    /// Scaling of the IBM corrections (default `jacobi`; `none` is the seed paper's).
+    #[serde(default)]
+    pub relaxation: RelaxationSpec,
+}
+
+/// Scaling of the IBM corrections.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RelaxationSpec {
+    /// Each marker's correction divided by its row sum of the transfer operator.
+    #[default]
+    Jacobi,
+    /// Unscaled (the seed paper's algorithm; diverges for sparse markers).
+    None,
 }
 
 impl Default for CouplingSpec {
@@ -395,6 +409,7 @@ impl Default for CouplingSpec {
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
             internal_mass: InternalMassSpec::default(),
+            relaxation: RelaxationSpec::default(),
         }
     }
 }

@@ -6,12 +6,12 @@ use serde_json::{Value, json};
 
 use super::schema::{
     BoundarySpec, CollisionSpec, CouplingMethodSpec, InitialSpec, InternalMassSpec, KernelSpec,
-    ParticleSpec, ProfileSpec, ScenarioFile, VERSION, WeightingSpec,
+    ParticleSpec, ProfileSpec, RelaxationSpec, ScenarioFile, VERSION, WeightingSpec,
 };
 use crate::coupling::InternalMass;
 use crate::coupling::MonitorConfig;
 use crate::dem::{ContactModel, Disk};
-use crate::ibm::{DeltaKernel, ForcingConfig};
+use crate::ibm::{DeltaKernel, ForcingConfig, Relaxation};
 use crate::imb::Weighting;
 use crate::lbm::{
     Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT,
@@ -642,6 +642,10 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                     },
                     tolerance: cp.tolerance,
                     max_iterations: cp.max_iterations,
+                    relaxation: match cp.relaxation {
+                        RelaxationSpec::Jacobi => Relaxation::Jacobi,
+                        RelaxationSpec::None => Relaxation::None,
+                    },
                 },
                 internal: match cp.internal_mass {
                     InternalMassSpec::Grid => InternalMass::Grid,
