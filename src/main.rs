@@ -326,6 +326,14 @@ fn run_cmd(
         std::fs::write(p, serde_json::to_string_pretty(&s)?)
             .with_context(|| format!("writing {}", p.display()))?;
     }
+    if let Some(ibm) = s.particles.as_ref().and_then(|p| p.ibm.as_ref()) {
+        if ibm.unconverged_steps > 0 {
+            eprintln!(
+                "warning: /coupling/tolerance: the IBM iteration stopped at the limit without reaching the tolerance in {} of {} steps (largest slip {:.3e}); raise /coupling/max_iterations or use fewer markers",
+                ibm.unconverged_steps, s.steps, ibm.residual_max
+            );
+        }
+    }
     if !quiet {
         eprintln!(
             "{}: {} steps, {:.4e} s simulated in {:.2} s ({:.0} MLUPS), mass drift {:.2e}",

@@ -40,3 +40,38 @@ fn settling_disk_matches_wan_and_turek_at_half_resolution() {
     let x = sim.particles().expect("particles").state(0).position.x;
     assert!((x - 0.01).abs() < 1e-9, "drifted to x = {x}");
 }
+
+#[test]
+fn settling_disk_with_ibm_reports_its_iterations() {
+    // Same scene with the immersed boundary (default ⌈πD/h⌉ = 40 markers, Peskin kernel,
+    // Jacobi-scaled corrections). At D/h = 12.5 the diffuse interface adds drag: peak 5.36
+    // cm/s, landing 0.836 s (at the seed's D/h = 25: 5.48 cm/s, 0.799 s). Tolerances: 3 % on
+    // the peak speed, landing within 0.76–0.86 s.
+    let mut v =
+        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    for s in ["domain.spacing=0.0002", "output.every=1", "coupling.method=\"ibm\""] {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    let mut sim = valid.build().expect("build");
+    let mut track: Vec<(f64, f64, f64)> = Vec::new();
+    let mut obs = FnObserver(|f: &Frame<'_>| -> Result<Control, Infallible> {
+        let pp = f.particles.expect("particles");
+        let s = pp.state(0);
+        assert_eq!(pp.ibm_convergence().len(), 1);
+        track.push((f.sim_time, s.position.y, s.velocity.y));
+        Ok(Control::Continue)
+    });
+    let report = sim.run(&mut obs);
+    assert_eq!(report.status, RunStatus::Completed);
+    let peak = track.iter().map(|t| -t.2).fold(0.0, f64::max);
+    assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
+    let landing = track.iter().find(|t| t.1 < 0.0015).map(|t| t.0).expect("the disk lands");
+    assert!((0.76..=0.86).contains(&landing), "landing at {landing} s");
+    let ibm = report.particles.expect("particles").ibm.expect("ibm statistics");
+    assert_eq!(ibm.steps, valid.derived.steps);
+    assert!(ibm.iterations_mean >= 1.0 && ibm.iterations_max <= 100);
+    // Steps that hit the iteration limit are counted, not hidden.
+    assert!(ibm.unconverged_steps <= ibm.steps);
+    assert!(ibm.residual_max.is_finite() && ibm.residual_max > 0.0);
+}
