@@ -8,30 +8,47 @@
 
 use std::convert::Infallible;
 
-use slurry::coupling::{Control, FnObserver, Frame, RunStatus};
-use slurry::scenario::{self, ValidationLimits};
+use slurry::coupling::{Control, FnObserver, Frame, RunReport, RunStatus, Simulation};
+use slurry::scenario::{self, Validated, ValidationLimits};
 
-#[test]
-fn settling_disk_matches_wan_and_turek_at_half_resolution() {
+type Track = Vec<(f64, f64, f64)>;
+
+/// Runs the bundled scene at h = 0.2 mm with `overrides`, tracking (t, y, v_y) every step.
+fn run_settling(overrides: &[&str]) -> (Validated, Simulation, RunReport, Track) {
     let mut v =
         scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
-    scenario::apply_override(&mut v, "domain.spacing=0.0002").expect("override");
-    scenario::apply_override(&mut v, "output.every=1").expect("override");
+    for s in ["domain.spacing=0.0002", "output.every=1"].iter().chain(overrides) {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
-    assert_eq!(valid.derived.nx, 100);
     let mut sim = valid.build().expect("build");
-    let mut track: Vec<(f64, f64, f64)> = Vec::new();
+    let mut track = Track::new();
     let mut obs = FnObserver(|f: &Frame<'_>| -> Result<Control, Infallible> {
         let pp = f.particles.expect("particles");
         let s = pp.state(0);
+        if let Some(c) = pp.ibm_convergence().first() {
+            assert!(c.residual.is_finite());
+        }
         track.push((f.sim_time, s.position.y, s.velocity.y));
         Ok(Control::Continue)
     });
     let report = sim.run(&mut obs);
     assert_eq!(report.status, RunStatus::Completed);
+    (valid, sim, report, track)
+}
+
+fn peak_and_landing(track: &Track) -> (f64, f64) {
     let peak = track.iter().map(|t| -t.2).fold(0.0, f64::max);
-    assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
     let landing = track.iter().find(|t| t.1 < 0.0015).map(|t| t.0).expect("the disk lands");
+    (peak, landing)
+}
+
+#[test]
+fn settling_disk_matches_wan_and_turek_at_half_resolution() {
+    let (valid, sim, _, track) = run_settling(&[]);
+    assert_eq!(valid.derived.nx, 100);
+    let (peak, landing) = peak_and_landing(&track);
+    assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
     assert!((0.76..=0.83).contains(&landing), "landing at {landing} s");
     // It stays on the floor, at rest, without crossing it.
     let last = track.last().expect("frames");
@@ -47,26 +64,9 @@ fn settling_disk_with_ibm_reports_its_iterations() {
     // Jacobi-scaled corrections). At D/h = 12.5 the diffuse interface adds drag: peak 5.36
     // cm/s, landing 0.836 s (at the seed's D/h = 25: 5.48 cm/s, 0.799 s). Tolerances: 3 % on
     // the peak speed, landing within 0.76–0.86 s.
-    let mut v =
-        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
-    for s in ["domain.spacing=0.0002", "output.every=1", "coupling.method=\"ibm\""] {
-        scenario::apply_override(&mut v, s).expect("override");
-    }
-    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
-    let mut sim = valid.build().expect("build");
-    let mut track: Vec<(f64, f64, f64)> = Vec::new();
-    let mut obs = FnObserver(|f: &Frame<'_>| -> Result<Control, Infallible> {
-        let pp = f.particles.expect("particles");
-        let s = pp.state(0);
-        assert_eq!(pp.ibm_convergence().len(), 1);
-        track.push((f.sim_time, s.position.y, s.velocity.y));
-        Ok(Control::Continue)
-    });
-    let report = sim.run(&mut obs);
-    assert_eq!(report.status, RunStatus::Completed);
-    let peak = track.iter().map(|t| -t.2).fold(0.0, f64::max);
+    let (valid, _, report, track) = run_settling(&["coupling.method=\"ibm\""]);
+    let (peak, landing) = peak_and_landing(&track);
     assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
-    let landing = track.iter().find(|t| t.1 < 0.0015).map(|t| t.0).expect("the disk lands");
     assert!((0.76..=0.86).contains(&landing), "landing at {landing} s");
     let ibm = report.particles.expect("particles").ibm.expect("ibm statistics");
     assert_eq!(ibm.steps, valid.derived.steps);

@@ -167,6 +167,24 @@ fn block_velocity<T: Real, const L: usize>(
     (rho, ux, uy)
 }
 
+/// Block `3/2 u²` and `u·F` (zero without force).
+#[inline(always)]
+fn block_usq_uf<T: Real, const L: usize>(
+    ux: &[T; L],
+    uy: &[T; L],
+    force: Option<&[[T; L]; 2]>,
+) -> ([T; L], [T; L]) {
+    let mut usq15 = [T::ZERO; L];
+    let mut uf = [T::ZERO; L];
+    for l in 0..L {
+        usq15[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
+        if let Some(fc) = force {
+            uf[l] = ux[l] * fc[0][l] + uy[l] * fc[1][l];
+        }
+    }
+    (usq15, uf)
+}
+
 /// BGK: `f_i ← f_i − ω (f_i − f_i^eq) + (1 − ω/2) S_i`, `ω = 1/τ`.
 #[derive(Clone, Copy, Debug)]
 pub struct Bgk<T> {
@@ -186,14 +204,7 @@ impl<T: Real> Collide<T> for Bgk<T> {
     #[inline(always)]
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
         let (rho, ux, uy) = block_velocity(f, force);
-        let mut usq15 = [T::ZERO; L];
-        let mut uf = [T::ZERO; L];
-        for l in 0..L {
-            usq15[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
-            if let Some(fc) = force {
-                uf[l] = ux[l] * fc[0][l] + uy[l] * fc[1][l];
-            }
-        }
+        let (usq15, uf) = block_usq_uf(&ux, &uy, force);
         macro_rules! relax {
             ($i:literal) => {
                 for l in 0..L {
@@ -252,14 +263,7 @@ impl<T: Real> Collide<T> for Trt<T> {
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
         let (rho, ux, uy) = block_velocity(f, force);
         let half = T::from_f64(0.5);
-        let mut usq15 = [T::ZERO; L];
-        let mut uf = [T::ZERO; L];
-        for l in 0..L {
-            usq15[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
-            if let Some(fc) = force {
-                uf[l] = ux[l] * fc[0][l] + uy[l] * fc[1][l];
-            }
-        }
+        let (usq15, uf) = block_usq_uf(&ux, &uy, force);
         for l in 0..L {
             let feq0 = feq_i(0, rho[l], T::ZERO, usq15[l]);
             let mut v = f[0][l] - self.omega_p * (f[0][l] - feq0);

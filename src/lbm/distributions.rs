@@ -78,6 +78,25 @@ impl<T: Real> Distributions<T> {
     }
 }
 
+/// A lattice of equilibria with pseudo-random density and velocity (deterministic in
+/// `seed`), for kernel tests.
+#[cfg(test)]
+pub(crate) fn noisy_lattice(nx: usize, ny: usize, seed: u64) -> Distributions<f64> {
+    let mut d = Distributions::zeros(nx, ny);
+    let mut s = seed;
+    for y in 0..ny {
+        for x in 0..nx {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let a = ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.02;
+            let feq = crate::lbm::collision::equilibrium(1.0 + a, 0.03 * a.signum(), -0.5 * a);
+            for i in 0..Q {
+                d.set(x, y, i, feq[i]);
+            }
+        }
+    }
+    d
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

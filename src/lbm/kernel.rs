@@ -209,27 +209,12 @@ mod tests {
     use super::*;
     use crate::lbm::boundary::{Boundaries, Boundary};
     use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt, equilibrium};
-
-    fn noisy(nx: usize, ny: usize) -> Distributions<f64> {
-        let mut d = Distributions::zeros(nx, ny);
-        let mut s = 12345u64;
-        for y in 0..ny {
-            for x in 0..nx {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let a = ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.02;
-                let feq = equilibrium(1.0 + a, 0.03 * a.signum(), -0.5 * a);
-                for i in 0..Q {
-                    d.set(x, y, i, feq[i]);
-                }
-            }
-        }
-        d
-    }
+    use crate::lbm::distributions::noisy_lattice;
 
     fn compare<Op: Collide<f64>>(b: &Boundaries, op: &Op) {
         let (nx, ny) = (37, 11);
         let edges = Edges::<f64>::new(nx, ny, b);
-        let src = noisy(nx, ny);
+        let src = noisy_lattice(nx, ny, 12345);
         let fx: Vec<f64> = (0..nx * ny).map(|k| 1e-5 * (k % 7) as f64).collect();
         let fy: Vec<f64> = (0..nx * ny).map(|k| -1e-5 * (k % 5) as f64).collect();
         let field = FieldForce { fx: &fx, fy: &fy, body: (1e-6, 0.0) };
