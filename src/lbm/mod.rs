@@ -306,21 +306,29 @@ impl<T: Real> LbmSolver<T> {
     /// (lattice units). The sweep runs as usual; the covered cells are then recomputed from
     /// their pre-collision populations, gathered before the sweep.
     pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
-        let pre: Vec<[T; Q]> = solids.iter().map(|c| self.pre_collision(c.x, c.y)).collect();
+        use rayon::prelude::*;
+        let pre: Vec<[T; Q]> = solids.par_iter().map(|c| self.pre_collision(c.x, c.y)).collect();
         let even = self.steps % 2 == 0;
         self.step();
+        // Each covered cell's update is independent: compute in parallel, write in order.
+        let updated: Vec<([T; Q], [f64; 2])> = solids
+            .par_iter()
+            .zip(&pre)
+            .map(|(cell, f)| {
+                let force = self.force_at(cell.x, cell.y);
+                let mut fluid = *f;
+                let tf = (T::from_f64(force.0), T::from_f64(force.1));
+                let forced = force != (0.0, 0.0);
+                match &self.op {
+                    Operator::Bgk(op) => op.collide(&mut fluid, forced.then_some(tf)),
+                    Operator::Trt(op) => op.collide(&mut fluid, forced.then_some(tf)),
+                    Operator::Mrt(op) => op.collide(&mut fluid, forced.then_some(tf)),
+                }
+                psm::collide_psm(f, &fluid, force, cell)
+            })
+            .collect();
         exchange.clear();
-        for (cell, f) in solids.iter().zip(&pre) {
-            let force = self.force_at(cell.x, cell.y);
-            let mut fluid = *f;
-            let tf = (T::from_f64(force.0), T::from_f64(force.1));
-            let forced = force != (0.0, 0.0);
-            match &self.op {
-                Operator::Bgk(op) => op.collide(&mut fluid, forced.then_some(tf)),
-                Operator::Trt(op) => op.collide(&mut fluid, forced.then_some(tf)),
-                Operator::Mrt(op) => op.collide(&mut fluid, forced.then_some(tf)),
-            }
-            let (out, fs) = psm::collide_psm(f, &fluid, force, cell);
+        for (cell, (out, fs)) in solids.iter().zip(updated) {
             for (i, v) in out.iter().enumerate() {
                 self.write_output(cell.x, cell.y, i, *v, even);
             }
