@@ -75,3 +75,39 @@ fn settling_disk_with_ibm_reports_its_iterations() {
     assert!(ibm.unconverged_steps <= ibm.steps);
     assert!(ibm.residual_max.is_finite() && ibm.residual_max > 0.0);
 }
+
+#[test]
+fn coupled_runs_are_bit_identical_on_one_and_two_threads() {
+    // Both couplings, 150 steps of the settling disk at h = 0.2 mm: particle state and fluid
+    // populations must not depend on the thread count.
+    for method in ["imb", "ibm"] {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+            pool.install(|| {
+                let mut v =
+                    scenario::parse_value(scenario::bundled("settling-disk").expect("bundled"))
+                        .expect("json");
+                for s in [
+                    "domain.spacing=0.0002",
+                    "time.duration=0.06",
+                    &format!("coupling.method=\"{method}\""),
+                ] {
+                    scenario::apply_override(&mut v, s).expect("override");
+                }
+                let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+                let mut sim = valid.build().expect("build");
+                let report = sim.run(&mut slurry::coupling::NullObserver);
+                assert_eq!(report.status, RunStatus::Completed);
+                let s = sim.particles().expect("particles").state(0);
+                (s, sim.fluid().distributions())
+            })
+        };
+        let (s1, f1) = run(1);
+        let (s2, f2) = run(2);
+        assert_eq!(s1, s2, "{method}");
+        assert!(
+            f1.as_slice().iter().zip(f2.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{method}"
+        );
+    }
+}
