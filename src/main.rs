@@ -329,7 +329,7 @@ fn run_cmd(
     if let Some(ibm) = s.particles.as_ref().and_then(|p| p.ibm.as_ref()) {
         if ibm.unconverged_steps > 0 {
             eprintln!(
-                "warning: /coupling/tolerance: the IBM iteration stopped at the limit without reaching the tolerance in {} of {} steps (largest slip {:.3e}); raise /coupling/max_iterations or use fewer markers",
+                "warning: /coupling/tolerance: the IBM iteration stopped at the limit without reaching the tolerance in {} of {} steps (largest slip {:.3e}); raise /coupling/max_iterations, or see /coupling/relaxation and /coupling/markers",
                 ibm.unconverged_steps, s.steps, ibm.residual_max
             );
         }

@@ -111,3 +111,35 @@ fn coupled_runs_are_bit_identical_on_one_and_two_threads() {
         );
     }
 }
+
+#[test]
+fn a_diverging_ibm_iteration_fails_the_run_with_its_diagnosis() {
+    // Five markers 15.7 cells apart with the seed's unscaled iteration overshoot at once; the
+    // run must stop with the particle, the slip and a cure, not carry on with a runaway force.
+    let mut v =
+        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    for s in [
+        "coupling.method=\"ibm\"",
+        "coupling.markers=5",
+        "coupling.relaxation=\"none\"",
+        "time.duration=0.001",
+    ] {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    assert!(
+        valid.warnings.iter().any(|w| w.pointer == "/coupling/markers"),
+        "sparse markers are warned"
+    );
+    let mut sim = valid.build().expect("build");
+    let report = sim.run(&mut slurry::coupling::NullObserver);
+    match &report.status {
+        RunStatus::ParticlesFailed(
+            e @ slurry::coupling::ParticleError::IbmDiverged { particle: 0, .. },
+        ) => {
+            assert!(e.to_string().contains("jacobi"), "{e}");
+        }
+        other => panic!("expected an IBM divergence, got {other:?}"),
+    }
+    assert!(report.steps < valid.derived.steps);
+}

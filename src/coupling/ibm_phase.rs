@@ -96,6 +96,11 @@ impl IbmCoupling {
         }
     }
 
+    /// Marker spacing of particle `k` in cells.
+    pub(crate) fn spacing(&self, k: usize) -> f64 {
+        self.ds[k]
+    }
+
     /// Markers of the current rigid-body state (lattice units; `scale` = 1/h, `vscale` =
     /// Δt/h).
     fn markers(

@@ -140,6 +140,30 @@ impl ParticlePhase {
     }
 }
 
+/// Why the particle stages stopped a run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ParticleError {
+    /// The DEM failed.
+    #[error(transparent)]
+    Dem(#[from] DemError),
+    /// The IBM forcing iteration diverged instead of converging.
+    #[error(
+        "IBM forcing diverged at step {step} for particle {particle}: marker slip {residual:.3e} (lattice velocity) after {iterations} iterations; markers {spacing:.2} h apart — use coupling.relaxation = \"jacobi\" or about π D/h markers"
+    )]
+    IbmDiverged {
+        /// Fluid step.
+        step: u64,
+        /// Particle id.
+        particle: u32,
+        /// Final slip.
+        residual: f64,
+        /// Iterations done.
+        iterations: u32,
+        /// Marker spacing in cells.
+        spacing: f64,
+    },
+}
+
 /// How often and how strictly the run is watched.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MonitorConfig {
@@ -166,8 +190,9 @@ pub enum RunStatus {
     Diverged(LbmError),
     /// The observer failed.
     Failed(String),
-    /// The particles misbehaved (overlap too deep, non-finite state).
-    ParticlesFailed(DemError),
+    /// The particles or their coupling misbehaved (overlap too deep, non-finite state, IBM
+    /// iteration diverging).
+    ParticlesFailed(ParticleError),
 }
 
 impl RunStatus {
@@ -440,7 +465,7 @@ impl Simulation {
     }
 
     /// One step of the stages that move the physics (1–4 of [`stage`]).
-    fn coupled_step(&mut self) -> Result<(), DemError> {
+    fn coupled_step(&mut self) -> Result<(), ParticleError> {
         let Some(pp) = self.particles.as_mut() else {
             let t0 = Instant::now();
             self.fluid.step();
@@ -455,7 +480,24 @@ impl Simulation {
                     pp.map(&self.units);
                 }
             }
-            Method::Ibm(ibm) => ibm.force(pp.dem.particles(), &mut self.fluid, h, dt),
+            Method::Ibm(ibm) => {
+                ibm.force(pp.dem.particles(), &mut self.fluid, h, dt);
+                // A slip of the order of the lattice speed means the iteration ran away.
+                if let Some((k, c)) = ibm
+                    .convergence
+                    .iter()
+                    .enumerate()
+                    .find(|(_, c)| !(c.residual.is_finite() && c.residual < 0.1))
+                {
+                    return Err(ParticleError::IbmDiverged {
+                        step: self.fluid.steps() + 1,
+                        particle: pp.dem.particles().id(k).0,
+                        residual: c.residual,
+                        iterations: c.iterations,
+                        spacing: ibm.spacing(k),
+                    });
+                }
+            }
         }
         let t1 = Instant::now();
         self.timings.add(Stage::MapSolids, t1 - t0);
