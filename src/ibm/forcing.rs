@@ -26,7 +26,11 @@ use crate::math::Vec2;
 pub struct ForcingConfig {
     /// Delta kernel (default Peskin 4-point).
     pub kernel: DeltaKernel,
-    /// Largest marker slip accepted (lattice velocity, default 1e-5).
+    /// Largest marker slip accepted, relative to the body's velocity scale (default 1e-5). The
+    /// scale is the largest of the markers' desired speeds and the fluid speeds interpolated
+    /// at them before the first correction; a relative rule does not change meaning with Δt
+    /// (an absolute slip in lattice units would: at small Δt every slip is below 1e-5 and no
+    /// force is ever applied).
     pub tolerance: f64,
     /// Iteration limit (default 100).
     pub max_iterations: u32,
@@ -64,7 +68,7 @@ pub struct MarkerState {
 pub struct BodyConvergence {
     /// Iterations until the body's largest slip fell below the tolerance (or the limit).
     pub iterations: u32,
-    /// Largest slip of its markers after the last correction.
+    /// Largest slip of its markers after the last correction (lattice velocity).
     pub residual: f64,
     /// Whether the tolerance was met.
     pub converged: bool,
@@ -120,6 +124,7 @@ pub fn solve(
     let mut conv = vec![BodyConvergence::default(); n_bodies];
     let mut iterations = 0;
     let mut du = vec![Vec2::ZERO; nodes.len()];
+    let mut speed_scale = vec![0.0f64; n_bodies];
     // Row sums of A = D E for the Jacobi scaling.
     let scale: Vec<f64> = match cfg.relaxation {
         Relaxation::None => vec![1.0; markers.len()],
@@ -157,10 +162,15 @@ pub fn solve(
         let mut residual = vec![0.0f64; n_bodies];
         for (m, (s, _)) in markers.iter().zip(&slip) {
             residual[m.body] = residual[m.body].max(s.norm());
+            if iterations == 0 {
+                let fluid = (m.velocity - *s).norm();
+                speed_scale[m.body] = speed_scale[m.body].max(m.velocity.norm()).max(fluid);
+            }
         }
         for b in 0..n_bodies {
             conv[b].residual = residual[b];
-            if !conv[b].converged && residual[b] < cfg.tolerance {
+            let limit = (cfg.tolerance * speed_scale[b]).max(1e-15);
+            if !conv[b].converged && residual[b] <= limit {
                 conv[b].converged = true;
                 conv[b].iterations = iterations;
             }
@@ -222,7 +232,7 @@ mod tests {
             .collect();
         let cfg = ForcingConfig {
             kernel: DeltaKernel::Peskin4,
-            tolerance: 1e-5,
+            tolerance: 1e-3,
             max_iterations: 500,
             relaxation: Relaxation::None,
         };

@@ -138,6 +138,8 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let rows = rows_per_task(nx, ny);
     let tasks = ny.div_ceil(rows);
     (0..tasks).into_par_iter().for_each(|task| {
+        // Rebind so the closure captures the `Send` wrapper, not its raw-pointer field.
+        #[allow(clippy::redundant_locals)]
         let ptr = ptr;
         for y in task * rows..((task + 1) * rows).min(ny) {
             let full = nx >= 3 && edges.row_has_full_neighbours(y);
@@ -249,7 +251,7 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 mod tests {
     use super::*;
     use crate::lbm::boundary::{Boundaries, Boundary};
-    use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt, equilibrium};
+    use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt};
     use crate::lbm::distributions::noisy_lattice;
     use crate::lbm::kernel::{FieldForce, stream_collide};
 

@@ -180,6 +180,8 @@ impl<T: Real> LbmSolver<T> {
         if nx == 0 || ny == 0 {
             return Err(LbmError::InvalidParams(format!("lattice {nx}×{ny} has no cells")));
         }
+        // Written so that a NaN τ is rejected too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(params.tau > 0.5) {
             return Err(LbmError::InvalidParams(format!("τ = {} must exceed 1/2", params.tau)));
         }

@@ -98,15 +98,15 @@ mod tests {
     #[test]
     fn sets_nested_keys_and_parses_values() {
         let mut v = json!({"fluid": {"viscosity": 1e-6}, "time": {"dt": 1e-4, "duration": 1.0}});
-        apply_override(&mut v, "fluid.collision=mrt").unwrap();
-        apply_override(&mut v, "fluid.body_force=[1.5, 0]").unwrap();
-        apply_override(&mut v, "time.tau=0.6").unwrap();
-        apply_override(&mut v, "output.every=10").unwrap();
+        apply_override(&mut v, "fluid.collision=mrt").expect("set");
+        apply_override(&mut v, "fluid.body_force=[1.5, 0]").expect("set");
+        apply_override(&mut v, "time.tau=0.6").expect("set");
+        apply_override(&mut v, "output.every=10").expect("set");
         assert_eq!(v["fluid"]["collision"], json!("mrt"));
         assert_eq!(v["fluid"]["body_force"], json!([1.5, 0]));
         assert_eq!(v["time"], json!({"tau": 0.6, "duration": 1.0}));
         assert_eq!(v["output"]["every"], json!(10));
-        apply_override(&mut v, "fluid.body_force.1=2").unwrap();
+        apply_override(&mut v, "fluid.body_force.1=2").expect("set");
         assert_eq!(v["fluid"]["body_force"], json!([1.5, 2]));
     }
 

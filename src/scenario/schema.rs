@@ -374,7 +374,7 @@ pub struct CouplingSpec {
     /// IBM delta kernel (default `peskin4`).
     #[serde(default)]
     pub kernel: KernelSpec,
-    /// IBM slip tolerance (lattice velocity, default 1e-5).
+    /// IBM slip tolerance, relative to the particle's velocity scale (default 1e-5).
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
     /// IBM iteration limit (default 100).

@@ -368,7 +368,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         }
     }
     if let Some((_, tau, ptr)) = dt_tau {
-        if !(tau > 0.5) {
+        if tau.is_nan() || tau <= 0.5 {
             c.error(ptr, "the resulting τ must exceed 1/2", json!(tau), "τ > 0.5");
             dt_tau = None;
         } else if tau < 0.51 {
@@ -743,7 +743,8 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             }
             let inside =
                 |v: f64, len: f64, periodic: bool| periodic || (v - r >= 0.0 && v + r <= len);
-            if !(p.x.is_finite() && p.y.is_finite())
+            if !p.x.is_finite()
+                || !p.y.is_finite()
                 || !inside(p.x, d.width, periodic_x)
                 || !inside(p.y, d.height, periodic_y)
             {

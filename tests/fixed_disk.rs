@@ -1,0 +1,46 @@
+//! A fixed disk in a periodic box driven by a body force: the fluid drags it downstream, and
+//! at steady state the drag balances the force put into the fluid (momentum balance). With
+//! IMB the body force acts on the fluid weighted by 1 − B, so the drag is G times the fluid
+//! area; with IBM the fluid inside the disk is forced too, so the drag is G times the whole
+//! box. Steady after 0.2 s (≈ 20 viscous times of the gap at ν = 1e-4 m²/s); measured to 1e-8
+//! for both, tolerance 1e-6.
+
+use slurry::coupling::{NullObserver, RunStatus};
+use slurry::scenario::{self, ValidationLimits};
+
+fn drag(method: &str) -> (f64, f64) {
+    let mut v =
+        scenario::parse_value(scenario::bundled("packed-bed").expect("bundled")).expect("json");
+    for s in [
+        "domain.width=0.004",
+        "domain.height=0.004",
+        "time.duration=0.2",
+        "time.tau=1.5",
+        "fluid.viscosity=1e-4",
+        "coupling.markers=20",
+        "particles=[{\"type\":\"disk\",\"position\":[0.002,0.002],\"radius\":0.0006,\"density\":3000,\"fixed\":true}]",
+        &format!("coupling.method=\"{method}\""),
+    ] {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    let mut sim = valid.build().expect("build");
+    let report = sim.run(&mut NullObserver);
+    assert_eq!(report.status, RunStatus::Completed);
+    let f = report.particles.expect("particles").total_hydro_force;
+    (f.x, f.y)
+}
+
+#[test]
+fn a_fixed_disk_is_dragged_downstream_and_balances_the_driving_force() {
+    let g = 100.0; // N/m³, packed-bed.json
+    let box_area = 0.004 * 0.004;
+    let disk_area = std::f64::consts::PI * 0.0006f64.powi(2);
+    for (method, area) in [("imb", box_area - disk_area), ("ibm", box_area)] {
+        let (fx, fy) = drag(method);
+        let want = g * area;
+        assert!(fx > 0.0, "{method}: drag {fx} points upstream");
+        assert!(fy.abs() < 1e-3 * fx, "{method}: lift {fy}");
+        assert!((fx / want - 1.0).abs() < 1e-6, "{method}: drag {fx:e} N/m vs G·A = {want:e}");
+    }
+}
