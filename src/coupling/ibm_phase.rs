@@ -10,7 +10,7 @@
 //! `∫ u dV ≈ V_p U_p` (Feng & Michaelides 2004), unstable for ρ_s/ρ_f below about 1.2.
 
 use crate::dem::ParticleSet;
-use crate::ibm::{BodyConvergence, ForcingConfig, Grid, MarkerState, solve};
+use crate::ibm::{BodyConvergence, ForcingConfig, Grid, MarkerState, Markers, solve};
 use crate::imb::for_each_covered_cell;
 use crate::lbm::LbmSolver;
 use crate::math::Vec2;
@@ -29,9 +29,8 @@ pub enum InternalMass {
 pub struct IbmCoupling {
     cfg: ForcingConfig,
     internal: InternalMass,
-    /// Marker offsets per particle at angle 0 (lattice units), and arc lengths.
-    offsets: Vec<Vec<Vec2>>,
-    ds: Vec<f64>,
+    /// Marker offsets at angle 0 and arc lengths (lattice units), a range per particle.
+    layout: Markers,
     grid: Grid,
     /// Nodes that received a force last step (zeroed before the next).
     forced: Vec<(usize, usize)>,
@@ -62,25 +61,11 @@ impl IbmCoupling {
         counts: &[usize],
         grid: Grid,
     ) -> Self {
-        let mut offsets = Vec::new();
-        let mut ds = Vec::new();
-        for (&r, &n) in radii.iter().zip(counts) {
-            offsets.push(
-                (0..n)
-                    .map(|l| {
-                        let a = 2.0 * std::f64::consts::PI * l as f64 / n as f64;
-                        Vec2::new(r * a.cos(), r * a.sin())
-                    })
-                    .collect(),
-            );
-            ds.push(2.0 * std::f64::consts::PI * r / n as f64);
-        }
         let n = radii.len();
         IbmCoupling {
             cfg,
             internal,
-            offsets,
-            ds,
+            layout: Markers::on_disks(radii, counts),
             grid,
             forced: Vec::new(),
             previous: None,
@@ -98,7 +83,7 @@ impl IbmCoupling {
 
     /// Marker spacing of particle `k` in cells.
     pub(crate) fn spacing(&self, k: usize) -> f64 {
-        self.ds[k]
+        self.layout.spacing(k)
     }
 
     /// Markers of the current rigid-body state (lattice units; `scale` = 1/h, `vscale` =
@@ -118,12 +103,14 @@ impl IbmCoupling {
             let v = p.velocity(i).scale(vscale);
             let w = p.omega(i) * dt;
             let (s, co) = p.angle(i).sin_cos();
-            for off in &self.offsets[i] {
+            let m = &self.layout;
+            for l in m.ranges[i]..m.ranges[i + 1] {
+                let off = m.offset[l];
                 let r = Vec2::new(co * off.x - s * off.y, s * off.x + co * off.y);
                 out.push(MarkerState {
                     position: c + r,
                     velocity: Vec2::new(v.x - w * r.y, v.y + w * r.x),
-                    ds: self.ds[i],
+                    ds: m.ds[l],
                     body: i,
                 });
             }

@@ -5,7 +5,7 @@ pub mod ibm_phase;
 pub mod observer;
 pub mod stage;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 pub use observer::{Control, FnObserver, Frame, NullObserver, Observer};
 pub use stage::{Stage, StageTimings};
@@ -538,10 +538,5 @@ impl Simulation {
     /// Wall time per stage so far.
     pub fn timings(&self) -> &StageTimings {
         &self.timings
-    }
-
-    /// Total time spent in the loop's stages.
-    pub fn busy_time(&self) -> Duration {
-        Stage::ALL.iter().map(|s| self.timings.get(*s)).sum()
     }
 }

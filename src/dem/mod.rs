@@ -84,9 +84,8 @@ pub struct DemSolver {
     grid: CellList,
     time: f64,
     forces_ready: bool,
-    /// Scratch: velocities and spins at the start of the current sub-step.
+    /// Scratch: velocities at the start of the current sub-step.
     start_velocity: Vec<Vec2>,
-    start_omega: Vec<f64>,
 }
 
 /// Key offset for wall contacts in the history map.
@@ -104,7 +103,6 @@ impl DemSolver {
             time: 0.0,
             forces_ready: false,
             start_velocity: Vec::new(),
-            start_omega: Vec::new(),
         }
     }
 
@@ -187,7 +185,6 @@ impl DemSolver {
             self.forces_ready = true;
         }
         self.start_velocity.clone_from(&self.particles.velocity);
-        self.start_omega.clone_from(&self.particles.omega);
         self.kick(0.5 * h, hydro_force, hydro_torque);
         self.particles.drift(h, self.params.periodic);
         self.compute_forces(h)?;

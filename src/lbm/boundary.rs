@@ -134,10 +134,8 @@ pub(crate) struct Edges<T> {
     right: EdgeRule<T>,
     bottom: EdgeRule<T>,
     top: EdgeRule<T>,
-    left_b: Boundary,
-    right_b: Boundary,
-    bottom_b: Boundary,
-    top_b: Boundary,
+    /// Corner priority of left, right, bottom, top ([`Boundary`]'s wall > open > periodic).
+    priority: [u8; 4],
 }
 
 fn bounce_terms<T: Real>(u: [f64; 2]) -> [T; 9] {
@@ -182,16 +180,19 @@ impl<T: Real> Edges<T> {
             right: rule(&b.right, ny),
             bottom: rule(&b.bottom, nx),
             top: rule(&b.top, nx),
-            left_b: b.left.clone(),
-            right_b: b.right.clone(),
-            bottom_b: b.bottom.clone(),
-            top_b: b.top.clone(),
+            priority: [
+                b.left.priority(),
+                b.right.priority(),
+                b.bottom.priority(),
+                b.top.priority(),
+            ],
         }
     }
 
     /// `true` when row `y`'s vertical neighbours all exist (in the domain or periodic images).
     pub fn row_has_full_neighbours(&self, y: usize) -> bool {
-        (y > 0 || self.bottom_b.is_periodic()) && (y + 1 < self.ny || self.top_b.is_periodic())
+        let periodic = |r: &EdgeRule<T>| matches!(r, EdgeRule::Periodic);
+        (y > 0 || periodic(&self.bottom)) && (y + 1 < self.ny || periodic(&self.top))
     }
 
     /// Source row of a population with vertical velocity `cy` arriving at row `y`, when it exists.
@@ -207,23 +208,23 @@ impl<T: Real> Edges<T> {
         let sx = x as i64 - C[i][0] as i64;
         let sy = y as i64 - C[i][1] as i64;
         let cross_x = if sx < 0 {
-            Some((&self.left, &self.left_b, y))
+            Some((&self.left, self.priority[0], y))
         } else if sx >= self.nx as i64 {
-            Some((&self.right, &self.right_b, y))
+            Some((&self.right, self.priority[1], y))
         } else {
             None
         };
         let cross_y = if sy < 0 {
-            Some((&self.bottom, &self.bottom_b, x))
+            Some((&self.bottom, self.priority[2], x))
         } else if sy >= self.ny as i64 {
-            Some((&self.top, &self.top_b, x))
+            Some((&self.top, self.priority[3], x))
         } else {
             None
         };
         let chosen = match (cross_x, cross_y) {
             (None, None) => None,
             (Some(a), None) | (None, Some(a)) => Some(a),
-            (Some(a), Some(b)) => Some(if b.1.priority() >= a.1.priority() { b } else { a }),
+            (Some(a), Some(b)) => Some(if b.1 >= a.1 { b } else { a }),
         };
         match chosen {
             None => Link::Cell(sx as usize, sy as usize),

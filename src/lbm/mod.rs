@@ -460,9 +460,6 @@ impl<T: Real> LbmSolver<T> {
         }
         out
     }
-
-    /// Population count per cell (`Q = 9`).
-    pub const Q: usize = Q;
 }
 
 /// What would cure a divergence, given the model and the failing quantity.

@@ -460,19 +460,10 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         (Side::Bottom, &b.bottom),
         (Side::Top, &b.top),
     ];
-    for (pair, (s1, s2)) in [(0, (Side::Left, Side::Right)), (1, (Side::Bottom, Side::Top))] {
-        let _ = pair;
-        let p1 = matches!(
-            sides.iter().find(|(s, _)| *s == s1).map(|x| x.1),
-            Some(BoundarySpec::Periodic)
-        );
-        let p2 = matches!(
-            sides.iter().find(|(s, _)| *s == s2).map(|x| x.1),
-            Some(BoundarySpec::Periodic)
-        );
+    for ((s1, b1), (s2, b2)) in [(sides[0], sides[1]), (sides[2], sides[3])] {
+        let (p1, p2) = (*b1 == BoundarySpec::Periodic, *b2 == BoundarySpec::Periodic);
         if p1 != p2 {
-            let lonely = if p1 { s1 } else { s2 };
-            let other = if p1 { s2 } else { s1 };
+            let (lonely, other) = if p1 { (s1, s2) } else { (s2, s1) };
             c.error(
                 &format!("/domain/boundaries/{}", lonely.name()),
                 format!("periodic side without its pair: {} is not periodic", other.name()),
