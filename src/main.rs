@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use slurry::coupling::{Control, Frame, Observer, RunStatus};
 use slurry::lbm::{Boundaries, CollisionModel, FluidParams, LbmSolver, MrtRates, Streaming};
-use slurry::output::RunSummary;
+use slurry::output::{Recorder, RecorderInfo, RunSummary};
 use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimits};
 
 #[derive(Parser)]
@@ -43,6 +43,13 @@ enum Command {
     Run {
         /// Scenario JSON file, or the name of a bundled scenario.
         scenario: PathBuf,
+        /// Write the MCAP recording here (default: NAME.mcap in the current directory, NAME
+        /// the scenario's name or file stem).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Record nothing (no MCAP file).
+        #[arg(long, conflicts_with = "out")]
+        no_record: bool,
         /// Write the run summary (JSON) here.
         #[arg(long)]
         summary: Option<PathBuf>,
@@ -126,8 +133,9 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
         Command::Validate { scenario, json, set, max_memory_mib } => {
             validate_cmd(&scenario, json, &set, max_memory_mib)
         }
-        Command::Run { scenario, summary, set, quiet, trace, max_memory_mib } => {
-            run_cmd(&scenario, summary.as_deref(), &set, quiet, trace.as_deref(), max_memory_mib)
+        Command::Run { scenario, out, no_record, summary, set, quiet, trace, max_memory_mib } => {
+            let opts = RunOpts { out, no_record, summary, quiet, trace, mem: max_memory_mib };
+            run_cmd(&scenario, &set, &opts)
         }
         Command::Bench { nx, ny, steps, collision, threads, streaming, repeat, json } => {
             let streaming = match streaming {
@@ -213,21 +221,69 @@ fn validate_cmd(path: &Path, json: bool, set: &[String], mem: u64) -> Result<Exi
     }
 }
 
-/// Prints progress lines to stderr at most every two seconds, and optionally traces the
-/// moving particles to CSV.
-struct Progress {
-    total: u64,
-    start: Instant,
-    last: Instant,
-    cells: f64,
-    quiet: bool,
-    trace: Option<std::io::BufWriter<std::fs::File>>,
+/// Why the command line's observer failed.
+#[derive(Debug, thiserror::Error)]
+enum CliObserveError {
+    #[error("writing the trace: {0}")]
+    Trace(#[from] std::io::Error),
+    #[error(transparent)]
+    Record(#[from] slurry::output::OutputError),
 }
 
-impl Observer for Progress {
-    type Error = std::io::Error;
+/// Progress on stderr (a bar redrawn in place on a terminal, a line every two seconds
+/// otherwise), the optional CSV trace of the moving particles, and the MCAP recording.
+struct CliObserver {
+    total: u64,
+    start: Instant,
+    last: Option<Instant>,
+    cells: f64,
+    quiet: bool,
+    terminal: bool,
+    trace: Option<std::io::BufWriter<std::fs::File>>,
+    recorder: Option<Recorder>,
+}
+
+impl CliObserver {
+    fn progress(&mut self, frame: &Frame<'_>) {
+        let now = Instant::now();
+        let gap = if self.terminal { 0.2 } else { 2.0 };
+        let due = self.last.is_none_or(|l| now.duration_since(l).as_secs_f64() >= gap);
+        if !due && frame.step != self.total {
+            return;
+        }
+        self.last = Some(now);
+        let el = now.duration_since(self.start).as_secs_f64();
+        let rate = frame.step as f64 / el.max(1e-9);
+        let eta = (self.total - frame.step) as f64 / rate.max(1e-9);
+        let frac = frame.step as f64 / self.total.max(1) as f64;
+        let text = format!(
+            "step {}/{} ({:.1} %)  t = {:.4e} s  {:.0} MLUPS  ETA {:.0} s",
+            frame.step,
+            self.total,
+            100.0 * frac,
+            frame.sim_time,
+            self.cells * rate / 1e6,
+            eta
+        );
+        if self.terminal {
+            let filled = (frac * 30.0).round() as usize;
+            eprint!("\r[{}{}] {text}\x1b[K", "#".repeat(filled), "-".repeat(30 - filled.min(30)));
+            if frame.step == self.total {
+                eprintln!();
+            }
+        } else {
+            eprintln!("{text}");
+        }
+    }
+}
+
+impl Observer for CliObserver {
+    type Error = CliObserveError;
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error> {
         use std::io::Write;
+        if let Some(r) = self.recorder.as_mut() {
+            r.observe(frame)?;
+        }
         if let (Some(w), Some(pp)) = (self.trace.as_mut(), frame.particles) {
             let p = pp.dem().particles();
             for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
@@ -247,51 +303,38 @@ impl Observer for Progress {
                 )?;
             }
         }
-        if self.quiet {
-            return Ok(Control::Continue);
-        }
-        let now = Instant::now();
-        if now.duration_since(self.last).as_secs_f64() >= 2.0 || frame.step == self.total {
-            self.last = now;
-            let el = now.duration_since(self.start).as_secs_f64();
-            let rate = frame.step as f64 / el.max(1e-9);
-            let eta = (self.total - frame.step) as f64 / rate.max(1e-9);
-            eprintln!(
-                "step {}/{} ({:.1} %)  t = {:.4e} s  {:.0} MLUPS  ETA {:.0} s",
-                frame.step,
-                self.total,
-                100.0 * frame.step as f64 / self.total as f64,
-                frame.sim_time,
-                self.cells * rate / 1e6,
-                eta
-            );
+        if !self.quiet {
+            self.progress(frame);
         }
         Ok(Control::Continue)
     }
 }
 
-fn run_cmd(
-    path: &Path,
-    summary: Option<&Path>,
-    set: &[String],
+struct RunOpts {
+    out: Option<PathBuf>,
+    no_record: bool,
+    summary: Option<PathBuf>,
     quiet: bool,
-    trace: Option<&Path>,
+    trace: Option<PathBuf>,
     mem: u64,
-) -> Result<ExitCode> {
-    let v = match load(path, set, mem)? {
+}
+
+fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
+    use std::io::IsTerminal;
+    let v = match load(path, set, o.mem)? {
         Ok(v) => v,
         Err(e) => {
             print_issues(&e);
             return Ok(ExitCode::from(2));
         }
     };
-    if !quiet {
+    if !o.quiet {
         for w in v.warnings.iter().filter(|w| w.severity == Severity::Warning) {
             eprintln!("{w}");
         }
     }
     let mut sim = v.build().context("building the simulation")?;
-    let trace = match trace {
+    let trace = match &o.trace {
         Some(t) => {
             use std::io::Write;
             let mut w = std::io::BufWriter::new(
@@ -302,27 +345,38 @@ fn run_cmd(
         }
         None => None,
     };
-    let report = if quiet && trace.is_none() {
-        sim.run(&mut slurry::coupling::NullObserver)
+    let recorder = if o.no_record {
+        None
     } else {
-        let now = Instant::now();
-        let mut p = Progress {
-            total: v.derived.steps,
-            start: now,
-            last: now,
-            cells: (v.derived.nx * v.derived.ny) as f64,
-            quiet,
-            trace,
-        };
-        let r = sim.run(&mut p);
-        if let Some(mut w) = p.trace.take() {
-            use std::io::Write;
-            w.flush()?;
-        }
-        r
+        let out = o.out.clone().unwrap_or_else(|| {
+            let stem = v.file.name.clone().unwrap_or_else(|| {
+                path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned())
+            });
+            PathBuf::from(format!("{stem}.mcap"))
+        });
+        Some(Recorder::create(&out, &v, &RecorderInfo::default())?)
+    };
+    let mut obs = CliObserver {
+        total: v.derived.steps,
+        start: Instant::now(),
+        last: None,
+        cells: (v.derived.nx * v.derived.ny) as f64,
+        quiet: o.quiet,
+        terminal: std::io::stderr().is_terminal(),
+        trace,
+        recorder,
+    };
+    let report = sim.run(&mut obs);
+    if let Some(mut w) = obs.trace.take() {
+        use std::io::Write;
+        w.flush()?;
+    }
+    let recorded = match obs.recorder.take() {
+        Some(r) => Some(r.finish(&report)?),
+        None => None,
     };
     let s = RunSummary::new(&v, &report);
-    if let Some(p) = summary {
+    if let Some(p) = &o.summary {
         std::fs::write(p, serde_json::to_string_pretty(&s)?)
             .with_context(|| format!("writing {}", p.display()))?;
     }
@@ -334,11 +388,14 @@ fn run_cmd(
             );
         }
     }
-    if !quiet {
+    if !o.quiet {
         eprintln!(
             "{}: {} steps, {:.4e} s simulated in {:.2} s ({:.0} MLUPS), mass drift {:.2e}",
             s.status, s.steps, s.sim_time, s.wall_time, s.mlups, s.fluid.mass_drift
         );
+        if let Some(p) = &recorded {
+            eprintln!("recorded {}", p.display());
+        }
     }
     match &report.status {
         RunStatus::Completed | RunStatus::Stopped => Ok(ExitCode::SUCCESS),

@@ -421,6 +421,27 @@ impl Simulation {
     }
 
     fn run_loop<O: Observer>(&mut self, observer: &mut O) -> RunStatus {
+        if self.fluid.steps() == 0 {
+            // The initial state, so a recording starts at t = 0.
+            let t = Instant::now();
+            let stats = self.last_stats;
+            let r = observer.observe(&Frame {
+                step: 0,
+                sim_time: 0.0,
+                dt: self.units.dt,
+                units: &self.units,
+                fluid: &self.fluid,
+                particles: self.particles.as_ref(),
+                stats: Some(&stats),
+                timings: &self.timings,
+            });
+            self.timings.add(Stage::Observe, t.elapsed());
+            match r {
+                Ok(Control::Continue) => {}
+                Ok(Control::Stop) => return RunStatus::Stopped,
+                Err(e) => return RunStatus::Failed(format!("observer failed: {e}")),
+            }
+        }
         while self.fluid.steps() < self.total_steps {
             if let Err(e) = self.coupled_step() {
                 return RunStatus::ParticlesFailed(e);

@@ -39,7 +39,8 @@ pub trait Observer {
     /// The observer's own failure (e.g. an I/O error in a recorder).
     type Error: std::error::Error + Send + Sync + 'static;
 
-    /// Called after every `every`-th step and after the last one.
+    /// Called with the initial state (step 0, on a fresh run), after every `every`-th step and
+    /// after the last one.
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error>;
 }
 

@@ -86,6 +86,8 @@ pub struct DemSolver {
     forces_ready: bool,
     /// Scratch: velocities at the start of the current sub-step.
     start_velocity: Vec<Vec2>,
+    /// Deepest overlap seen so far, as a fraction of the smaller radius.
+    deepest_overlap: f64,
 }
 
 /// Key offset for wall contacts in the history map.
@@ -103,6 +105,7 @@ impl DemSolver {
             time: 0.0,
             forces_ready: false,
             start_velocity: Vec::new(),
+            deepest_overlap: 0.0,
         }
     }
 
@@ -114,6 +117,12 @@ impl DemSolver {
     /// Simulated time [s].
     pub fn time(&self) -> f64 {
         self.time
+    }
+
+    /// Deepest contact overlap seen since the start, as a fraction of the smaller radius of
+    /// the pair (a run fails beyond [`DemParams::max_overlap_fraction`]).
+    pub fn deepest_overlap(&self) -> f64 {
+        self.deepest_overlap
     }
 
     /// The settings.
@@ -238,6 +247,7 @@ impl DemSolver {
         let model = &self.params.contact;
         let limit = self.params.max_overlap_fraction;
         let mut seen = BTreeMap::new();
+        let mut deepest = self.deepest_overlap;
         for (i, j) in pairs {
             if p.fixed[i] && p.fixed[j] {
                 continue;
@@ -250,6 +260,7 @@ impl DemSolver {
                 continue;
             }
             let rmin = p.radius[i].min(p.radius[j]);
+            deepest = deepest.max(overlap / rmin);
             if overlap > limit * rmin || dist == 0.0 {
                 return Err(DemError::OverlapTooDeep {
                     a: p.id(i).0,
@@ -285,6 +296,7 @@ impl DemSolver {
                 continue;
             }
             for (k, (normal, overlap)) in self.params.walls.overlaps(p.position[i], p.radius[i]) {
+                deepest = deepest.max(overlap / p.radius[i]);
                 if overlap > limit * p.radius[i] {
                     return Err(DemError::OverlapTooDeep {
                         a: p.id(i).0,
@@ -310,6 +322,7 @@ impl DemSolver {
             }
         }
         self.history = seen;
+        self.deepest_overlap = deepest;
         Ok(())
     }
 }

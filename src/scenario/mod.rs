@@ -15,7 +15,8 @@ use thiserror::Error;
 pub use overrides::{OverrideError, apply_override};
 pub use schema::ScenarioFile;
 pub use validate::{
-    Derived, InitialState, Issue, ParticlesConfig, Severity, Validated, ValidationLimits, validate,
+    Derived, FieldKind, InitialState, Issue, OutputPlan, ParticlesConfig, Severity, Validated,
+    ValidationLimits, validate,
 };
 
 use crate::coupling::{IbmCoupling, Method, ParticlePhase, Simulation};

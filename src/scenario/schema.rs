@@ -227,23 +227,88 @@ pub struct TimeSpec {
     pub duration: f64,
 }
 
-/// What the run reports.
+/// What the run records (into the MCAP file of `slurry run --out` and of service jobs).
+/// Nothing is computed for a channel that is switched off.
 #[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
-    /// Steps between reported frames (≥ 1, default 1).
+    /// Steps between reported frames: `/particles` and `/solver/stats` messages, and the
+    /// `/scene/particles` update (≥ 1, default 1).
     #[serde(default = "default_every")]
     pub every: u64,
+    /// Record `/particles`: each disk's state, hydrodynamic and contact force, and IBM
+    /// iterations (default true).
+    #[serde(default = "default_true")]
+    pub particles: bool,
+    /// Record `/solver/stats`: step, time, stage wall times, IBM iterations, and the field
+    /// statistics (Mach, mass, kinetic energy) on the steps the monitor computes them
+    /// (default true).
+    #[serde(default = "default_true")]
+    pub stats: bool,
+    /// Record `/scene/particles` and `/scene/domain` (foxglove.SceneUpdate) for the 3D panel
+    /// (default true).
+    #[serde(default = "default_true")]
+    pub scene: bool,
+    /// Draw the hydrodynamic force on each disk as an arrow in `/scene/particles`
+    /// (default false).
+    #[serde(default)]
+    pub force_arrows: bool,
+    /// Fluid fields written to `/fluid/grid` (foxglove.Grid, float32, SI units). Default
+    /// `["speed"]`; `[]` records no field.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fields: Option<Vec<FieldSpec>>,
+    /// Steps between `/fluid/grid` messages; a multiple of `every` (default: about 100
+    /// messages per run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fields_every: Option<u64>,
+    /// Keep every n-th cell along x and y in `/fluid/grid` (≥ 1). Default: 1 when `fields` is
+    /// given, else the smallest stride that keeps the default speed field within
+    /// 256 × 256 cells.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fields_stride: Option<u32>,
 }
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        OutputSpec { every: default_every() }
+        OutputSpec {
+            every: default_every(),
+            particles: true,
+            stats: true,
+            scene: true,
+            force_arrows: false,
+            fields: None,
+            fields_every: None,
+            fields_stride: None,
+        }
     }
 }
 
 fn default_every() -> u64 {
     1
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// A fluid field of `/fluid/grid` (float32 per cell, SI units).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FieldSpec {
+    /// `|u|` [m/s].
+    Speed,
+    /// `u_x` [m/s].
+    Ux,
+    /// `u_y` [m/s].
+    Uy,
+    /// Density `ρ` [kg/m³].
+    Density,
+    /// Pressure relative to the reference, `(ρ − ρ₀) c_s²` [Pa].
+    Pressure,
+    /// Vorticity `∂u_y/∂x − ∂u_x/∂y` [1/s] (central differences, one-sided at edges).
+    Vorticity,
+    /// Solid area fraction of the cell covered by disks, `ε` ∈ [0, 1].
+    SolidFraction,
 }
 
 /// Divergence monitor settings.
@@ -330,10 +395,6 @@ pub enum ParticleSpec {
         #[serde(default = "default_true")]
         fixed: bool,
     },
-}
-
-fn default_true() -> bool {
-    true
 }
 
 /// Coupling method between disks and fluid.

@@ -5,8 +5,9 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use super::schema::{
-    BoundarySpec, CollisionSpec, CouplingMethodSpec, InitialSpec, InternalMassSpec, KernelSpec,
-    ParticleSpec, ProfileSpec, RelaxationSpec, ScenarioFile, VERSION, WeightingSpec,
+    BoundarySpec, CollisionSpec, CouplingMethodSpec, FieldSpec, InitialSpec, InternalMassSpec,
+    KernelSpec, OutputSpec, ParticleSpec, ProfileSpec, RelaxationSpec, ScenarioFile, VERSION,
+    WeightingSpec,
 };
 use crate::coupling::InternalMass;
 use crate::coupling::MonitorConfig;
@@ -129,12 +130,182 @@ pub struct Validated {
     pub monitor: MonitorConfig,
     /// Steps between frames.
     pub observe_every: u64,
+    /// What the run records.
+    pub output: OutputPlan,
     /// Derived parameters.
     pub derived: Derived,
     /// Warnings (the scenario is valid).
     pub warnings: Vec<Issue>,
     /// The disks and their coupling, when the scene has any.
     pub particles: Option<ParticlesConfig>,
+}
+
+/// A fluid field of the recording (float32 per cell, SI units); see
+/// [`super::schema::FieldSpec`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FieldKind {
+    /// `|u|` [m/s].
+    Speed,
+    /// `u_x` [m/s].
+    Ux,
+    /// `u_y` [m/s].
+    Uy,
+    /// Density [kg/m³].
+    Density,
+    /// `(ρ − ρ₀) c_s²` [Pa].
+    Pressure,
+    /// `∂u_y/∂x − ∂u_x/∂y` [1/s].
+    Vorticity,
+    /// Solid area fraction ε ∈ [0, 1].
+    SolidFraction,
+}
+
+impl FieldKind {
+    /// The field's name in `/fluid/grid`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FieldKind::Speed => "speed",
+            FieldKind::Ux => "ux",
+            FieldKind::Uy => "uy",
+            FieldKind::Density => "density",
+            FieldKind::Pressure => "pressure",
+            FieldKind::Vorticity => "vorticity",
+            FieldKind::SolidFraction => "solid_fraction",
+        }
+    }
+
+    fn from_spec(f: FieldSpec) -> Self {
+        match f {
+            FieldSpec::Speed => FieldKind::Speed,
+            FieldSpec::Ux => FieldKind::Ux,
+            FieldSpec::Uy => FieldKind::Uy,
+            FieldSpec::Density => FieldKind::Density,
+            FieldSpec::Pressure => FieldKind::Pressure,
+            FieldSpec::Vorticity => FieldKind::Vorticity,
+            FieldSpec::SolidFraction => FieldKind::SolidFraction,
+        }
+    }
+}
+
+/// Largest `/fluid/grid` message accepted [bytes] (4 MiB: viewers read chunks of that size).
+pub const MAX_FIELD_MESSAGE_BYTES: u64 = 4 << 20;
+
+/// Default largest `/fluid/grid` extent, in cells, when no field is asked for (256 × 256).
+pub const DEFAULT_FIELD_CELLS: u64 = 256 * 256;
+
+/// What a run records, validated.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OutputPlan {
+    /// Steps between `/particles`, `/solver/stats` and `/scene/particles` messages (≥ 1).
+    pub every: u64,
+    /// `/particles` on.
+    pub particles: bool,
+    /// `/solver/stats` on.
+    pub stats: bool,
+    /// `/scene/*` on.
+    pub scene: bool,
+    /// Force arrows in `/scene/particles`.
+    pub force_arrows: bool,
+    /// Fields of `/fluid/grid` (empty: no grid).
+    pub fields: Vec<FieldKind>,
+    /// Steps between `/fluid/grid` messages (a multiple of `every`).
+    pub fields_every: u64,
+    /// Cell stride of `/fluid/grid` (≥ 1).
+    pub fields_stride: u32,
+}
+
+impl OutputPlan {
+    /// Columns and rows of the `/fluid/grid` of an `nx × ny` lattice.
+    pub fn grid_shape(&self, nx: usize, ny: usize) -> (usize, usize) {
+        let s = self.fields_stride.max(1) as usize;
+        (nx.div_ceil(s), ny.div_ceil(s))
+    }
+}
+
+fn validate_output(
+    c: &mut Collector,
+    o: &OutputSpec,
+    lattice: Option<(usize, usize)>,
+    steps: u64,
+) -> OutputPlan {
+    if o.every == 0 {
+        c.error("/output/every", "must be at least 1", json!(0), "≥ 1");
+    }
+    let every = o.every.max(1);
+    let fields: Vec<FieldKind> = match &o.fields {
+        None => vec![FieldKind::Speed],
+        Some(list) => {
+            let mut out: Vec<FieldKind> = Vec::new();
+            for (k, f) in list.iter().enumerate() {
+                let f = FieldKind::from_spec(*f);
+                if out.contains(&f) {
+                    c.error(
+                        &format!("/output/fields/{k}"),
+                        "field listed twice",
+                        json!(f.name()),
+                        "each field once",
+                    );
+                } else {
+                    out.push(f);
+                }
+            }
+            out
+        }
+    };
+    let fields_every = match o.fields_every {
+        Some(n) => {
+            if n == 0 || n % every != 0 {
+                c.error(
+                    "/output/fields_every",
+                    "must be a positive multiple of /output/every",
+                    json!(n),
+                    &format!("a multiple of {every}"),
+                );
+            }
+            n.max(every)
+        }
+        None => (steps / 100).max(1).div_ceil(every) * every,
+    };
+    let (nx, ny) = lattice.unwrap_or((1, 1));
+    let cells = |s: u64| (nx as u64).div_ceil(s) * (ny as u64).div_ceil(s);
+    let fields_stride = match o.fields_stride {
+        Some(0) => {
+            c.error("/output/fields_stride", "must be at least 1", json!(0), "≥ 1");
+            1
+        }
+        Some(s) => s,
+        None if o.fields.is_some() => 1,
+        None => (1..).find(|&s| cells(s) <= DEFAULT_FIELD_CELLS).unwrap_or(1) as u32,
+    };
+    let bytes = cells(u64::from(fields_stride)) * 4 * fields.len() as u64;
+    if lattice.is_some() && bytes > MAX_FIELD_MESSAGE_BYTES {
+        let fit = (1..)
+            .find(|&s| cells(s) * 4 * fields.len() as u64 <= MAX_FIELD_MESSAGE_BYTES)
+            .unwrap_or(1);
+        c.error(
+            "/output/fields_stride",
+            format!(
+                "a /fluid/grid message of {} fields on {}×{} cells is {:.1} MiB, over the 4 MiB a viewer reads in one chunk; use fields_stride ≥ {fit}, or fewer fields",
+                fields.len(),
+                nx.div_ceil(fields_stride as usize),
+                ny.div_ceil(fields_stride as usize),
+                bytes as f64 / 1048576.0
+            ),
+            json!(fields_stride),
+            &format!("≥ {fit}"),
+        );
+    }
+    OutputPlan {
+        every,
+        particles: o.particles,
+        stats: o.stats,
+        scene: o.scene,
+        force_arrows: o.force_arrows,
+        fields,
+        fields_every,
+        fields_stride,
+    }
 }
 
 /// Validated particle settings (SI units).
@@ -591,9 +762,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     if !(m.mach_max > 0.0 && m.mach_max <= 1.0) {
         c.error("/monitor/mach_max", "out of range", json!(m.mach_max), "0 < mach_max ≤ 1");
     }
-    if file.output.every == 0 {
-        c.error("/output/every", "must be at least 1", json!(0), "≥ 1");
-    }
+    let output = validate_output(&mut c, &file.output, nx.zip(ny), steps);
 
     // Particles.
     let mut particles = None;
@@ -929,7 +1098,8 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     }
     match result {
         Some((units, fluid, initial, monitor, derived)) => Ok(Validated {
-            observe_every: file.output.every.max(1),
+            observe_every: output.every,
+            output,
             file,
             units,
             fluid,

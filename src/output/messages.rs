@@ -1,0 +1,179 @@
+//! The JSON messages of the recording's own channels (`/particles`, `/solver/stats`) and their
+//! JSON Schemas (`slurry.Particles`, `slurry.SolverStats`), which state each field's unit.
+
+use schemars::JsonSchema;
+use serde::Serialize;
+use serde_json::Value;
+
+/// A time as the viewers read it: seconds and nanoseconds since the start of the simulation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+pub struct Time {
+    /// Whole seconds of simulated time [s].
+    pub sec: u32,
+    /// Nanoseconds beyond `sec` [ns].
+    pub nsec: u32,
+}
+
+impl Time {
+    /// The time `ns` nanoseconds after t = 0.
+    pub fn from_nanos(ns: u64) -> Self {
+        Time { sec: (ns / 1_000_000_000) as u32, nsec: (ns % 1_000_000_000) as u32 }
+    }
+}
+
+/// A 2-vector `{x, y}`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct Xy {
+    /// x component.
+    pub x: f64,
+    /// y component.
+    pub y: f64,
+}
+
+impl From<crate::math::Vec2> for Xy {
+    fn from(v: crate::math::Vec2) -> Self {
+        Xy { x: v.x, y: v.y }
+    }
+}
+
+/// `/particles`: every disk after a step (SI units, per unit depth for forces).
+#[derive(Clone, Debug, Serialize, JsonSchema)]
+#[schemars(title = "slurry.Particles")]
+pub struct ParticlesMsg {
+    /// Simulated time of the step (equals the message's log time).
+    pub timestamp: Time,
+    /// Fluid steps completed.
+    pub step: u64,
+    /// Simulated time [s].
+    pub sim_time_s: f64,
+    /// The disks, in id order.
+    pub particles: Vec<ParticleMsg>,
+}
+
+/// One disk in `/particles`.
+#[derive(Clone, Debug, Serialize, JsonSchema)]
+pub struct ParticleMsg {
+    /// Particle id (its index in the scenario's list, generators expanded).
+    pub id: u32,
+    /// Held in place.
+    pub fixed: bool,
+    /// Radius [m].
+    pub radius: f64,
+    /// Centre [m].
+    pub position: Xy,
+    /// Velocity [m/s].
+    pub velocity: Xy,
+    /// Rotation angle, counter-clockwise [rad].
+    pub angle: f64,
+    /// Angular velocity, counter-clockwise [rad/s].
+    pub angular_velocity: f64,
+    /// Hydrodynamic force [N/m] (per unit depth).
+    pub hydro_force: Xy,
+    /// Hydrodynamic torque about the centre [N·m/m].
+    pub hydro_torque: f64,
+    /// Contact force from walls and other disks at the last DEM sub-step [N/m].
+    pub contact_force: Xy,
+    /// IBM forcing iterations used this step (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_iterations: Option<u32>,
+    /// Largest marker slip after the last iteration, lattice velocity (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_residual: Option<f64>,
+    /// Whether the slip reached the tolerance (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_converged: Option<bool>,
+}
+
+/// Mean wall time per step of each stage since the previous `/solver/stats` message [ms].
+#[derive(Clone, Debug, Default, Serialize, JsonSchema)]
+pub struct StageMs {
+    /// Particle geometry mapped onto the lattice, and the IBM forcing iteration [ms].
+    pub map_solids: f64,
+    /// Fused stream–collide sweep [ms].
+    pub fluid: f64,
+    /// Hydrodynamic force and torque per particle [ms].
+    pub hydro_forces: f64,
+    /// DEM sub-steps [ms].
+    pub dem: f64,
+    /// Divergence monitor and field statistics [ms].
+    pub monitor: f64,
+    /// Recording and progress [ms].
+    pub observe: f64,
+}
+
+/// `/solver/stats`: the solver's health and cost after a step.
+#[derive(Clone, Debug, Serialize, JsonSchema)]
+#[schemars(title = "slurry.SolverStats")]
+pub struct SolverStatsMsg {
+    /// Simulated time of the step (equals the message's log time).
+    pub timestamp: Time,
+    /// Fluid steps completed.
+    pub step: u64,
+    /// Simulated time [s].
+    pub sim_time_s: f64,
+    /// Time step [s].
+    pub dt_s: f64,
+    /// Wall time since the run started [s].
+    pub wall_time_s: f64,
+    /// Mean wall time of one step since the previous message [ms].
+    pub step_wall_time_ms: f64,
+    /// Million lattice-cell updates per second since the previous message.
+    pub mlups: f64,
+    /// Mean wall time per step and stage since the previous message.
+    pub stage_ms: StageMs,
+    /// Largest Mach number `|u|/c_s` (on steps the monitor scans the lattice).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_mach: Option<f64>,
+    /// Largest fluid speed [m/s] (monitor steps).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_velocity: Option<f64>,
+    /// Total fluid mass per unit depth [kg/m] (monitor steps).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Relative mass change since the start, `(M − M₀)/M₀` (monitor steps).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass_drift: Option<f64>,
+    /// Fluid kinetic energy per unit depth [J/m] (monitor steps).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kinetic_energy: Option<f64>,
+    /// Smallest and largest density relative to the reference, ρ/ρ₀ (monitor steps).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub density_range: Option<[f64; 2]>,
+    /// IBM forcing iterations this step, summed over the disks (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_iterations: Option<u32>,
+    /// Most IBM iterations any disk needed this step (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_iterations_max: Option<u32>,
+    /// Largest final marker slip this step, lattice velocity (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_residual: Option<f64>,
+    /// Disks whose IBM iteration stopped at the limit this step (IBM coupling only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ibm_unconverged: Option<u32>,
+}
+
+/// The JSON Schema of a message type, named by its `title` (`slurry.…`), as MCAP schema data.
+pub fn schema_of<T: JsonSchema>() -> Value {
+    serde_json::to_value(schemars::schema_for!(T)).unwrap_or(Value::Null)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schemas_carry_the_slurry_names_and_units() {
+        let p = schema_of::<ParticlesMsg>();
+        assert_eq!(p["title"], "slurry.Particles");
+        let s = schema_of::<SolverStatsMsg>();
+        assert_eq!(s["title"], "slurry.SolverStats");
+        let text = serde_json::to_string(&s).expect("json");
+        assert!(text.contains("[m/s]") && text.contains("[ms]"), "{text}");
+    }
+
+    #[test]
+    fn time_splits_nanoseconds() {
+        assert_eq!(Time::from_nanos(1_600_000_001), Time { sec: 1, nsec: 600_000_001 });
+    }
+}

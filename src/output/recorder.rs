@@ -1,0 +1,633 @@
+//! The MCAP recording of a run: an [`Observer`] that writes one file per run.
+//!
+//! Layout (the public contract; see the README):
+//!
+//! | channel | encoding | schema | when |
+//! |---|---|---|---|
+//! | `/particles` | json | `slurry.Particles` | every `output.every` steps |
+//! | `/solver/stats` | json | `slurry.SolverStats` | every `output.every` steps |
+//! | `/scene/particles` | protobuf | `foxglove.SceneUpdate` | every `output.every` steps (moving disks) |
+//! | `/scene/domain` | protobuf | `foxglove.SceneUpdate` | once at t = 0 (walls, fixed disks) |
+//! | `/fluid/grid` | protobuf | `foxglove.Grid` | every `output.fields_every` steps |
+//! | `/log` | protobuf | `foxglove.Log` | warnings and errors, with their step |
+//!
+//! Log time = publish time = each message's own `timestamp` = simulated time in ns from 0.
+//! Metadata `scenario` (first record) and `result` (last), attachment `scenario.json`. The file
+//! is written as `NAME.mcap.partial`, then synced and renamed by [`Recorder::finish`]; a run that
+//! diverges, fails or is stopped still finishes a valid file that says why in `result`.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Instant, SystemTime};
+
+use foxglove::Encode;
+use thiserror::Error;
+
+use crate::coupling::{Control, Frame, Observer, RunReport, Stage, StageTimings};
+use crate::lbm::MACH_ACCURACY_LIMIT;
+use crate::output::fields::{self, DiskShapes};
+use crate::output::messages::{
+    ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of,
+};
+use crate::output::scene::{self, DiskView, DomainView, Level};
+use crate::scenario::{OutputPlan, Severity, Validated};
+use crate::units::UnitSystem;
+
+/// Why the recording failed.
+#[derive(Debug, Error)]
+pub enum OutputError {
+    /// The file could not be created, written, synced or renamed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("writing MCAP {path}: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: mcap::McapError,
+    },
+    /// A message could not be encoded.
+    #[error("encoding a {channel} message: {message}")]
+    Encode {
+        /// The channel.
+        channel: &'static str,
+        /// What the encoder said.
+        message: String,
+    },
+}
+
+/// Extra facts for the `scenario` metadata (e.g. the service's job id).
+#[derive(Clone, Debug, Default)]
+pub struct RecorderInfo {
+    /// Key–value pairs added to the `scenario` metadata record.
+    pub extra: Vec<(String, String)>,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Channels {
+    particles: Option<u16>,
+    stats: Option<u16>,
+    scene: Option<u16>,
+    domain: Option<u16>,
+    grid: Option<u16>,
+    log: u16,
+}
+
+/// How many unconverged-IBM warnings `/log` carries before it only counts them.
+const IBM_WARNINGS: u32 = 20;
+
+/// Overlap fraction that earns a `/log` warning (half the failure limit of 10 %).
+const OVERLAP_WARNING: f64 = 0.05;
+
+/// Writes a run into an MCAP file; see the module documentation for the layout.
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    partial: PathBuf,
+    target: PathBuf,
+    plan: OutputPlan,
+    ch: Channels,
+    seq: BTreeMap<u16, u32>,
+    units: UnitSystem,
+    cells: f64,
+    start: Instant,
+    last: Option<(u64, Instant, StageTimings)>,
+    initial_mass: Option<f64>,
+    last_ns: u64,
+    ibm_warned: u32,
+    mach_warned: bool,
+    overlap_warned: bool,
+    buf: Vec<u8>,
+}
+
+/// Nanoseconds of simulated time after `step` steps of `dt` seconds.
+pub fn step_nanos(step: u64, dt: f64) -> u64 {
+    (step as f64 * dt * 1e9).round() as u64
+}
+
+impl Recorder {
+    /// Starts recording `v` into `path` (written as `path.partial` until [`Recorder::finish`]).
+    pub fn create(path: &Path, v: &Validated, info: &RecorderInfo) -> Result<Self, OutputError> {
+        let target = path.to_path_buf();
+        let mut partial = target.clone().into_os_string();
+        partial.push(".partial");
+        let partial = PathBuf::from(partial);
+        let io = |source| OutputError::Io { path: partial.clone(), source };
+        let file = File::create(&partial).map_err(io)?;
+        let mc = |source| OutputError::Mcap { path: partial.clone(), source };
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .profile("")
+            .library(concat!("slurry ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(mc)?;
+        // Metadata and attachment first: either closes the current chunk, and a chunk of only
+        // schema and channel records is one a viewer flags as empty.
+        writer.write_metadata(&scenario_metadata(v, info)).map_err(mc)?;
+        let json = serde_json::to_vec_pretty(&v.accepted_json()).map_err(|e| {
+            OutputError::Encode { channel: "scenario.json", message: e.to_string() }
+        })?;
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "scenario.json".into(),
+                media_type: "application/json".into(),
+                data: json.into(),
+            })
+            .map_err(mc)?;
+        let plan = v.output.clone();
+        let has_particles = v.particles.is_some();
+        let mut ch = Channels::default();
+        let none = BTreeMap::new();
+        let json_channel = |w: &mut mcap::Writer<_>, topic: &str, schema: serde_json::Value| {
+            let name = schema["title"].as_str().unwrap_or(topic).to_string();
+            let data = serde_json::to_vec(&schema)
+                .map_err(|e| OutputError::Encode { channel: "schema", message: e.to_string() })?;
+            let id = w.add_schema(&name, "jsonschema", &data).map_err(mc)?;
+            w.add_channel(id, topic, "json", &none).map_err(mc)
+        };
+        if plan.particles && has_particles {
+            ch.particles =
+                Some(json_channel(&mut writer, "/particles", schema_of::<ParticlesMsg>())?);
+        }
+        if plan.stats {
+            ch.stats =
+                Some(json_channel(&mut writer, "/solver/stats", schema_of::<SolverStatsMsg>())?);
+        }
+        let proto = |w: &mut mcap::Writer<_>, topic: &str, schema: Option<foxglove::Schema>| {
+            let s = schema.ok_or(OutputError::Encode {
+                channel: "schema",
+                message: format!("no schema for {topic}"),
+            })?;
+            let id = w.add_schema(&s.name, &s.encoding, &s.data).map_err(mc)?;
+            w.add_channel(id, topic, "protobuf", &none).map_err(mc)
+        };
+        if plan.scene {
+            ch.domain = Some(proto(
+                &mut writer,
+                "/scene/domain",
+                foxglove::messages::SceneUpdate::get_schema(),
+            )?);
+            let moving = v.particles.as_ref().is_some_and(|p| p.disks.iter().any(|d| !d.fixed));
+            if moving {
+                ch.scene = Some(proto(
+                    &mut writer,
+                    "/scene/particles",
+                    foxglove::messages::SceneUpdate::get_schema(),
+                )?);
+            }
+        }
+        if !plan.fields.is_empty() {
+            ch.grid =
+                Some(proto(&mut writer, "/fluid/grid", foxglove::messages::Grid::get_schema())?);
+        }
+        ch.log = proto(&mut writer, "/log", foxglove::messages::Log::get_schema())?;
+        let mut rec = Recorder {
+            writer,
+            partial,
+            target,
+            plan,
+            ch,
+            seq: BTreeMap::new(),
+            units: v.units,
+            cells: (v.derived.nx * v.derived.ny) as f64,
+            start: Instant::now(),
+            last: None,
+            initial_mass: None,
+            last_ns: 0,
+            ibm_warned: 0,
+            mach_warned: false,
+            overlap_warned: false,
+            buf: Vec::with_capacity(4096),
+        };
+        for w in &v.warnings {
+            let level = match w.severity {
+                Severity::Error => Level::Error,
+                Severity::Warning => Level::Warning,
+            };
+            rec.log(0, level, "scenario", w.to_string())?;
+        }
+        if let Some(id) = rec.ch.domain {
+            let d = &v.file.domain;
+            let b = &v.fluid.boundaries;
+            let fixed: Vec<DiskView> = v
+                .particles
+                .iter()
+                .flat_map(|p| p.disks.iter().enumerate())
+                .filter(|(_, d)| d.fixed)
+                .map(|(i, d)| DiskView {
+                    id: i as u32,
+                    position: [d.position.x, d.position.y],
+                    radius: d.radius,
+                    angle: d.angle,
+                    force: None,
+                })
+                .collect();
+            let view = DomainView {
+                width: d.width,
+                height: d.height,
+                spacing: d.spacing,
+                solid: [&b.left, &b.right, &b.bottom, &b.top].map(|s| !s.is_periodic()),
+                fixed: &fixed,
+            };
+            rec.write_proto(id, 0, &scene::domain_update(&view), "/scene/domain")?;
+        }
+        Ok(rec)
+    }
+
+    /// The file the recording becomes when finished.
+    pub fn path(&self) -> &Path {
+        &self.target
+    }
+
+    fn write_raw(&mut self, channel: u16, ns: u64, data: &[u8]) -> Result<(), OutputError> {
+        let seq = self.seq.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time: ns,
+            publish_time: ns,
+        };
+        self.last_ns = self.last_ns.max(ns);
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|source| OutputError::Mcap { path: self.partial.clone(), source })
+    }
+
+    fn write_proto<M: Encode>(
+        &mut self,
+        channel: u16,
+        ns: u64,
+        msg: &M,
+        name: &'static str,
+    ) -> Result<(), OutputError> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        msg.encode(&mut buf)
+            .map_err(|e| OutputError::Encode { channel: name, message: e.to_string() })?;
+        let r = self.write_raw(channel, ns, &buf);
+        self.buf = buf;
+        r
+    }
+
+    fn write_json<T: serde::Serialize>(
+        &mut self,
+        channel: u16,
+        ns: u64,
+        msg: &T,
+        name: &'static str,
+    ) -> Result<(), OutputError> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        serde_json::to_writer(&mut buf, msg)
+            .map_err(|e| OutputError::Encode { channel: name, message: e.to_string() })?;
+        let r = self.write_raw(channel, ns, &buf);
+        self.buf = buf;
+        r
+    }
+
+    /// Writes a `/log` message at `ns` (never earlier than the last message written).
+    pub fn log(
+        &mut self,
+        ns: u64,
+        level: Level,
+        subsystem: &str,
+        message: String,
+    ) -> Result<(), OutputError> {
+        let ns = ns.max(self.last_ns);
+        let msg = scene::log(ns, level, subsystem, message);
+        self.write_proto(self.ch.log, ns, &msg, "/log")
+    }
+
+    /// Ends the recording: logs how the run ended, writes the `result` metadata, the summary
+    /// and footer, syncs the file and renames it to its final name, which it returns.
+    pub fn finish(mut self, report: &RunReport) -> Result<PathBuf, OutputError> {
+        let ns = step_nanos(report.steps, self.units.dt);
+        if let Some(reason) = report.status.reason() {
+            let level = match report.status {
+                crate::coupling::RunStatus::Stopped => Level::Info,
+                _ => Level::Error,
+            };
+            let subsystem = match report.status {
+                crate::coupling::RunStatus::Diverged(_) => "lbm",
+                crate::coupling::RunStatus::ParticlesFailed(
+                    crate::coupling::ParticleError::IbmDiverged { .. },
+                ) => "ibm",
+                crate::coupling::RunStatus::ParticlesFailed(_) => "dem",
+                _ => "run",
+            };
+            self.log(ns, level, subsystem, reason)?;
+        }
+        let mc = |p: &Path| {
+            let p = p.to_path_buf();
+            move |source| OutputError::Mcap { path: p, source }
+        };
+        let result = result_metadata(report);
+        self.writer.write_metadata(&result).map_err(mc(&self.partial))?;
+        self.writer.finish().map_err(mc(&self.partial))?;
+        let io = |p: &Path| {
+            let p = p.to_path_buf();
+            move |source| OutputError::Io { path: p, source }
+        };
+        let file = self
+            .writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .map_err(io(&self.partial))?;
+        file.sync_all().map_err(io(&self.partial))?;
+        drop(file);
+        std::fs::rename(&self.partial, &self.target).map_err(io(&self.target))?;
+        Ok(self.target)
+    }
+
+    fn stats_message(&mut self, frame: &Frame<'_>, ns: u64) -> SolverStatsMsg {
+        let now = Instant::now();
+        let (prev_step, prev_t, prev_timings) =
+            self.last.take().unwrap_or_else(|| (0, self.start, StageTimings::default()));
+        let steps = frame.step.saturating_sub(prev_step).max(1) as f64;
+        let wall = now.duration_since(prev_t).as_secs_f64();
+        let per = |s: Stage| {
+            1e3 * (frame.timings.get(s).saturating_sub(prev_timings.get(s))).as_secs_f64() / steps
+        };
+        let stage_ms = StageMs {
+            map_solids: per(Stage::MapSolids),
+            fluid: per(Stage::Fluid),
+            hydro_forces: per(Stage::HydroForces),
+            dem: per(Stage::Dem),
+            monitor: per(Stage::Monitor),
+            observe: per(Stage::Observe),
+        };
+        self.last = Some((frame.step, now, frame.timings.clone()));
+        let u = &self.units;
+        let c = u.h / u.dt;
+        let mass_si = |m: f64| m * u.rho0 * u.h * u.h;
+        if let (None, Some(s)) = (self.initial_mass, frame.stats) {
+            self.initial_mass = Some(s.mass);
+        }
+        let conv = frame.particles.map(|p| p.ibm_convergence()).filter(|c| !c.is_empty());
+        SolverStatsMsg {
+            timestamp: Time::from_nanos(ns),
+            step: frame.step,
+            sim_time_s: frame.sim_time,
+            dt_s: frame.dt,
+            wall_time_s: now.duration_since(self.start).as_secs_f64(),
+            step_wall_time_ms: 1e3 * wall / steps,
+            mlups: if wall > 0.0 && frame.step > prev_step {
+                self.cells * steps / wall / 1e6
+            } else {
+                0.0
+            },
+            stage_ms,
+            max_mach: frame.stats.map(|s| s.max_mach()),
+            max_velocity: frame.stats.map(|s| s.max_speed * c),
+            mass: frame.stats.map(|s| mass_si(s.mass)),
+            mass_drift: frame.stats.zip(self.initial_mass).map(|(s, m0)| (s.mass - m0) / m0),
+            kinetic_energy: frame.stats.map(|s| mass_si(s.kinetic_energy) * c * c),
+            density_range: frame.stats.map(|s| s.density_range),
+            ibm_iterations: conv.map(|c| c.iter().map(|b| b.iterations).sum()),
+            ibm_iterations_max: conv.map(|c| c.iter().map(|b| b.iterations).max().unwrap_or(0)),
+            ibm_residual: conv.map(|c| c.iter().map(|b| b.residual).fold(0.0, f64::max)),
+            ibm_unconverged: conv.map(|c| c.iter().filter(|b| !b.converged).count() as u32),
+        }
+    }
+
+    fn warnings(&mut self, frame: &Frame<'_>, ns: u64) -> Result<(), OutputError> {
+        if let Some(s) = frame.stats {
+            if !self.mach_warned && s.max_mach() > MACH_ACCURACY_LIMIT {
+                self.mach_warned = true;
+                self.log(
+                    ns,
+                    Level::Warning,
+                    "lbm",
+                    format!(
+                        "step {}: Mach {:.3} exceeds the accuracy limit {MACH_ACCURACY_LIMIT} (compressibility error grows as Ma²); lower the time step or raise τ",
+                        frame.step,
+                        s.max_mach()
+                    ),
+                )?;
+            }
+        }
+        let Some(pp) = frame.particles else { return Ok(()) };
+        if !self.overlap_warned && pp.dem().deepest_overlap() > OVERLAP_WARNING {
+            self.overlap_warned = true;
+            self.log(
+                ns,
+                Level::Warning,
+                "dem",
+                format!(
+                    "step {}: a contact overlap reached {:.1} % of the radius (the run fails at {:.0} %); stiffen the contact",
+                    frame.step,
+                    100.0 * pp.dem().deepest_overlap(),
+                    100.0 * pp.dem().params().max_overlap_fraction
+                ),
+            )?;
+        }
+        if self.ibm_warned > IBM_WARNINGS {
+            return Ok(());
+        }
+        let bad: Vec<(u32, u32, f64)> = pp
+            .ibm_convergence()
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !c.converged)
+            .map(|(k, c)| (pp.dem().particles().id(k).0, c.iterations, c.residual))
+            .collect();
+        for (id, it, res) in bad {
+            self.ibm_warned += 1;
+            let msg = if self.ibm_warned > IBM_WARNINGS {
+                format!(
+                    "step {}: IBM iteration not converged again; further cases are counted in /solver/stats.ibm_unconverged",
+                    frame.step
+                )
+            } else {
+                format!(
+                    "step {}: IBM iteration for particle {id} stopped at {it} iterations with marker slip {res:.3e} above the tolerance",
+                    frame.step
+                )
+            };
+            self.log(ns, Level::Warning, "ibm", msg)?;
+            if self.ibm_warned > IBM_WARNINGS {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Observer for Recorder {
+    type Error = OutputError;
+
+    fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, OutputError> {
+        let ns = step_nanos(frame.step, frame.dt);
+        if let Some(id) = self.ch.stats {
+            let msg = self.stats_message(frame, ns);
+            self.write_json(id, ns, &msg, "/solver/stats")?;
+        }
+        if let (Some(id), Some(pp)) = (self.ch.particles, frame.particles) {
+            let p = pp.dem().particles();
+            let conv = pp.ibm_convergence();
+            let msg = ParticlesMsg {
+                timestamp: Time::from_nanos(ns),
+                step: frame.step,
+                sim_time_s: frame.sim_time,
+                particles: (0..p.len())
+                    .map(|i| {
+                        let c = conv.get(i);
+                        ParticleMsg {
+                            id: p.id(i).0,
+                            fixed: p.is_fixed(i),
+                            radius: p.radius(i),
+                            position: p.position(i).into(),
+                            velocity: p.velocity(i).into(),
+                            angle: p.angle(i),
+                            angular_velocity: p.omega(i),
+                            hydro_force: pp.hydro_force()[i].into(),
+                            hydro_torque: pp.hydro_torque()[i],
+                            contact_force: p.contact_force(i).into(),
+                            ibm_iterations: c.map(|c| c.iterations),
+                            ibm_residual: c.map(|c| c.residual),
+                            ibm_converged: c.map(|c| c.converged),
+                        }
+                    })
+                    .collect(),
+            };
+            self.write_json(id, ns, &msg, "/particles")?;
+        }
+        if let (Some(id), Some(pp)) = (self.ch.scene, frame.particles) {
+            let p = pp.dem().particles();
+            let arrows = self.plan.force_arrows;
+            let disks: Vec<DiskView> = (0..p.len())
+                .filter(|&i| !p.is_fixed(i))
+                .map(|i| DiskView {
+                    id: p.id(i).0,
+                    position: [p.position(i).x, p.position(i).y],
+                    radius: p.radius(i),
+                    angle: p.angle(i),
+                    force: arrows.then(|| [pp.hydro_force()[i].x, pp.hydro_force()[i].y]),
+                })
+                .collect();
+            self.write_proto(id, ns, &scene::particles_update(ns, &disks), "/scene/particles")?;
+        }
+        if let Some(id) = self.ch.grid {
+            if frame.step % self.plan.fields_every == 0 {
+                let h = self.units.h;
+                let shapes = frame.particles.map(|pp| {
+                    let p = pp.dem().particles();
+                    let centre: Vec<[f64; 2]> =
+                        (0..p.len()).map(|i| [p.position(i).x / h, p.position(i).y / h]).collect();
+                    let radius: Vec<f64> = (0..p.len()).map(|i| p.radius(i) / h).collect();
+                    (centre, radius)
+                });
+                let stride = self.plan.fields_stride.max(1) as usize;
+                let (data, cols, _) = fields::sample(
+                    frame.fluid,
+                    &self.units,
+                    &self.plan.fields,
+                    stride,
+                    shapes.as_ref().map(|(c, r)| DiskShapes { centre: c, radius: r }),
+                );
+                let names: Vec<&str> = self.plan.fields.iter().map(|f| f.name()).collect();
+                let g = scene::grid(ns, &names, cols, stride as f64 * h, data);
+                self.write_proto(id, ns, &g, "/fluid/grid")?;
+            }
+        }
+        self.warnings(frame, ns)?;
+        Ok(Control::Continue)
+    }
+}
+
+fn scenario_metadata(v: &Validated, info: &RecorderInfo) -> mcap::records::Metadata {
+    let d = &v.derived;
+    let mut m = BTreeMap::new();
+    let mut put = |k: &str, val: String| {
+        m.insert(k.to_string(), val);
+    };
+    put("solver_version", env!("CARGO_PKG_VERSION").into());
+    put("name", v.file.name.clone().unwrap_or_default());
+    put("nx", d.nx.to_string());
+    put("ny", d.ny.to_string());
+    put("h_m", format!("{:e}", d.h));
+    put("dt_s", format!("{:e}", d.dt));
+    put("tau", d.tau.to_string());
+    put("collision", d.collision.clone());
+    put("steps", d.steps.to_string());
+    let (coupling, count) = match &v.particles {
+        None => ("none", 0),
+        Some(p) => (if p.ibm.is_some() { "ibm" } else { "imb" }, p.disks.len()),
+    };
+    put("coupling", coupling.into());
+    put("particles", count.to_string());
+    put("started_at", rfc3339(SystemTime::now()));
+    for (k, val) in &info.extra {
+        put(k, val.clone());
+    }
+    mcap::records::Metadata { name: "scenario".into(), metadata: m }
+}
+
+fn result_metadata(r: &RunReport) -> mcap::records::Metadata {
+    let mut m = BTreeMap::new();
+    m.insert("status".into(), r.status.name().into());
+    m.insert("steps".into(), r.steps.to_string());
+    m.insert("sim_time_s".into(), format!("{:e}", r.sim_time));
+    m.insert("wall_time_s".into(), format!("{:.3}", r.wall_time));
+    m.insert("mlups".into(), format!("{:.1}", r.mlups));
+    m.insert("finished_at".into(), rfc3339(SystemTime::now()));
+    if let Some(reason) = r.status.reason() {
+        m.insert("reason".into(), reason);
+    }
+    mcap::records::Metadata { name: "result".into(), metadata: m }
+}
+
+/// `t` as an RFC 3339 UTC time with seconds (`2026-12-12T10:15:00Z`).
+pub fn rfc3339(t: SystemTime) -> String {
+    let secs = t.duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (H. Hinnant, "chrono-compatible low-level date
+    // algorithms", days_from_civil inverse).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn rfc3339_dates() {
+        let at = |s: u64| rfc3339(SystemTime::UNIX_EPOCH + Duration::from_secs(s));
+        assert_eq!(at(0), "1970-01-01T00:00:00Z");
+        assert_eq!(at(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(at(1_797_070_245), "2026-12-12T10:10:45Z");
+    }
+
+    #[test]
+    fn nanos_of_steps() {
+        assert_eq!(step_nanos(3, 1e-4), 300_000);
+        assert_eq!(step_nanos(10_000, 1e-4), 1_000_000_000);
+    }
+}

@@ -1,0 +1,285 @@
+//! Foxglove well-known messages (protobuf) of the recording: the disks and the domain as
+//! `foxglove.SceneUpdate`, fluid fields as `foxglove.Grid`, solver warnings as `foxglove.Log`.
+//! Everything lives in the `sim` frame: x to the right, y up, metres, z = 0 the fluid plane.
+
+use foxglove::messages::{
+    ArrowPrimitive, Color, CylinderPrimitive, Grid, LinePrimitive, Log, PackedElementField, Point3,
+    Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector2, Vector3, line_primitive, log,
+    packed_element_field,
+};
+
+/// Frame id of every message.
+pub const FRAME: &str = "sim";
+
+/// A viewer timestamp `ns` nanoseconds after t = 0.
+pub fn timestamp(ns: u64) -> Timestamp {
+    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+}
+
+fn pose(x: f64, y: f64, z: f64, angle: f64) -> Pose {
+    let (s, c) = (0.5 * angle).sin_cos();
+    Pose {
+        position: Some(Vector3 { x, y, z }),
+        orientation: Some(Quaternion { x: 0.0, y: 0.0, z: s, w: c }),
+    }
+}
+
+const MOVING: Color = Color { r: 0.93, g: 0.55, b: 0.15, a: 1.0 };
+const FIXED: Color = Color { r: 0.55, g: 0.55, b: 0.6, a: 1.0 };
+const MARK: Color = Color { r: 0.1, g: 0.1, b: 0.1, a: 1.0 };
+const ARROW: Color = Color { r: 0.2, g: 0.4, b: 0.95, a: 1.0 };
+const WALL: Color = Color { r: 0.0, g: 0.0, b: 0.0, a: 1.0 };
+const PERIODIC: Color = Color { r: 0.6, g: 0.6, b: 0.6, a: 0.6 };
+
+/// One disk to draw.
+#[derive(Clone, Copy, Debug)]
+pub struct DiskView {
+    /// Particle id.
+    pub id: u32,
+    /// Centre [m].
+    pub position: [f64; 2],
+    /// Radius [m].
+    pub radius: f64,
+    /// Angle [rad].
+    pub angle: f64,
+    /// Hydrodynamic force [N/m], drawn as an arrow when given.
+    pub force: Option<[f64; 2]>,
+}
+
+/// The primitives of one disk: a thin cylinder, a radius line that shows its rotation, and an
+/// optional force arrow of length `arrow_len` [m].
+fn disk_primitives(d: &DiskView, color: Color, e: &mut SceneEntity, arrow_len: f64) {
+    let [x, y] = d.position;
+    let r = d.radius;
+    let thick = 0.1 * r;
+    e.cylinders.push(CylinderPrimitive {
+        pose: Some(pose(x, y, 0.0, d.angle)),
+        size: Some(Vector3 { x: 2.0 * r, y: 2.0 * r, z: thick }),
+        bottom_scale: 1.0,
+        top_scale: 1.0,
+        color: Some(color),
+    });
+    e.lines.push(LinePrimitive {
+        r#type: line_primitive::Type::LineList as i32,
+        pose: Some(pose(x, y, 0.0, d.angle)),
+        thickness: 0.08 * r,
+        scale_invariant: false,
+        points: vec![Point3 { x: 0.0, y: 0.0, z: thick }, Point3 { x: r, y: 0.0, z: thick }],
+        color: Some(MARK),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    });
+    if let Some([fx, fy]) = d.force {
+        if arrow_len > 0.0 && (fx != 0.0 || fy != 0.0) {
+            e.arrows.push(ArrowPrimitive {
+                pose: Some(pose(x, y, thick, fy.atan2(fx))),
+                shaft_length: 0.75 * arrow_len,
+                shaft_diameter: 0.1 * r,
+                head_length: 0.25 * arrow_len,
+                head_diameter: 0.25 * r,
+                color: Some(ARROW),
+            });
+        }
+    }
+}
+
+/// `/scene/particles`: one entity `particle/<id>` per moving disk. Force arrows, when drawn,
+/// are scaled so the largest force of the frame is two diameters long.
+pub fn particles_update(ns: u64, disks: &[DiskView]) -> SceneUpdate {
+    let fmax = disks.iter().filter_map(|d| d.force.map(|[x, y]| x.hypot(y))).fold(0.0f64, f64::max);
+    let entities = disks
+        .iter()
+        .map(|d| {
+            let mut e = SceneEntity {
+                timestamp: Some(timestamp(ns)),
+                frame_id: FRAME.into(),
+                id: format!("particle/{}", d.id),
+                ..Default::default()
+            };
+            let len = match d.force {
+                Some([x, y]) if fmax > 0.0 => 4.0 * d.radius * x.hypot(y) / fmax,
+                _ => 0.0,
+            };
+            disk_primitives(d, MOVING, &mut e, len);
+            e
+        })
+        .collect();
+    SceneUpdate { deletions: Vec::new(), entities }
+}
+
+/// Which sides of the domain are walls (`true`) or periodic (`false`): left, right, bottom, top.
+#[derive(Clone, Copy, Debug)]
+pub struct DomainView<'a> {
+    /// Width [m].
+    pub width: f64,
+    /// Height [m].
+    pub height: f64,
+    /// Lattice spacing [m] (line thickness).
+    pub spacing: f64,
+    /// Left, right, bottom, top: solid (wall, inlet, outlet) or periodic.
+    pub solid: [bool; 4],
+    /// Fixed disks, drawn once.
+    pub fixed: &'a [DiskView],
+}
+
+/// `/scene/domain`: the domain outline (solid sides black, periodic sides grey) and the fixed
+/// disks, published once at t = 0 with an unlimited lifetime.
+pub fn domain_update(d: &DomainView<'_>) -> SceneUpdate {
+    let (w, h) = (d.width, d.height);
+    let corners = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]];
+    // Sides as corner pairs: left, right, bottom, top.
+    let sides = [(3, 0), (1, 2), (0, 1), (2, 3)];
+    let mut outline = SceneEntity {
+        timestamp: Some(timestamp(0)),
+        frame_id: FRAME.into(),
+        id: "domain".into(),
+        ..Default::default()
+    };
+    for solid in [true, false] {
+        let points: Vec<Point3> = sides
+            .iter()
+            .zip(d.solid)
+            .filter(|(_, s)| *s == solid)
+            .flat_map(|((a, b), _)| {
+                [corners[*a], corners[*b]].map(|[x, y]| Point3 { x, y, z: 0.0 })
+            })
+            .collect();
+        if points.is_empty() {
+            continue;
+        }
+        outline.lines.push(LinePrimitive {
+            r#type: line_primitive::Type::LineList as i32,
+            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+            thickness: if solid { 2.0 * d.spacing } else { d.spacing },
+            scale_invariant: false,
+            points,
+            color: Some(if solid { WALL } else { PERIODIC }),
+            colors: Vec::new(),
+            indices: Vec::new(),
+        });
+    }
+    let mut entities = vec![outline];
+    if !d.fixed.is_empty() {
+        let mut e = SceneEntity {
+            timestamp: Some(timestamp(0)),
+            frame_id: FRAME.into(),
+            id: "fixed".into(),
+            ..Default::default()
+        };
+        for disk in d.fixed {
+            disk_primitives(disk, FIXED, &mut e, 0.0);
+        }
+        entities.push(e);
+    }
+    SceneUpdate { deletions: Vec::new(), entities }
+}
+
+/// `/fluid/grid`: packed float32 fields on a `cols × rows` grid of cells `cell` [m] wide, its
+/// corner at the domain origin.
+pub fn grid(ns: u64, names: &[&str], cols: usize, cell: f64, data: Vec<u8>) -> Grid {
+    let cell_stride = 4 * names.len() as u32;
+    Grid {
+        timestamp: Some(timestamp(ns)),
+        frame_id: FRAME.into(),
+        pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+        column_count: cols as u32,
+        cell_size: Some(Vector2 { x: cell, y: cell }),
+        row_stride: cols as u32 * cell_stride,
+        cell_stride,
+        fields: names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| PackedElementField {
+                name: (*n).into(),
+                offset: 4 * k as u32,
+                r#type: packed_element_field::NumericType::Float32 as i32,
+            })
+            .collect(),
+        data: data.into(),
+    }
+}
+
+/// Severity of a `/log` message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    /// Informational.
+    Info,
+    /// Accuracy or convergence may suffer.
+    Warning,
+    /// The run failed.
+    Error,
+}
+
+/// `/log`: a solver message from subsystem `name` (`lbm`, `ibm`, `dem`, `scenario`, `run`).
+pub fn log(ns: u64, level: Level, name: &str, message: String) -> Log {
+    let level = match level {
+        Level::Info => log::Level::Info,
+        Level::Warning => log::Level::Warning,
+        Level::Error => log::Level::Error,
+    };
+    Log {
+        timestamp: Some(timestamp(ns)),
+        level: level as i32,
+        message,
+        name: name.into(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disk_orientation_is_a_rotation_about_z() {
+        let d = DiskView { id: 3, position: [1.0, 2.0], radius: 0.5, angle: 1.0, force: None };
+        let u = particles_update(5, &[d]);
+        let q = u.entities[0].cylinders[0].pose.as_ref().and_then(|p| p.orientation).expect("q");
+        assert!((q.z - 0.5f64.sin()).abs() < 1e-15 && (q.w - 0.5f64.cos()).abs() < 1e-15);
+        assert_eq!(u.entities[0].id, "particle/3");
+        assert!(u.entities[0].arrows.is_empty());
+    }
+
+    #[test]
+    fn largest_force_arrow_is_two_diameters() {
+        let a = DiskView {
+            id: 0,
+            position: [0.0; 2],
+            radius: 1.0,
+            angle: 0.0,
+            force: Some([3.0, 4.0]),
+        };
+        let b = DiskView { force: Some([1.0, 0.0]), id: 1, ..a };
+        let u = particles_update(0, &[a, b]);
+        let arrow = |k: usize| {
+            let a = &u.entities[k].arrows[0];
+            a.shaft_length + a.head_length
+        };
+        assert!((arrow(0) - 4.0).abs() < 1e-12);
+        assert!((arrow(1) - 0.8).abs() < 1e-12);
+    }
+
+    #[test]
+    fn domain_draws_walls_and_periodic_sides_apart() {
+        let d = DomainView {
+            width: 2.0,
+            height: 1.0,
+            spacing: 0.1,
+            solid: [false, false, true, true],
+            fixed: &[],
+        };
+        let u = domain_update(&d);
+        let lines = &u.entities[0].lines;
+        assert_eq!(lines.len(), 2);
+        assert_eq!(lines[0].points.len(), 4); // bottom and top
+        assert_eq!(lines[1].points.len(), 4); // left and right
+    }
+
+    #[test]
+    fn grid_strides_match_the_fields() {
+        let g = grid(0, &["speed", "ux"], 10, 0.5, vec![0u8; 10 * 3 * 8]);
+        assert_eq!((g.cell_stride, g.row_stride, g.column_count), (8, 80, 10));
+        assert_eq!(g.fields[1].offset, 4);
+    }
+}
