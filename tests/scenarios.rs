@@ -105,6 +105,39 @@ fn invalid_scenarios_name_the_offending_fields() {
 }
 
 #[test]
+fn recording_plan_defaults_and_a_field_message_too_large_for_a_viewer() {
+    // Default: speed only, on at most 256 × 256 cells, about 100 messages per run.
+    let v = scenario::from_value(bundled("settling-disk"), &ValidationLimits::default())
+        .expect("valid");
+    let o = &v.output;
+    assert_eq!(o.fields, vec![scenario::FieldKind::Speed]);
+    // 200 × 600 cells are more than 256 × 256: every second cell, 100 × 300.
+    assert_eq!(o.fields_stride, 2);
+    assert_eq!(o.grid_shape(v.derived.nx, v.derived.ny), (100, 300));
+    assert_eq!(o.fields_every, v.derived.steps / 100);
+    // Seven fields on 400 × 1200 cells are 13.4 MB a message: refused, with the stride that fits.
+    let all = "output.fields=[\"speed\",\"ux\",\"uy\",\"density\",\"pressure\",\"vorticity\",\"solid_fraction\"]";
+    let big = with(bundled("settling-disk"), &["domain.spacing=0.00005", all]);
+    let Err(e) = scenario::from_value(big.clone(), &ValidationLimits::default()) else {
+        panic!("accepted a 13 MB field message");
+    };
+    let issue =
+        e.issues().into_iter().find(|i| i.pointer == "/output/fields_stride").expect("stride");
+    assert_eq!(issue.allowed.as_deref(), Some("≥ 2"), "{issue}");
+    assert!(issue.message.contains("4 MiB"), "{issue}");
+    // The stride it names is accepted.
+    let fits = with(big, &["output.fields_stride=2"]);
+    assert!(scenario::from_value(fits, &ValidationLimits::default()).is_ok());
+    // A field interval that is not a multiple of the frame interval, and a repeated field.
+    let got = error_pointers(with(
+        bundled("settling-disk"),
+        &["output.every=4", "output.fields_every=10", "output.fields=[\"ux\",\"ux\"]"],
+    ));
+    assert!(got.contains(&"/output/fields_every".to_string()), "{got:?}");
+    assert!(got.contains(&"/output/fields/1".to_string()), "{got:?}");
+}
+
+#[test]
 fn unknown_and_mistyped_fields_are_parse_errors_with_pointers() {
     let base = bundled("poiseuille-channel");
     let mut v = base.clone();
