@@ -7,7 +7,9 @@
 //! - [`ibm`], [`imb`]: the two fluid–particle coupling methods' building blocks, taking
 //!   particle geometry as plain slices;
 //! - [`coupling`]: the time loop, its stages and the [`coupling::Observer`] that sees each step;
-//! - [`scenario`]: the JSON scenario, its validation into typed values, and building a run.
+//! - [`scenario`]: the JSON scenario, its validation into typed values, and building a run;
+//! - [`output`]: the MCAP recording and the run summary;
+//! - [`service`]: the HTTP job service and its client (the only module with tokio and axum).
 //!
 //! The solver core does no I/O; everything it reports goes through the observer.
 
@@ -19,4 +21,5 @@ pub mod lbm;
 pub mod math;
 pub mod output;
 pub mod scenario;
+pub mod service;
 pub mod units;

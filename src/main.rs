@@ -11,6 +11,8 @@ use slurry::coupling::{Control, Frame, Observer, RunStatus};
 use slurry::lbm::{Boundaries, CollisionModel, FluidParams, LbmSolver, MrtRates, Streaming};
 use slurry::output::{Recorder, RecorderInfo, RunSummary};
 use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimits};
+use slurry::service::ServiceConfig;
+use slurry::service::client::{self, SubmitOptions};
 
 #[derive(Parser)]
 #[command(
@@ -96,6 +98,64 @@ enum Command {
     },
     /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
     Schema,
+    /// Run the HTTP job service (api/openapi.yaml).
+    Serve {
+        /// Address to listen on.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: String,
+        /// Directory of the job database and files.
+        #[arg(long, default_value = "./slurry-data")]
+        data_dir: PathBuf,
+        /// Jobs run at once.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        /// Jobs that may wait; beyond, submissions get 503.
+        #[arg(long, default_value_t = 64)]
+        queue_limit: usize,
+        /// Solver threads shared by the running jobs (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Largest request body [KiB].
+        #[arg(long, default_value_t = 1024)]
+        max_body_kib: usize,
+        /// Largest lattice memory per job [MiB].
+        #[arg(long, default_value_t = 2048)]
+        max_memory_mib: u64,
+        /// Most steps per job.
+        #[arg(long, default_value_t = 100_000_000)]
+        max_steps: u64,
+        /// Most disks per job.
+        #[arg(long, default_value_t = 100_000)]
+        max_particles: u64,
+        /// On SIGINT/SIGTERM cancel running jobs (their recordings end cleanly) instead of
+        /// letting them finish.
+        #[arg(long)]
+        cancel_on_shutdown: bool,
+        /// Base URL clients use to reach the service, for absolute links (default: from the
+        /// request's Host header).
+        #[arg(long)]
+        public_url: Option<String>,
+    },
+    /// Submit a scenario to a running service; with --wait follow it and download its MCAP.
+    Submit {
+        /// Scenario JSON file, or the name of a bundled scenario.
+        scenario: PathBuf,
+        /// Base URL of the service.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        server: String,
+        /// Follow the job to its end (progress from its event stream) and download run.mcap.
+        #[arg(long)]
+        wait: bool,
+        /// Where to save the recording (default JOBID.mcap).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a scenario key by dotted path, value parsed as JSON (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -147,6 +207,39 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&scenario::json_schema())?);
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Serve {
+            addr,
+            data_dir,
+            workers,
+            queue_limit,
+            threads,
+            max_body_kib,
+            max_memory_mib,
+            max_steps,
+            max_particles,
+            cancel_on_shutdown,
+            public_url,
+        } => {
+            let config = ServiceConfig {
+                data_dir,
+                workers,
+                queue_limit,
+                threads: threads
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+                limits: ValidationLimits {
+                    max_lattice_bytes: max_memory_mib << 20,
+                    max_steps,
+                    max_particles,
+                },
+                max_body_bytes: max_body_kib << 10,
+                cancel_on_shutdown,
+                public_url,
+            };
+            serve_cmd(&addr, config)
+        }
+        Command::Submit { scenario, server, wait, out, set, quiet } => {
+            submit_cmd(&scenario, &set, SubmitOptions { server, wait, out, quiet })
         }
     }
 }
@@ -233,6 +326,7 @@ enum CliObserveError {
 /// Progress on stderr (a bar redrawn in place on a terminal, a line every two seconds
 /// otherwise), the optional CSV trace of the moving particles, and the MCAP recording.
 struct CliObserver {
+    interrupted: std::sync::Arc<std::sync::atomic::AtomicBool>,
     total: u64,
     start: Instant,
     last: Option<Instant>,
@@ -306,6 +400,9 @@ impl Observer for CliObserver {
         if !self.quiet {
             self.progress(frame);
         }
+        if self.interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+            return Ok(Control::Stop);
+        }
         Ok(Control::Continue)
     }
 }
@@ -352,11 +449,21 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
             let stem = v.file.name.clone().unwrap_or_else(|| {
                 path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned())
             });
-            PathBuf::from(format!("{stem}.mcap"))
+            // A file name in the current directory, whatever the scenario calls itself.
+            let stem: String = stem
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' })
+                .collect();
+            PathBuf::from(format!("{}.mcap", stem.trim_start_matches('.')))
         });
         Some(Recorder::create(&out, &v, &RecorderInfo::default())?)
     };
+    let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if recorder.is_some() {
+        client::stop_on_interrupt(std::sync::Arc::clone(&interrupted));
+    }
     let mut obs = CliObserver {
+        interrupted,
         total: v.derived.steps,
         start: Instant::now(),
         last: None,
@@ -367,19 +474,22 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
         recorder,
     };
     let report = sim.run(&mut obs);
-    if let Some(mut w) = obs.trace.take() {
-        use std::io::Write;
-        w.flush()?;
+    if obs.terminal && !o.quiet && report.steps != v.derived.steps {
+        eprintln!(); // end the progress bar's line
     }
-    let recorded = match obs.recorder.take() {
-        Some(r) => Some(r.finish(&report)?),
-        None => None,
-    };
+    // Finish the recording first, whatever else fails, and report every failure.
+    let recorded = obs.recorder.take().map(|r| r.finish(&report));
+    let traced = obs.trace.take().map(|mut w| {
+        use std::io::Write;
+        w.flush()
+    });
     let s = RunSummary::new(&v, &report);
     if let Some(p) = &o.summary {
         std::fs::write(p, serde_json::to_string_pretty(&s)?)
             .with_context(|| format!("writing {}", p.display()))?;
     }
+    let recorded = recorded.transpose().context("finishing the recording")?;
+    traced.transpose().context("writing the trace")?;
     if let Some(ibm) = s.particles.as_ref().and_then(|p| p.ibm.as_ref()) {
         if ibm.unconverged_steps > 0 {
             eprintln!(
@@ -403,6 +513,69 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
             eprintln!("error: {}", other.reason().unwrap_or_default());
             Ok(ExitCode::from(1))
         }
+    }
+}
+
+fn serve_cmd(addr: &str, config: ServiceConfig) -> Result<ExitCode> {
+    let rt = tokio_runtime()?;
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("listening on {addr}"))?;
+        eprintln!(
+            "slurry {} serving on http://{} (data in {}, {} workers)",
+            env!("CARGO_PKG_VERSION"),
+            listener.local_addr()?,
+            config.data_dir.display(),
+            config.workers
+        );
+        slurry::service::serve(listener, config, slurry::service::shutdown_signal()).await?;
+        eprintln!("stopped");
+        anyhow::Ok(ExitCode::SUCCESS)
+    })
+}
+
+fn tokio_runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?)
+}
+
+fn submit_cmd(path: &Path, set: &[String], o: SubmitOptions) -> Result<ExitCode> {
+    let bundled = path.to_str().and_then(scenario::bundled);
+    let text = match bundled {
+        Some(t) if !path.exists() => t.to_string(),
+        _ => {
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?
+        }
+    };
+    let text = if set.is_empty() {
+        text
+    } else {
+        let mut v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not JSON", path.display()))?;
+        for s in set {
+            scenario::apply_override(&mut v, s)?;
+        }
+        v.to_string()
+    };
+    let r = client::block_on(client::submit(text, &o))?;
+    match r {
+        Ok(done) => {
+            println!("{}", done.job_id);
+            if let Some(p) = &done.saved {
+                if !o.quiet {
+                    eprintln!("saved {}", p.display());
+                }
+            }
+            Ok(match done.status.as_str() {
+                "accepted" | "successful" | "dismissed" => ExitCode::SUCCESS,
+                _ => ExitCode::from(1),
+            })
+        }
+        Err(client::ClientError::Problem { status: 422, title, detail }) => {
+            eprintln!("{title}: {detail}");
+            Ok(ExitCode::from(2))
+        }
+        Err(e) => Err(e.into()),
     }
 }
 

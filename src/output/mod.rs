@@ -8,5 +8,5 @@ pub mod recorder;
 pub mod scene;
 pub mod summary;
 
-pub use recorder::{OutputError, Recorder, RecorderInfo};
+pub use recorder::{LogEntry, OutputError, Recorder, RecorderInfo};
 pub use summary::RunSummary;

@@ -105,6 +105,20 @@ pub struct Recorder {
     mach_warned: bool,
     overlap_warned: bool,
     buf: Vec<u8>,
+    logged: Vec<LogEntry>,
+}
+
+/// A message written to `/log`, kept for other consumers (the service's event stream).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogEntry {
+    /// Simulated time [ns].
+    pub time_ns: u64,
+    /// Severity.
+    pub level: Level,
+    /// Subsystem (`lbm`, `ibm`, `dem`, `scenario`, `run`).
+    pub subsystem: String,
+    /// The message.
+    pub message: String,
 }
 
 /// Nanoseconds of simulated time after `step` steps of `dt` seconds.
@@ -208,6 +222,7 @@ impl Recorder {
             mach_warned: false,
             overlap_warned: false,
             buf: Vec::with_capacity(4096),
+            logged: Vec::new(),
         };
         for w in &v.warnings {
             let level = match w.severity {
@@ -242,6 +257,12 @@ impl Recorder {
             rec.write_proto(id, 0, &scene::domain_update(&view), "/scene/domain")?;
         }
         Ok(rec)
+    }
+
+    /// The `/log` messages written since the last call (a bounded few per run: each kind of
+    /// warning is logged once, unconverged IBM steps at most 21 times).
+    pub fn take_logged(&mut self) -> Vec<LogEntry> {
+        std::mem::take(&mut self.logged)
     }
 
     /// The file the recording becomes when finished.
@@ -305,6 +326,12 @@ impl Recorder {
         message: String,
     ) -> Result<(), OutputError> {
         let ns = ns.max(self.last_ns);
+        self.logged.push(LogEntry {
+            time_ns: ns,
+            level,
+            subsystem: subsystem.into(),
+            message: message.clone(),
+        });
         let msg = scene::log(ns, level, subsystem, message);
         self.write_proto(self.ch.log, ns, &msg, "/log")
     }

@@ -72,11 +72,17 @@ pub struct ValidationLimits {
     pub max_lattice_bytes: u64,
     /// Largest number of steps accepted (default 10⁹).
     pub max_steps: u64,
+    /// Largest number of disks accepted, generators expanded (default 100 000).
+    pub max_particles: u64,
 }
 
 impl Default for ValidationLimits {
     fn default() -> Self {
-        ValidationLimits { max_lattice_bytes: 4 << 30, max_steps: 1_000_000_000 }
+        ValidationLimits {
+            max_lattice_bytes: 4 << 30,
+            max_steps: 1_000_000_000,
+            max_particles: 100_000,
+        }
     }
 }
 
@@ -813,18 +819,26 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                 },
             });
         }
-        if file.particles.len() > 100_000 {
-            c.error("/particles", "too many items", json!(file.particles.len()), "≤ 100000");
-        }
-        let disks = expand_particles(&file.particles);
-        if disks.len() > 100_000 {
+        // Count before expanding, so a generator cannot exhaust memory.
+        let count: u64 = file
+            .particles
+            .iter()
+            .map(|p| match p {
+                ParticleSpec::Disk { .. } => 1,
+                ParticleSpec::Lattice { count, .. } => u64::from(count[0]) * u64::from(count[1]),
+            })
+            .sum();
+        let disks = if count > limits.max_particles {
             c.error(
                 "/particles",
-                format!("{} disks", disks.len()),
-                json!(disks.len()),
-                "≤ 100000 disks",
+                format!("{count} disks"),
+                json!(count),
+                &format!("≤ {} disks", limits.max_particles),
             );
-        }
+            Vec::new()
+        } else {
+            expand_particles(&file.particles)
+        };
         let periodic_x = matches!(b.left, BoundarySpec::Periodic);
         let periodic_y = matches!(b.bottom, BoundarySpec::Periodic);
         let mut ok = true;

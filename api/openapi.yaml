@@ -1,0 +1,959 @@
+# The HTTP contract of `slurry serve`. Written in YAML's JSON-compatible flow style, so it
+# parses as YAML and, without these comment lines, as JSON (served at /v1/openapi.json).
+{
+  "openapi": "3.1.0",
+  "info": {
+    "title": "Slurry job service",
+    "version": "1.0.0",
+    "description": "Validate DEM–LBM scenarios, run them on a bounded worker pool, follow them, and download their MCAP recordings. Job resources follow OGC API – Processes Part 1 (statusInfo, status values, /results, DELETE to dismiss); errors are RFC 9457 problem details."
+  },
+  "paths": {
+    "/healthz": {
+      "get": {
+        "operationId": "health",
+        "summary": "Liveness and queue depth.",
+        "responses": {
+          "200": {
+            "description": "Healthy.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Health"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/openapi.json": {
+      "get": {
+        "operationId": "openapi",
+        "summary": "This document.",
+        "responses": {
+          "200": {
+            "description": "The OpenAPI document.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "type": "object"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/scenarios": {
+      "get": {
+        "operationId": "listScenarios",
+        "summary": "The bundled scenarios.",
+        "responses": {
+          "200": {
+            "description": "Bundled scenarios.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/ScenarioList"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/scenarios/{name}": {
+      "get": {
+        "operationId": "getScenario",
+        "summary": "One bundled scenario.",
+        "parameters": [
+          {
+            "name": "name",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string"
+            }
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "The scenario JSON.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "type": "object"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such scenario.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/scenarios/validate": {
+      "post": {
+        "operationId": "validateScenario",
+        "summary": "Validate a scenario and estimate its cost, without running it.",
+        "requestBody": {
+          "required": true,
+          "description": "A scenario (api/scenario.schema.json), SI units.",
+          "content": {
+            "application/json": {
+              "schema": {
+                "$ref": "scenario.schema.json"
+              }
+            }
+          }
+        },
+        "responses": {
+          "200": {
+            "description": "Valid: derived lattice parameters, estimate, warnings.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Validation"
+                }
+              }
+            }
+          },
+          "400": {
+            "description": "Malformed JSON.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "413": {
+            "description": "Body over the limit.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "422": {
+            "description": "Invalid scenario: every issue with its JSON pointer.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/jobs": {
+      "post": {
+        "operationId": "submitJob",
+        "summary": "Queue a scenario.",
+        "requestBody": {
+          "required": true,
+          "description": "A scenario (api/scenario.schema.json), SI units.",
+          "content": {
+            "application/json": {
+              "schema": {
+                "$ref": "scenario.schema.json"
+              }
+            }
+          }
+        },
+        "responses": {
+          "201": {
+            "description": "Queued.",
+            "headers": {
+              "Location": {
+                "schema": {
+                  "type": "string"
+                },
+                "description": "The job's URL."
+              }
+            },
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/StatusInfo"
+                }
+              }
+            }
+          },
+          "400": {
+            "description": "Malformed JSON.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "413": {
+            "description": "Body over the limit.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "422": {
+            "description": "Invalid scenario.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "503": {
+            "description": "Queue full or shutting down.",
+            "headers": {
+              "Retry-After": {
+                "schema": {
+                  "type": "integer"
+                },
+                "description": "Seconds."
+              }
+            },
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      },
+      "get": {
+        "operationId": "listJobs",
+        "summary": "Jobs, newest first.",
+        "parameters": [
+          {
+            "name": "status",
+            "in": "query",
+            "schema": {
+              "$ref": "#/components/schemas/Status"
+            }
+          },
+          {
+            "name": "limit",
+            "in": "query",
+            "schema": {
+              "type": "integer",
+              "minimum": 1,
+              "maximum": 1000,
+              "default": 50
+            }
+          },
+          {
+            "name": "offset",
+            "in": "query",
+            "schema": {
+              "type": "integer",
+              "minimum": 0,
+              "default": 0
+            }
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "A page of jobs.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/JobList"
+                }
+              }
+            }
+          },
+          "400": {
+            "description": "Bad filter.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/jobs/{id}": {
+      "get": {
+        "operationId": "getJob",
+        "summary": "A job's status.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "format": "uuid"
+            },
+            "description": "Job id (UUIDv7)."
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "Status.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/StatusInfo"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such job.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      },
+      "delete": {
+        "operationId": "dismissJob",
+        "summary": "Cancel a queued or running job, or remove an ended one with its files.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "format": "uuid"
+            },
+            "description": "Job id (UUIDv7)."
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "A queued job, now dismissed.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/StatusInfo"
+                }
+              }
+            }
+          },
+          "202": {
+            "description": "A running job: it stops at its next reported step; its recording ends cleanly there.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/StatusInfo"
+                }
+              }
+            }
+          },
+          "204": {
+            "description": "An ended job, removed with its files."
+          },
+          "404": {
+            "description": "No such job.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/jobs/{id}/events": {
+      "get": {
+        "operationId": "jobEvents",
+        "summary": "Server-Sent Events: status, progress (at most 4 a second), warning, and a final done. Resumable with Last-Event-ID.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "format": "uuid"
+            },
+            "description": "Job id (UUIDv7)."
+          },
+          {
+            "name": "Last-Event-ID",
+            "in": "header",
+            "schema": {
+              "type": "integer"
+            },
+            "description": "Resume after this event id."
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "The event stream; each event's data is JSON.",
+            "content": {
+              "text/event-stream": {
+                "schema": {
+                  "type": "string"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such job.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/jobs/{id}/results": {
+      "get": {
+        "operationId": "jobResults",
+        "summary": "Links to the artifacts, a viewer deep link, and the run summary.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "format": "uuid"
+            },
+            "description": "Job id (UUIDv7)."
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "Results.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Results"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such job.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "409": {
+            "description": "The job has not ended.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/jobs/{id}/artifacts/{name}": {
+      "get": {
+        "operationId": "getArtifact",
+        "summary": "run.mcap (application/vnd.mcap) or summary.json, once the job has ended. Range requests (single range) get 206; never compressed.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "format": "uuid"
+            },
+            "description": "Job id (UUIDv7)."
+          },
+          {
+            "name": "name",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "enum": [
+                "run.mcap",
+                "summary.json"
+              ]
+            }
+          },
+          {
+            "name": "Range",
+            "in": "header",
+            "schema": {
+              "type": "string"
+            },
+            "description": "bytes=a-b"
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "The whole file, with Accept-Ranges, Content-Length and ETag.",
+            "content": {
+              "application/vnd.mcap": {
+                "schema": {
+                  "type": "string",
+                  "contentEncoding": "binary"
+                }
+              },
+              "application/json": {
+                "schema": {
+                  "type": "object"
+                }
+              }
+            }
+          },
+          "206": {
+            "description": "The requested range, with Content-Range.",
+            "content": {
+              "application/vnd.mcap": {
+                "schema": {
+                  "type": "string",
+                  "contentEncoding": "binary"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such job or artifact.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "409": {
+            "description": "The job has not ended.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "416": {
+            "description": "Range not satisfiable."
+          }
+        }
+      },
+      "head": {
+        "operationId": "headArtifact",
+        "summary": "Headers of an artifact.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "format": "uuid"
+            },
+            "description": "Job id (UUIDv7)."
+          },
+          {
+            "name": "name",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "enum": [
+                "run.mcap",
+                "summary.json"
+              ]
+            }
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "Headers only."
+          },
+          "404": {
+            "description": "No such job or artifact."
+          },
+          "409": {
+            "description": "The job has not ended."
+          }
+        }
+      }
+    }
+  },
+  "components": {
+    "schemas": {
+      "Status": {
+        "type": "string",
+        "enum": [
+          "accepted",
+          "running",
+          "successful",
+          "failed",
+          "dismissed"
+        ]
+      },
+      "Link": {
+        "type": "object",
+        "required": [
+          "href",
+          "rel",
+          "type"
+        ],
+        "properties": {
+          "href": {
+            "type": "string"
+          },
+          "rel": {
+            "type": "string"
+          },
+          "type": {
+            "type": "string"
+          },
+          "title": {
+            "type": "string"
+          }
+        }
+      },
+      "Estimate": {
+        "type": "object",
+        "required": [
+          "steps",
+          "cells",
+          "particles",
+          "memory_bytes",
+          "cell_updates",
+          "expected_wall_time_s",
+          "assumed_mlups"
+        ],
+        "properties": {
+          "steps": {
+            "type": "integer"
+          },
+          "cells": {
+            "type": "integer"
+          },
+          "particles": {
+            "type": "integer"
+          },
+          "memory_bytes": {
+            "type": "integer",
+            "description": "Lattice memory [bytes]."
+          },
+          "cell_updates": {
+            "type": "integer"
+          },
+          "expected_wall_time_s": {
+            "type": "number",
+            "description": "Cell updates at the assumed speed [s]."
+          },
+          "assumed_mlups": {
+            "type": "number"
+          }
+        }
+      },
+      "StatusInfo": {
+        "type": "object",
+        "required": [
+          "jobID",
+          "processID",
+          "type",
+          "status",
+          "message",
+          "progress",
+          "created",
+          "updated",
+          "links",
+          "lattice",
+          "estimate"
+        ],
+        "properties": {
+          "jobID": {
+            "type": "string"
+          },
+          "processID": {
+            "const": "slurry-run"
+          },
+          "type": {
+            "const": "process"
+          },
+          "status": {
+            "$ref": "#/components/schemas/Status"
+          },
+          "message": {
+            "type": "string"
+          },
+          "progress": {
+            "type": "integer",
+            "minimum": 0,
+            "maximum": 100
+          },
+          "created": {
+            "type": "string",
+            "format": "date-time"
+          },
+          "started": {
+            "type": "string",
+            "format": "date-time"
+          },
+          "finished": {
+            "type": "string",
+            "format": "date-time"
+          },
+          "updated": {
+            "type": "string",
+            "format": "date-time"
+          },
+          "name": {
+            "type": "string"
+          },
+          "lattice": {
+            "type": "object",
+            "description": "Derived lattice parameters (nx, ny, h, dt, tau, steps, mach_max, …)."
+          },
+          "estimate": {
+            "$ref": "#/components/schemas/Estimate"
+          },
+          "links": {
+            "type": "array",
+            "items": {
+              "$ref": "#/components/schemas/Link"
+            }
+          }
+        }
+      },
+      "JobList": {
+        "type": "object",
+        "required": [
+          "jobs",
+          "total",
+          "links"
+        ],
+        "properties": {
+          "jobs": {
+            "type": "array",
+            "items": {
+              "$ref": "#/components/schemas/StatusInfo"
+            }
+          },
+          "total": {
+            "type": "integer"
+          },
+          "links": {
+            "type": "array",
+            "items": {
+              "$ref": "#/components/schemas/Link"
+            }
+          }
+        }
+      },
+      "Validation": {
+        "type": "object",
+        "required": [
+          "valid",
+          "lattice",
+          "estimate",
+          "warnings"
+        ],
+        "properties": {
+          "valid": {
+            "const": true
+          },
+          "lattice": {
+            "type": "object"
+          },
+          "estimate": {
+            "$ref": "#/components/schemas/Estimate"
+          },
+          "warnings": {
+            "type": "array",
+            "items": {
+              "type": "object"
+            }
+          }
+        }
+      },
+      "Results": {
+        "type": "object",
+        "required": [
+          "jobID",
+          "status",
+          "message",
+          "links",
+          "summary"
+        ],
+        "properties": {
+          "jobID": {
+            "type": "string"
+          },
+          "status": {
+            "$ref": "#/components/schemas/Status"
+          },
+          "message": {
+            "type": "string"
+          },
+          "links": {
+            "type": "array",
+            "items": {
+              "$ref": "#/components/schemas/Link"
+            }
+          },
+          "viewer": {
+            "type": [
+              "object",
+              "null"
+            ],
+            "description": "Deep links that open run.mcap in Foxglove or Lichtblick (ds=remote-file)."
+          },
+          "summary": {
+            "type": [
+              "object",
+              "null"
+            ],
+            "description": "The run summary."
+          }
+        }
+      },
+      "ScenarioList": {
+        "type": "object",
+        "required": [
+          "scenarios"
+        ],
+        "properties": {
+          "scenarios": {
+            "type": "array",
+            "items": {
+              "type": "object",
+              "required": [
+                "name",
+                "links"
+              ],
+              "properties": {
+                "name": {
+                  "type": "string"
+                },
+                "description": {
+                  "type": [
+                    "string",
+                    "null"
+                  ]
+                },
+                "links": {
+                  "type": "array",
+                  "items": {
+                    "$ref": "#/components/schemas/Link"
+                  }
+                }
+              }
+            }
+          }
+        }
+      },
+      "Health": {
+        "type": "object",
+        "required": [
+          "status",
+          "workers",
+          "queued"
+        ],
+        "properties": {
+          "status": {
+            "const": "ok"
+          },
+          "workers": {
+            "type": "integer"
+          },
+          "queued": {
+            "type": "integer"
+          }
+        }
+      },
+      "Problem": {
+        "type": "object",
+        "required": [
+          "type",
+          "title",
+          "status",
+          "detail"
+        ],
+        "properties": {
+          "type": {
+            "type": "string"
+          },
+          "title": {
+            "type": "string"
+          },
+          "status": {
+            "type": "integer"
+          },
+          "detail": {
+            "type": "string"
+          },
+          "errors": {
+            "type": "array",
+            "description": "Validation issues (422).",
+            "items": {
+              "type": "object",
+              "required": [
+                "pointer",
+                "detail"
+              ],
+              "properties": {
+                "pointer": {
+                  "type": "string",
+                  "description": "JSON pointer (RFC 6901) of the field."
+                },
+                "detail": {
+                  "type": "string"
+                },
+                "value": {},
+                "allowed": {
+                  "type": [
+                    "string",
+                    "null"
+                  ]
+                }
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+}

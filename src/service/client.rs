@@ -1,0 +1,221 @@
+//! `slurry submit`: posts a scenario to a running service, follows the job's event stream
+//! with a progress display, and downloads its recording.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use futures_util::StreamExt;
+use serde_json::Value;
+use thiserror::Error;
+
+/// Why a submission failed.
+#[derive(Debug, Error)]
+pub enum ClientError {
+    /// The HTTP exchange failed.
+    #[error("{0}")]
+    Http(#[from] reqwest::Error),
+    /// The service answered with a problem.
+    #[error("{status}: {title}: {detail}")]
+    Problem {
+        /// HTTP status.
+        status: u16,
+        /// Problem title.
+        title: String,
+        /// Problem detail, with the validation issues if any.
+        detail: String,
+    },
+    /// Writing the download failed.
+    #[error("{0}: {1}")]
+    Io(PathBuf, std::io::Error),
+    /// The event stream ended before the job did.
+    #[error("the event stream ended before the job did")]
+    StreamEnded,
+}
+
+/// What [`submit`] should do.
+#[derive(Clone, Debug)]
+pub struct SubmitOptions {
+    /// Base URL of the service (default `http://127.0.0.1:8080`).
+    pub server: String,
+    /// Follow the job to its end and download the recording.
+    pub wait: bool,
+    /// Where to save the recording (default `JOBID.mcap`).
+    pub out: Option<PathBuf>,
+    /// No progress display.
+    pub quiet: bool,
+}
+
+/// The outcome of a submission.
+#[derive(Clone, Debug)]
+pub struct Submitted {
+    /// The job id.
+    pub job_id: String,
+    /// Final status (`accepted` when not waiting).
+    pub status: String,
+    /// Where the recording was saved, when waited for and present.
+    pub saved: Option<PathBuf>,
+}
+
+async fn problem(r: reqwest::Response) -> ClientError {
+    let status = r.status().as_u16();
+    let body: Value = r.json().await.unwrap_or(Value::Null);
+    let mut detail = body["detail"].as_str().unwrap_or("").to_string();
+    if let Some(errs) = body["errors"].as_array() {
+        for e in errs {
+            detail.push_str(&format!(
+                "\n  {}: {}",
+                e["pointer"].as_str().unwrap_or(""),
+                e["detail"].as_str().unwrap_or("")
+            ));
+        }
+    }
+    ClientError::Problem {
+        status,
+        title: body["title"].as_str().unwrap_or("error").to_string(),
+        detail,
+    }
+}
+
+/// Posts `scenario` (JSON text) and, with `wait`, follows and downloads the job.
+pub async fn submit(scenario: String, o: &SubmitOptions) -> Result<Submitted, ClientError> {
+    let base = o.server.trim_end_matches('/').to_string();
+    let http = reqwest::Client::new();
+    let r = http
+        .post(format!("{base}/v1/jobs"))
+        .header("content-type", "application/json")
+        .body(scenario)
+        .send()
+        .await?;
+    if !r.status().is_success() {
+        return Err(problem(r).await);
+    }
+    let info: Value = r.json().await?;
+    let id = info["jobID"].as_str().unwrap_or_default().to_string();
+    if !o.quiet {
+        eprintln!(
+            "job {id}: {} ({} steps on {} cells, about {:.0} s)",
+            info["status"].as_str().unwrap_or(""),
+            info["estimate"]["steps"],
+            info["estimate"]["cells"],
+            info["estimate"]["expected_wall_time_s"].as_f64().unwrap_or(0.0)
+        );
+    }
+    if !o.wait {
+        return Ok(Submitted { job_id: id, status: "accepted".into(), saved: None });
+    }
+    let status = follow(&http, &base, &id, o.quiet).await?;
+    let out = o.out.clone().unwrap_or_else(|| PathBuf::from(format!("{id}.mcap")));
+    let saved = download(&http, &format!("{base}/v1/jobs/{id}/artifacts/run.mcap"), &out).await?;
+    Ok(Submitted { job_id: id, status, saved })
+}
+
+/// Follows the job's events to `done`; returns the final status.
+async fn follow(
+    http: &reqwest::Client,
+    base: &str,
+    id: &str,
+    quiet: bool,
+) -> Result<String, ClientError> {
+    let r = http.get(format!("{base}/v1/jobs/{id}/events")).send().await?;
+    if !r.status().is_success() {
+        return Err(problem(r).await);
+    }
+    let mut stream = r.bytes_stream();
+    let mut buf = String::new();
+    let (mut kind, mut data) = (String::new(), String::new());
+    while let Some(chunk) = stream.next().await {
+        buf.push_str(&String::from_utf8_lossy(&chunk?));
+        while let Some(nl) = buf.find('\n') {
+            let line = buf[..nl].trim_end_matches('\r').to_string();
+            buf.drain(..=nl);
+            if let Some(v) = line.strip_prefix("event:") {
+                kind = v.trim().to_string();
+            } else if let Some(v) = line.strip_prefix("data:") {
+                data.push_str(v.trim_start());
+            } else if line.is_empty() && !kind.is_empty() {
+                let v: Value = serde_json::from_str(&data).unwrap_or(Value::Null);
+                match kind.as_str() {
+                    "progress" if !quiet => {
+                        eprint!(
+                            "\r{:>3} %  step {}/{}  t = {:.4e} s  {:.0} MLUPS  ETA {:.0} s\x1b[K",
+                            v["progress"],
+                            v["step"],
+                            v["steps"],
+                            v["sim_time_s"].as_f64().unwrap_or(0.0),
+                            v["mlups"].as_f64().unwrap_or(0.0),
+                            v["eta_s"].as_f64().unwrap_or(0.0)
+                        );
+                        let _ = std::io::stderr().flush();
+                    }
+                    "warning" if !quiet => {
+                        eprintln!("\rwarning: {}\x1b[K", v["message"].as_str().unwrap_or(""));
+                    }
+                    "done" => {
+                        if !quiet {
+                            eprintln!(
+                                "\r{}: {}\x1b[K",
+                                v["status"].as_str().unwrap_or(""),
+                                v["message"].as_str().unwrap_or("")
+                            );
+                        }
+                        return Ok(v["status"].as_str().unwrap_or("").to_string());
+                    }
+                    _ => {}
+                }
+                kind.clear();
+                data.clear();
+            }
+        }
+    }
+    Err(ClientError::StreamEnded)
+}
+
+async fn download(
+    http: &reqwest::Client,
+    url: &str,
+    out: &Path,
+) -> Result<Option<PathBuf>, ClientError> {
+    let r = http.get(url).send().await?;
+    if r.status() == reqwest::StatusCode::NOT_FOUND {
+        return Ok(None);
+    }
+    if !r.status().is_success() {
+        return Err(problem(r).await);
+    }
+    let io = |e| ClientError::Io(out.to_path_buf(), e);
+    let mut f = std::fs::File::create(out).map_err(io)?;
+    let mut stream = r.bytes_stream();
+    while let Some(chunk) = stream.next().await {
+        f.write_all(&chunk?).map_err(io)?;
+    }
+    f.sync_all().map_err(io)?;
+    Ok(Some(out.to_path_buf()))
+}
+
+/// Runs `f` on a small runtime of its own (for the command line, which has none).
+pub fn block_on<F: std::future::Future>(f: F) -> Result<F::Output, std::io::Error> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    Ok(rt.block_on(f))
+}
+
+/// Sets `flag` when the process gets SIGINT (Ctrl-C), so a command-line run can stop cleanly
+/// and finish its recording.
+pub fn stop_on_interrupt(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    let spawned = std::thread::Builder::new().name("slurry-signal".into()).spawn(move || {
+        let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() else {
+            return;
+        };
+        rt.block_on(async {
+            if tokio::signal::ctrl_c().await.is_ok() {
+                flag.store(true, std::sync::atomic::Ordering::SeqCst);
+                eprintln!("\ninterrupted: finishing the recording (Ctrl-C again to abort)");
+                if tokio::signal::ctrl_c().await.is_ok() {
+                    std::process::exit(130);
+                }
+            }
+        });
+    });
+    if let Err(e) = spawned {
+        tracing::warn!(error = %e, "no interrupt handler");
+    }
+}

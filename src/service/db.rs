@@ -1,0 +1,355 @@
+//! Job state in an embedded SQLite database (`jobs.sqlite` in the data dir): one row per job,
+//! every change of state in one transaction, WAL journal with full sync, so a crash leaves
+//! either the old or the new row, never half of one.
+
+use std::path::Path;
+use std::sync::Mutex;
+
+use rusqlite::{Connection, OptionalExtension, params};
+use thiserror::Error;
+
+/// A database failure.
+#[derive(Debug, Error)]
+#[error("job database: {0}")]
+pub struct DbError(#[from] rusqlite::Error);
+
+/// Status of a job (OGC API – Processes `statusCode`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobStatus {
+    /// Queued, not started.
+    Accepted,
+    /// Running on a worker.
+    Running,
+    /// Completed.
+    Successful,
+    /// Diverged, failed or interrupted.
+    Failed,
+    /// Cancelled by a user.
+    Dismissed,
+}
+
+impl JobStatus {
+    /// The wire name.
+    pub fn name(self) -> &'static str {
+        match self {
+            JobStatus::Accepted => "accepted",
+            JobStatus::Running => "running",
+            JobStatus::Successful => "successful",
+            JobStatus::Failed => "failed",
+            JobStatus::Dismissed => "dismissed",
+        }
+    }
+
+    /// Parses a wire name.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "accepted" => JobStatus::Accepted,
+            "running" => JobStatus::Running,
+            "successful" => JobStatus::Successful,
+            "failed" => JobStatus::Failed,
+            "dismissed" => JobStatus::Dismissed,
+            _ => return None,
+        })
+    }
+
+    /// Whether the job has ended.
+    pub fn is_final(self) -> bool {
+        matches!(self, JobStatus::Successful | JobStatus::Failed | JobStatus::Dismissed)
+    }
+}
+
+/// One job as stored.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobRow {
+    /// UUIDv7.
+    pub id: String,
+    /// Status.
+    pub status: JobStatus,
+    /// Human-readable state or reason.
+    pub message: String,
+    /// Progress, percent.
+    pub progress: u8,
+    /// RFC 3339 times.
+    pub created: String,
+    /// When it started running.
+    pub started: Option<String>,
+    /// When it ended.
+    pub finished: Option<String>,
+    /// Last change.
+    pub updated: String,
+    /// Scenario name, if any.
+    pub name: Option<String>,
+    /// The accepted scenario JSON (defaults filled in).
+    pub scenario: String,
+    /// Derived lattice parameters and cost estimate (JSON).
+    pub derived: String,
+    /// Run summary (JSON), once finished.
+    pub summary: Option<String>,
+}
+
+/// The job table.
+pub struct JobStore {
+    conn: Mutex<Connection>,
+}
+
+const COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, scenario, derived, summary";
+
+fn row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
+    let status: String = r.get(1)?;
+    Ok(JobRow {
+        id: r.get(0)?,
+        status: JobStatus::parse(&status).unwrap_or(JobStatus::Failed),
+        message: r.get(2)?,
+        progress: r.get(3)?,
+        created: r.get(4)?,
+        started: r.get(5)?,
+        finished: r.get(6)?,
+        updated: r.get(7)?,
+        name: r.get(8)?,
+        scenario: r.get(9)?,
+        derived: r.get(10)?,
+        summary: r.get(11)?,
+    })
+}
+
+impl JobStore {
+    /// Opens (or creates) the database at `path`.
+    pub fn open(path: &Path) -> Result<Self, DbError> {
+        let conn = Connection::open(path)?;
+        conn.pragma_update(None, "journal_mode", "WAL")?;
+        conn.pragma_update(None, "synchronous", "FULL")?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        conn.execute_batch(
+            "CREATE TABLE IF NOT EXISTS jobs (
+                id TEXT PRIMARY KEY,
+                status TEXT NOT NULL,
+                message TEXT NOT NULL,
+                progress INTEGER NOT NULL,
+                created TEXT NOT NULL,
+                started TEXT,
+                finished TEXT,
+                updated TEXT NOT NULL,
+                name TEXT,
+                scenario TEXT NOT NULL,
+                derived TEXT NOT NULL,
+                summary TEXT
+            );
+            CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status, id);",
+        )?;
+        Ok(JobStore { conn: Mutex::new(conn) })
+    }
+
+    fn with<T>(
+        &self,
+        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
+    ) -> Result<T, DbError> {
+        let mut c = self.conn.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(f(&mut c)?)
+    }
+
+    /// Inserts a new job.
+    pub fn insert(&self, j: &JobRow) -> Result<(), DbError> {
+        self.with(|c| {
+            c.execute(
+                &format!("INSERT INTO jobs ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"),
+                params![
+                    j.id,
+                    j.status.name(),
+                    j.message,
+                    j.progress,
+                    j.created,
+                    j.started,
+                    j.finished,
+                    j.updated,
+                    j.name,
+                    j.scenario,
+                    j.derived,
+                    j.summary
+                ],
+            )
+            .map(|_| ())
+        })
+    }
+
+    /// The job `id`.
+    pub fn get(&self, id: &str) -> Result<Option<JobRow>, DbError> {
+        self.with(|c| {
+            c.query_row(&format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"), [id], row).optional()
+        })
+    }
+
+    /// Jobs, newest first, optionally of one status; `limit` rows after skipping `offset`.
+    pub fn list(
+        &self,
+        status: Option<JobStatus>,
+        limit: u32,
+        offset: u64,
+    ) -> Result<(Vec<JobRow>, u64), DbError> {
+        self.with(|c| {
+            let s = status.map(JobStatus::name);
+            let total: i64 = c.query_row(
+                "SELECT COUNT(*) FROM jobs WHERE ?1 IS NULL OR status = ?1",
+                [s],
+                |r| r.get(0),
+            )?;
+            let offset = i64::try_from(offset).unwrap_or(i64::MAX);
+            let mut q = c.prepare(&format!(
+                "SELECT {COLUMNS} FROM jobs WHERE ?1 IS NULL OR status = ?1 ORDER BY id DESC LIMIT ?2 OFFSET ?3"
+            ))?;
+            let rows = q.query_map(params![s, limit, offset], row)?.collect::<Result<_, _>>()?;
+            Ok((rows, total.max(0) as u64))
+        })
+    }
+
+    /// Ids of queued jobs, oldest first.
+    pub fn queued(&self) -> Result<Vec<String>, DbError> {
+        self.with(|c| {
+            let mut q = c.prepare("SELECT id FROM jobs WHERE status = 'accepted' ORDER BY id")?;
+            let ids = q.query_map([], |r| r.get(0))?.collect::<Result<_, _>>()?;
+            Ok(ids)
+        })
+    }
+
+    /// Moves a job to `running` if it is still queued; false if it was not.
+    pub fn start(&self, id: &str, now: &str) -> Result<bool, DbError> {
+        self.with(|c| {
+            let n = c.execute(
+                "UPDATE jobs SET status = 'running', message = 'running', started = ?2, updated = ?2
+                 WHERE id = ?1 AND status = 'accepted'",
+                params![id, now],
+            )?;
+            Ok(n == 1)
+        })
+    }
+
+    /// Records progress of a running job.
+    pub fn progress(&self, id: &str, progress: u8, now: &str) -> Result<(), DbError> {
+        self.with(|c| {
+            c.execute(
+                "UPDATE jobs SET progress = ?2, updated = ?3 WHERE id = ?1 AND status = 'running'",
+                params![id, progress, now],
+            )
+            .map(|_| ())
+        })
+    }
+
+    /// Ends a job with `status`, its message and summary.
+    pub fn finish(
+        &self,
+        id: &str,
+        status: JobStatus,
+        message: &str,
+        progress: u8,
+        summary: Option<&str>,
+        now: &str,
+    ) -> Result<(), DbError> {
+        self.with(|c| {
+            c.execute(
+                "UPDATE jobs SET status = ?2, message = ?3, progress = ?4, summary = ?5,
+                 finished = ?6, updated = ?6 WHERE id = ?1",
+                params![id, status.name(), message, progress, summary, now],
+            )
+            .map(|_| ())
+        })
+    }
+
+    /// Dismisses a queued job; false if it was no longer queued.
+    pub fn dismiss_queued(&self, id: &str, now: &str) -> Result<bool, DbError> {
+        self.with(|c| {
+            let n = c.execute(
+                "UPDATE jobs SET status = 'dismissed', message = 'dismissed before it started',
+                 finished = ?2, updated = ?2 WHERE id = ?1 AND status = 'accepted'",
+                params![id, now],
+            )?;
+            Ok(n == 1)
+        })
+    }
+
+    /// Deletes a job's row.
+    pub fn delete(&self, id: &str) -> Result<(), DbError> {
+        self.with(|c| c.execute("DELETE FROM jobs WHERE id = ?1", [id]).map(|_| ()))
+    }
+
+    /// After a restart: every job that was running is failed with reason `interrupted`.
+    /// Returns their ids.
+    pub fn interrupt_running(&self, now: &str) -> Result<Vec<String>, DbError> {
+        self.with(|c| {
+            let tx = c.transaction()?;
+            let ids: Vec<String> = {
+                let mut q = tx.prepare("SELECT id FROM jobs WHERE status = 'running'")?;
+                q.query_map([], |r| r.get(0))?.collect::<Result<_, _>>()?
+            };
+            tx.execute(
+                "UPDATE jobs SET status = 'failed', message = 'interrupted', finished = ?1,
+                 updated = ?1 WHERE status = 'running'",
+                [now],
+            )?;
+            tx.commit()?;
+            Ok(ids)
+        })
+    }
+
+    /// Number of queued jobs.
+    pub fn queued_count(&self) -> Result<u64, DbError> {
+        self.with(|c| {
+            c.query_row("SELECT COUNT(*) FROM jobs WHERE status = 'accepted'", [], |r| {
+                r.get::<_, i64>(0).map(|n| n.max(0) as u64)
+            })
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job(id: &str) -> JobRow {
+        JobRow {
+            id: id.into(),
+            status: JobStatus::Accepted,
+            message: "queued".into(),
+            progress: 0,
+            created: "2026-01-01T00:00:00Z".into(),
+            started: None,
+            finished: None,
+            updated: "2026-01-01T00:00:00Z".into(),
+            name: Some("x".into()),
+            scenario: "{}".into(),
+            derived: "{}".into(),
+            summary: None,
+        }
+    }
+
+    #[test]
+    fn jobs_survive_reopening_and_running_ones_become_interrupted() {
+        let dir = std::env::temp_dir().join(format!("slurry-db-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("jobs.sqlite");
+        let _ = std::fs::remove_file(&path);
+        {
+            let db = JobStore::open(&path).expect("open");
+            for id in ["a", "b", "c"] {
+                db.insert(&job(id)).expect("insert");
+            }
+            assert!(db.start("a", "t1").expect("start"));
+            assert!(!db.start("a", "t1").expect("start twice"));
+            assert!(db.start("b", "t1").expect("start"));
+            db.finish("b", JobStatus::Successful, "completed", 100, Some("{}"), "t2").expect("end");
+        }
+        let db = JobStore::open(&path).expect("reopen");
+        assert_eq!(db.interrupt_running("t3").expect("recover"), vec!["a".to_string()]);
+        let a = db.get("a").expect("get").expect("a");
+        assert_eq!((a.status, a.message.as_str()), (JobStatus::Failed, "interrupted"));
+        assert_eq!(db.get("b").expect("get").expect("b").status, JobStatus::Successful);
+        assert_eq!(db.queued().expect("queued"), vec!["c".to_string()]);
+        let (rows, total) = db.list(None, 2, 0).expect("list");
+        assert_eq!((rows.len(), total), (2, 3));
+        assert_eq!(rows[0].id, "c");
+        let (rows, total) = db.list(Some(JobStatus::Successful), 10, 0).expect("list");
+        assert_eq!((rows.len(), total), (1, 1));
+        assert!(db.dismiss_queued("c", "t4").expect("dismiss"));
+        db.delete("c").expect("delete");
+        assert!(db.get("c").expect("get").is_none());
+        std::fs::remove_dir_all(&dir).expect("clean");
+    }
+}

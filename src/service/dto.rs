@@ -1,0 +1,221 @@
+//! Wire types of the HTTP API (`api/openapi.yaml`): the OGC API – Processes `statusInfo` of a
+//! job, links, and RFC 9457 problem details.
+
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use crate::scenario::{Issue, Severity, Validated};
+use crate::service::db::JobRow;
+use crate::service::jobs::ESTIMATE_MLUPS;
+
+/// A link (OGC / RFC 8288 style).
+#[derive(Clone, Debug, Serialize)]
+pub struct Link {
+    /// Target URL (absolute path).
+    pub href: String,
+    /// Relation.
+    pub rel: String,
+    /// Media type of the target.
+    #[serde(rename = "type")]
+    pub media_type: String,
+    /// Title.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub title: Option<String>,
+}
+
+impl Link {
+    /// A link to `href` with relation `rel` and media type `media_type`.
+    pub fn new(href: String, rel: &str, media_type: &str) -> Self {
+        Link { href, rel: rel.into(), media_type: media_type.into(), title: None }
+    }
+}
+
+/// The status of a job (OGC API – Processes Part 1, `statusInfo`), plus the derived lattice
+/// parameters and the cost estimate.
+#[derive(Clone, Debug, Serialize)]
+pub struct StatusInfo {
+    /// Job id (UUIDv7).
+    #[serde(rename = "jobID")]
+    pub job_id: String,
+    /// Always `slurry-run`.
+    #[serde(rename = "processID")]
+    pub process_id: &'static str,
+    /// Always `process`.
+    #[serde(rename = "type")]
+    pub kind: &'static str,
+    /// accepted | running | successful | failed | dismissed.
+    pub status: &'static str,
+    /// State or reason, human readable.
+    pub message: String,
+    /// Percent done.
+    pub progress: u8,
+    /// RFC 3339.
+    pub created: String,
+    /// RFC 3339, once running.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub started: Option<String>,
+    /// RFC 3339, once ended.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub finished: Option<String>,
+    /// RFC 3339, last change.
+    pub updated: String,
+    /// The scenario's name.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Derived lattice parameters.
+    pub lattice: Value,
+    /// Cost estimate.
+    pub estimate: Value,
+    /// self, monitor (events), results.
+    pub links: Vec<Link>,
+}
+
+impl StatusInfo {
+    /// The status of `row`, with `progress` overriding the stored one while it runs.
+    pub fn of(row: &JobRow, progress: Option<u8>) -> Self {
+        let d: Value = serde_json::from_str(&row.derived).unwrap_or(Value::Null);
+        let base = format!("/v1/jobs/{}", row.id);
+        let mut links = vec![
+            Link::new(base.clone(), "self", "application/json"),
+            Link::new(format!("{base}/events"), "monitor", "text/event-stream"),
+        ];
+        if row.status.is_final() {
+            links.push(Link::new(
+                format!("{base}/results"),
+                "http://www.opengis.net/def/rel/ogc/1.0/results",
+                "application/json",
+            ));
+        }
+        StatusInfo {
+            job_id: row.id.clone(),
+            process_id: "slurry-run",
+            kind: "process",
+            status: row.status.name(),
+            message: row.message.clone(),
+            progress: if row.status.is_final() {
+                row.progress
+            } else {
+                progress.unwrap_or(row.progress)
+            },
+            created: row.created.clone(),
+            started: row.started.clone(),
+            finished: row.finished.clone(),
+            updated: row.updated.clone(),
+            name: row.name.clone(),
+            lattice: d["lattice"].clone(),
+            estimate: d["estimate"].clone(),
+            links,
+        }
+    }
+}
+
+/// The derived parameters, estimate and warnings of a validated scenario (stored with the job
+/// and returned by validation).
+pub fn derived_of(v: &Validated) -> Value {
+    let d = &v.derived;
+    let cells = (d.nx * d.ny) as u64;
+    let particles = v.particles.as_ref().map_or(0, |p| p.disks.len());
+    json!({
+        "lattice": d,
+        "estimate": {
+            "steps": d.steps,
+            "cells": cells,
+            "particles": particles,
+            "memory_bytes": d.lattice_bytes,
+            "cell_updates": cells * d.steps,
+            "expected_wall_time_s": (cells * d.steps) as f64 / (ESTIMATE_MLUPS * 1e6),
+            "assumed_mlups": ESTIMATE_MLUPS,
+        },
+        "warnings": v.warnings.iter().filter(|w| w.severity == Severity::Warning).collect::<Vec<&Issue>>(),
+    })
+}
+
+/// An RFC 9457 problem (`application/problem+json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct Problem {
+    /// Problem type URI.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Short summary.
+    pub title: String,
+    /// HTTP status.
+    pub status: u16,
+    /// What happened here.
+    pub detail: String,
+    /// Validation issues: `{pointer, detail}` per issue.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<Value>,
+    /// Seconds to wait before retrying (503).
+    #[serde(skip)]
+    pub retry_after: Option<u32>,
+}
+
+impl Problem {
+    /// A problem with `status`, a `slug` naming its type, a title and a detail.
+    pub fn new(status: StatusCode, slug: &str, title: &str, detail: impl Into<String>) -> Self {
+        Problem {
+            kind: format!("https://slurry.invalid/problems/{slug}"),
+            title: title.into(),
+            status: status.as_u16(),
+            detail: detail.into(),
+            errors: Vec::new(),
+            retry_after: None,
+        }
+    }
+
+    /// 404 for an unknown job.
+    pub fn no_job(id: &str) -> Self {
+        Problem::new(StatusCode::NOT_FOUND, "not-found", "Not found", format!("no job {id}"))
+    }
+
+    /// 422 with every validation issue.
+    pub fn invalid(issues: &[Issue]) -> Self {
+        let errors: Vec<Value> = issues
+            .iter()
+            .filter(|i| i.severity == Severity::Error)
+            .map(|i| {
+                json!({
+                    "pointer": i.pointer,
+                    "detail": i.message,
+                    "value": i.value,
+                    "allowed": i.allowed,
+                })
+            })
+            .collect();
+        let mut p = Problem::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid-scenario",
+            "Invalid scenario",
+            format!("{} issue(s); see errors", errors.len()),
+        );
+        p.errors = errors;
+        p
+    }
+
+    /// 500 with nothing internal in it (the cause goes to the log).
+    pub fn internal(cause: &dyn std::fmt::Display) -> Self {
+        tracing::error!(error = %cause, "internal error");
+        Problem::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "Internal error",
+            "the service failed; the cause is in its log",
+        )
+    }
+}
+
+impl IntoResponse for Problem {
+    fn into_response(self) -> Response {
+        let status = StatusCode::from_u16(self.status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
+        let body = serde_json::to_vec(&self).unwrap_or_default();
+        let mut r = (status, body).into_response();
+        r.headers_mut()
+            .insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
+        if let Some(s) = self.retry_after {
+            r.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        r
+    }
+}

@@ -1,0 +1,449 @@
+//! The job queue and its workers. Jobs wait in a FIFO queue (mirrored in the database);
+//! `workers` OS threads take them one at a time and run the solver inside one shared rayon
+//! pool sized to the machine, so the kernels of concurrent jobs share the cores instead of
+//! oversubscribing them. No solver work runs on a tokio thread: workers report through the
+//! database and a broadcast channel per job.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Instant, SystemTime};
+
+use serde_json::{Value, json};
+use tokio::sync::broadcast;
+
+use crate::coupling::{Control, Frame, Observer, RunStatus};
+use crate::output::recorder::rfc3339;
+use crate::output::{OutputError, Recorder, RecorderInfo, RunSummary};
+use crate::scenario::{self, Validated, ValidationLimits};
+use crate::service::db::{DbError, JobRow, JobStatus, JobStore};
+
+/// One event of a job's stream (`GET /v1/jobs/{id}/events`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// Sequence number within the job, from 1 (the SSE `id`).
+    pub id: u64,
+    /// `status`, `progress`, `warning` or `done`.
+    pub kind: &'static str,
+    /// The event's JSON payload.
+    pub data: Value,
+}
+
+/// Events kept per job for `Last-Event-ID` resumption.
+const HISTORY: usize = 2000;
+
+struct Live {
+    cancel: Arc<AtomicBool>,
+    tx: broadcast::Sender<Event>,
+    history: VecDeque<Event>,
+    next_id: u64,
+    progress: u8,
+    done: bool,
+}
+
+impl Live {
+    fn new() -> Self {
+        Live {
+            cancel: Arc::new(AtomicBool::new(false)),
+            tx: broadcast::channel(256).0,
+            history: VecDeque::new(),
+            next_id: 1,
+            progress: 0,
+            done: false,
+        }
+    }
+}
+
+/// Why a submission was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SubmitError {
+    /// The queue holds `limit` jobs already.
+    #[error("the queue is full ({limit} jobs waiting)")]
+    QueueFull {
+        /// The configured limit.
+        limit: usize,
+    },
+    /// The service is shutting down.
+    #[error("the service is shutting down")]
+    ShuttingDown,
+    /// The database failed.
+    #[error(transparent)]
+    Db(#[from] DbError),
+}
+
+/// What a cancellation did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cancelled {
+    /// The job was queued and is now dismissed.
+    Dismissed,
+    /// The job is running; it stops at its next reported step.
+    Requested,
+    /// The job had ended; it and its files are removed.
+    Removed,
+}
+
+/// Measured speed used for the wall-time estimate [MLUPS] (coupled runs on the 2-core
+/// development machine, one job at a time, reach 90–120).
+pub const ESTIMATE_MLUPS: f64 = 100.0;
+
+/// The queue, the workers' shared state and the per-job event streams.
+pub struct Jobs {
+    db: JobStore,
+    dir: PathBuf,
+    limits: ValidationLimits,
+    queue_limit: usize,
+    queue: Mutex<VecDeque<String>>,
+    wake: Condvar,
+    live: Mutex<HashMap<String, Live>>,
+    stopping: AtomicBool,
+    pool: rayon::ThreadPool,
+}
+
+/// Now as RFC 3339.
+pub fn now() -> String {
+    rfc3339(SystemTime::now())
+}
+
+impl Jobs {
+    /// Opens the data dir (database and job files) and re-queues the jobs that were waiting;
+    /// jobs that were running when the process died are marked failed, `interrupted`.
+    pub fn open(
+        dir: &Path,
+        limits: ValidationLimits,
+        queue_limit: usize,
+        threads: usize,
+    ) -> Result<Arc<Self>, crate::service::ServiceError> {
+        std::fs::create_dir_all(dir.join("jobs"))
+            .map_err(|e| crate::service::ServiceError::Io(dir.to_path_buf(), e))?;
+        let db = JobStore::open(&dir.join("jobs.sqlite"))?;
+        let interrupted = db.interrupt_running(&now())?;
+        for id in &interrupted {
+            tracing::warn!(job = %id, "job was running when the service stopped: marked failed (interrupted)");
+        }
+        let queued = db.queued()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .thread_name(|i| format!("slurry-solver-{i}"))
+            .build()
+            .map_err(|e| crate::service::ServiceError::Pool(e.to_string()))?;
+        Ok(Arc::new(Jobs {
+            db,
+            dir: dir.to_path_buf(),
+            limits,
+            queue_limit,
+            queue: Mutex::new(queued.into()),
+            wake: Condvar::new(),
+            live: Mutex::new(HashMap::new()),
+            stopping: AtomicBool::new(false),
+            pool,
+        }))
+    }
+
+    /// The database.
+    pub fn db(&self) -> &JobStore {
+        &self.db
+    }
+
+    /// The validation limits every submission is held to.
+    pub fn limits(&self) -> &ValidationLimits {
+        &self.limits
+    }
+
+    /// The directory of job `id`'s files.
+    pub fn job_dir(&self, id: &str) -> PathBuf {
+        self.dir.join("jobs").join(id)
+    }
+
+    fn lock_queue(&self) -> std::sync::MutexGuard<'_, VecDeque<String>> {
+        self.queue.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn lock_live(&self) -> std::sync::MutexGuard<'_, HashMap<String, Live>> {
+        self.live.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Queues a validated scenario; returns the stored row.
+    pub fn submit(&self, v: &Validated, derived: Value) -> Result<JobRow, SubmitError> {
+        if self.stopping.load(Ordering::SeqCst) {
+            return Err(SubmitError::ShuttingDown);
+        }
+        let mut q = self.lock_queue();
+        if q.len() >= self.queue_limit {
+            return Err(SubmitError::QueueFull { limit: self.queue_limit });
+        }
+        let t = now();
+        let row = JobRow {
+            id: uuid::Uuid::now_v7().to_string(),
+            status: JobStatus::Accepted,
+            message: "queued".into(),
+            progress: 0,
+            created: t.clone(),
+            started: None,
+            finished: None,
+            updated: t,
+            name: v.file.name.clone(),
+            scenario: v.accepted_json().to_string(),
+            derived: derived.to_string(),
+            summary: None,
+        };
+        self.db.insert(&row)?;
+        q.push_back(row.id.clone());
+        drop(q);
+        self.emit(&row.id, "status", json!({"status": "accepted", "message": "queued"}));
+        self.wake.notify_one();
+        Ok(row)
+    }
+
+    /// Publishes an event of job `id` to its subscribers and its history.
+    fn emit(&self, id: &str, kind: &'static str, data: Value) {
+        let mut live = self.lock_live();
+        let l = live.entry(id.to_string()).or_insert_with(Live::new);
+        let e = Event { id: l.next_id, kind, data };
+        l.next_id += 1;
+        if kind == "done" {
+            l.done = true;
+        }
+        if l.history.len() == HISTORY {
+            // Keep the first (status) events; drop the oldest progress.
+            if let Some(k) = l.history.iter().position(|e| e.kind == "progress") {
+                l.history.remove(k);
+            } else {
+                l.history.pop_front();
+            }
+        }
+        l.history.push_back(e.clone());
+        let _ = l.tx.send(e);
+    }
+
+    /// The events of job `id` after `after`, a receiver for the ones to come, and whether the
+    /// stream has ended; `None` if the job has no live stream (it ended before a restart).
+    pub fn subscribe(
+        &self,
+        id: &str,
+        after: u64,
+    ) -> Option<(Vec<Event>, broadcast::Receiver<Event>, bool)> {
+        let live = self.lock_live();
+        let l = live.get(id)?;
+        let past = l.history.iter().filter(|e| e.id > after).cloned().collect();
+        Some((past, l.tx.subscribe(), l.done))
+    }
+
+    /// The live progress of a running job, percent.
+    pub fn progress(&self, id: &str) -> Option<u8> {
+        self.lock_live().get(id).map(|l| l.progress)
+    }
+
+    /// Cancels job `id` (see [`Cancelled`]); `None` if there is no such job.
+    pub fn cancel(&self, id: &str) -> Result<Option<Cancelled>, DbError> {
+        let Some(row) = self.db.get(id)? else { return Ok(None) };
+        match row.status {
+            JobStatus::Accepted => {
+                let mut q = self.lock_queue();
+                if self.db.dismiss_queued(id, &now())? {
+                    q.retain(|j| j != id);
+                    drop(q);
+                    self.emit(id, "status", json!({"status": "dismissed"}));
+                    self.emit(
+                        id,
+                        "done",
+                        json!({"status": "dismissed", "message": "dismissed before it started"}),
+                    );
+                    return Ok(Some(Cancelled::Dismissed));
+                }
+                drop(q);
+                // It started meanwhile: cancel it running.
+                self.cancel(id)
+            }
+            JobStatus::Running => {
+                if let Some(l) = self.lock_live().get(id) {
+                    l.cancel.store(true, Ordering::SeqCst);
+                }
+                Ok(Some(Cancelled::Requested))
+            }
+            _ => {
+                self.db.delete(id)?;
+                self.lock_live().remove(id);
+                let dir = self.job_dir(id);
+                if dir.exists() {
+                    if let Err(e) = std::fs::remove_dir_all(&dir) {
+                        tracing::error!(job = %id, error = %e, "removing the job's files");
+                    }
+                }
+                Ok(Some(Cancelled::Removed))
+            }
+        }
+    }
+
+    /// Starts `n` worker threads.
+    pub fn start_workers(self: &Arc<Self>, n: usize) -> Vec<std::thread::JoinHandle<()>> {
+        (0..n.max(1))
+            .map(|k| {
+                let jobs = Arc::clone(self);
+                std::thread::Builder::new()
+                    .name(format!("slurry-worker-{k}"))
+                    .spawn(move || jobs.work())
+                    .unwrap_or_else(|e| panic!("cannot start a worker thread: {e}"))
+            })
+            .collect()
+    }
+
+    /// Stops taking jobs; with `cancel`, running jobs stop at their next reported step (their
+    /// files are finished cleanly and they end `dismissed`). Queued jobs stay queued.
+    pub fn shutdown(&self, cancel: bool) {
+        self.stopping.store(true, Ordering::SeqCst);
+        if cancel {
+            for l in self.lock_live().values() {
+                l.cancel.store(true, Ordering::SeqCst);
+            }
+        }
+        self.wake.notify_all();
+    }
+
+    fn work(&self) {
+        loop {
+            let id = {
+                let mut q = self.lock_queue();
+                loop {
+                    if self.stopping.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    if let Some(id) = q.pop_front() {
+                        break id;
+                    }
+                    q = self.wake.wait(q).unwrap_or_else(|p| p.into_inner());
+                }
+            };
+            if let Err(e) = self.run(&id) {
+                tracing::error!(job = %id, error = %e, "job failed in the service");
+                let msg = "internal error (see the service log)";
+                let _ = self.db.finish(&id, JobStatus::Failed, msg, 0, None, &now());
+                self.emit(&id, "done", json!({"status": "failed", "message": msg}));
+            }
+        }
+    }
+
+    fn run(&self, id: &str) -> Result<(), crate::service::ServiceError> {
+        if !self.db.start(id, &now())? {
+            return Ok(()); // dismissed while queued
+        }
+        let cancel = {
+            let mut live = self.lock_live();
+            let l = live.entry(id.to_string()).or_insert_with(Live::new);
+            Arc::clone(&l.cancel)
+        };
+        if self.stopping.load(Ordering::SeqCst) {
+            cancel.store(true, Ordering::SeqCst);
+        }
+        self.emit(id, "status", json!({"status": "running"}));
+        let row = self.db.get(id)?.ok_or(crate::service::ServiceError::Lost(id.into()))?;
+        let value: Value = serde_json::from_str(&row.scenario)
+            .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        let v = scenario::from_value(value, &self.limits)
+            .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        let dir = self.job_dir(id);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| crate::service::ServiceError::Io(dir.clone(), e))?;
+        let info = RecorderInfo { extra: vec![("job_id".into(), id.into())] };
+        let rec = Recorder::create(&dir.join("run.mcap"), &v, &info)?;
+        let mut sim = v
+            .build()
+            .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        let mut obs = JobObserver {
+            jobs: self,
+            id,
+            rec,
+            cancel,
+            total: v.derived.steps,
+            cells: (v.derived.nx * v.derived.ny) as f64,
+            start: Instant::now(),
+            last_event: None,
+            last_db: Instant::now(),
+        };
+        let report = self.pool.install(|| sim.run(&mut obs));
+        let JobObserver { mut rec, .. } = obs;
+        for w in rec.take_logged() {
+            self.emit(id, "warning", json!({"level": format!("{:?}", w.level).to_lowercase(), "subsystem": w.subsystem, "message": w.message}));
+        }
+        rec.finish(&report)?;
+        let summary = serde_json::to_string_pretty(&RunSummary::new(&v, &report))
+            .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        let path = dir.join("summary.json");
+        std::fs::write(&path, &summary).map_err(|e| crate::service::ServiceError::Io(path, e))?;
+        let (status, message) = match &report.status {
+            RunStatus::Completed => (JobStatus::Successful, "completed".to_string()),
+            RunStatus::Stopped => {
+                (JobStatus::Dismissed, "cancelled; the recording ends at the last step".to_string())
+            }
+            other => (JobStatus::Failed, other.reason().unwrap_or_default()),
+        };
+        let progress = (100 * report.steps / v.derived.steps.max(1)) as u8;
+        self.db.finish(id, status, &message, progress, Some(&summary), &now())?;
+        if let Some(l) = self.lock_live().get_mut(id) {
+            l.progress = progress;
+        }
+        self.emit(id, "status", json!({"status": status.name(), "message": message}));
+        self.emit(
+            id,
+            "done",
+            json!({"status": status.name(), "message": message, "steps": report.steps}),
+        );
+        Ok(())
+    }
+}
+
+/// Reports a running job: records it, publishes progress (at most 4 events a second, the
+/// database at most once a second) and warnings, and stops it when cancelled.
+struct JobObserver<'a> {
+    jobs: &'a Jobs,
+    id: &'a str,
+    rec: Recorder,
+    cancel: Arc<AtomicBool>,
+    total: u64,
+    cells: f64,
+    start: Instant,
+    last_event: Option<Instant>,
+    last_db: Instant,
+}
+
+impl Observer for JobObserver<'_> {
+    type Error = OutputError;
+
+    fn observe(&mut self, f: &Frame<'_>) -> Result<Control, OutputError> {
+        self.rec.observe(f)?;
+        for w in self.rec.take_logged() {
+            self.jobs.emit(
+                self.id,
+                "warning",
+                json!({"level": format!("{:?}", w.level).to_lowercase(), "subsystem": w.subsystem, "message": w.message, "sim_time_s": w.time_ns as f64 * 1e-9}),
+            );
+        }
+        let now = Instant::now();
+        let due = self.last_event.is_none_or(|t| now.duration_since(t).as_secs_f64() >= 0.25);
+        if due || f.step == self.total {
+            self.last_event = Some(now);
+            let pct = (100 * f.step / self.total.max(1)) as u8;
+            let el = now.duration_since(self.start).as_secs_f64().max(1e-9);
+            let rate = f.step as f64 / el;
+            if let Some(l) = self.jobs.lock_live().get_mut(self.id) {
+                l.progress = pct;
+            }
+            self.jobs.emit(
+                self.id,
+                "progress",
+                json!({
+                    "progress": pct, "step": f.step, "steps": self.total,
+                    "sim_time_s": f.sim_time, "mlups": self.cells * rate / 1e6,
+                    "eta_s": (self.total - f.step) as f64 / rate.max(1e-9),
+                }),
+            );
+            if now.duration_since(self.last_db).as_secs_f64() >= 1.0 {
+                self.last_db = now;
+                if let Err(e) = self.jobs.db.progress(self.id, pct, &crate::service::jobs::now()) {
+                    tracing::warn!(job = %self.id, error = %e, "recording progress");
+                }
+            }
+        }
+        Ok(if self.cancel.load(Ordering::SeqCst) { Control::Stop } else { Control::Continue })
+    }
+}
