@@ -327,6 +327,7 @@ enum CliObserveError {
 /// otherwise), the optional CSV trace of the moving particles, and the MCAP recording.
 struct CliObserver {
     interrupted: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    every: u64,
     total: u64,
     start: Instant,
     last: Option<Instant>,
@@ -378,7 +379,8 @@ impl Observer for CliObserver {
         if let Some(r) = self.recorder.as_mut() {
             r.observe(frame)?;
         }
-        if let (Some(w), Some(pp)) = (self.trace.as_mut(), frame.particles) {
+        let reported = frame.step % self.every == 0 || frame.step == self.total;
+        if let (Some(w), Some(pp), true) = (self.trace.as_mut(), frame.particles, reported) {
             let p = pp.dem().particles();
             for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
                 let s = pp.state(i);
@@ -464,6 +466,7 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
     }
     let mut obs = CliObserver {
         interrupted,
+        every: v.output.every,
         total: v.derived.steps,
         start: Instant::now(),
         last: None,

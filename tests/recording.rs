@@ -154,6 +154,9 @@ fn a_settling_disk_recording_has_every_channel_and_step() {
             prev = Some(ns);
         }
     }
+    // The initial state has no IBM iteration to report.
+    let (_, first) = json_ns(&r.messages["/particles"][0].2);
+    assert!(first["particles"][0].get("ibm_iterations").is_none(), "{first}");
     // The disk falls: its velocity in the last message is downward, with IBM statistics.
     let (_, last) = json_ns(&r.messages["/particles"].last().expect("last").2);
     let p0 = &last["particles"][0];
@@ -222,7 +225,8 @@ fn a_diverged_run_still_finishes_a_readable_file_that_says_why() {
     let stats = &r.messages["/solver/stats"];
     assert!(stats.len() >= 2);
     for (_, _, d) in stats {
-        assert!(!String::from_utf8_lossy(d).contains("NaN"));
+        // A non-finite number would be written as null.
+        assert!(!String::from_utf8_lossy(d).contains("null"));
     }
     use foxglove::Decode;
     let logs: Vec<_> = r.messages["/log"]
@@ -262,5 +266,38 @@ fn a_stopped_run_is_valid_up_to_its_last_step_and_unasked_channels_are_absent() 
     assert_eq!(r.messages["/particles"].len(), 6);
     let (ns, _) = json_ns(&r.messages["/particles"].last().expect("last").2);
     assert_eq!(ns, (10.0 * v.derived.dt * 1e9).round() as u64);
+    std::fs::remove_file(&path).expect("clean up");
+}
+
+#[test]
+fn monitor_steps_between_reported_ones_add_statistics_only() {
+    let v = scene(
+        "settling-disk",
+        &[
+            "domain.spacing=0.0004",
+            "time.duration=0.048",
+            "output.every=7",
+            "monitor.every=5",
+            "output.fields=[]",
+        ],
+    );
+    assert_eq!(v.derived.steps, 30);
+    let path = out_path("monitor");
+    let mut rec = Recorder::create(&path, &v, &RecorderInfo::default()).expect("create");
+    let report = v.build().expect("build").run(&mut rec);
+    rec.finish(&report).expect("finish");
+    let r = read(&path);
+    let steps = |t: &str| -> Vec<u64> {
+        r.messages[t].iter().map(|(_, _, d)| json_ns(d).1["step"].as_u64().expect("step")).collect()
+    };
+    assert_eq!(steps("/particles"), vec![0, 7, 14, 21, 28, 30]);
+    assert_eq!(steps("/solver/stats"), vec![0, 5, 7, 10, 14, 15, 20, 21, 25, 28, 30]);
+    // Field statistics exactly on the monitor steps (and at the start and end).
+    for (_, _, d) in &r.messages["/solver/stats"] {
+        let (_, m) = json_ns(d);
+        let step = m["step"].as_u64().expect("step");
+        let monitored = step % 5 == 0 || step == 30;
+        assert_eq!(m.get("max_mach").is_some(), monitored, "step {step}");
+    }
     std::fs::remove_file(&path).expect("clean up");
 }

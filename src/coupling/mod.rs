@@ -461,7 +461,8 @@ impl Simulation {
                     Err(e) => return RunStatus::Diverged(e),
                 }
             }
-            if step % self.observe_every == 0 || last {
+            // Reported steps, and monitor steps (their field statistics go to the observer).
+            if step % self.observe_every == 0 || last || stats.is_some() {
                 let t2 = Instant::now();
                 let frame = Frame {
                     step,

@@ -39,8 +39,8 @@ pub trait Observer {
     /// The observer's own failure (e.g. an I/O error in a recorder).
     type Error: std::error::Error + Send + Sync + 'static;
 
-    /// Called with the initial state (step 0, on a fresh run), after every `every`-th step and
-    /// after the last one.
+    /// Called with the initial state (step 0, on a fresh run), after every `every`-th step,
+    /// after every monitor step (with [`Frame::stats`]) and after the last one.
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error>;
 }
 

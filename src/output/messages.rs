@@ -154,8 +154,36 @@ pub struct SolverStatsMsg {
 }
 
 /// The JSON Schema of a message type, named by its `title` (`slurry.…`), as MCAP schema data.
+///
+/// Written in the subset the viewers' JSON-schema readers accept: subschemas inline (no
+/// `$ref`), and each `type` a single name. Optional fields are left out of a message rather
+/// than sent as `null`, so dropping `null` from their types loses nothing.
 pub fn schema_of<T: JsonSchema>() -> Value {
-    serde_json::to_value(schemars::schema_for!(T)).unwrap_or(Value::Null)
+    let settings = schemars::generate::SchemaSettings::draft2020_12().with(|s| {
+        s.inline_subschemas = true;
+    });
+    let schema = settings.into_generator().into_root_schema_for::<T>();
+    let mut v = serde_json::to_value(schema).unwrap_or(Value::Null);
+    single_types(&mut v);
+    v
+}
+
+/// Replaces `"type": [T, "null"]` by `"type": T`, everywhere in `v`.
+fn single_types(v: &mut Value) {
+    match v {
+        Value::Object(map) => {
+            if let Some(Value::Array(types)) = map.get("type") {
+                let rest: Vec<Value> =
+                    types.iter().filter(|t| t.as_str() != Some("null")).cloned().collect();
+                if rest.len() == 1 {
+                    map.insert("type".into(), rest[0].clone());
+                }
+            }
+            map.values_mut().for_each(single_types);
+        }
+        Value::Array(items) => items.iter_mut().for_each(single_types),
+        _ => {}
+    }
 }
 
 #[cfg(test)]
@@ -170,6 +198,16 @@ mod tests {
         assert_eq!(s["title"], "slurry.SolverStats");
         let text = serde_json::to_string(&s).expect("json");
         assert!(text.contains("[m/s]") && text.contains("[ms]"), "{text}");
+        // The subset viewers read: no references, one type name per schema.
+        for v in [&p, &s] {
+            let t = serde_json::to_string(v).expect("json");
+            assert!(!t.contains("$ref") && !t.contains("\"null\""), "{t}");
+        }
+        assert_eq!(
+            p["properties"]["particles"]["items"]["properties"]["velocity"]["type"],
+            "object"
+        );
+        assert_eq!(s["properties"]["max_mach"]["type"], "number");
     }
 
     #[test]

@@ -84,9 +84,6 @@ struct Channels {
 /// How many unconverged-IBM warnings `/log` carries before it only counts them.
 const IBM_WARNINGS: u32 = 20;
 
-/// Overlap fraction that earns a `/log` warning (half the failure limit of 10 %).
-const OVERLAP_WARNING: f64 = 0.05;
-
 /// Writes a run into an MCAP file; see the module documentation for the layout.
 pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
@@ -96,6 +93,7 @@ pub struct Recorder {
     ch: Channels,
     seq: BTreeMap<u16, u32>,
     units: UnitSystem,
+    total_steps: u64,
     cells: f64,
     start: Instant,
     last: Option<(u64, Instant, StageTimings)>,
@@ -213,6 +211,7 @@ impl Recorder {
             ch,
             seq: BTreeMap::new(),
             units: v.units,
+            total_steps: v.derived.steps,
             cells: (v.derived.nx * v.derived.ny) as f64,
             start: Instant::now(),
             last: None,
@@ -402,7 +401,10 @@ impl Recorder {
         if let (None, Some(s)) = (self.initial_mass, frame.stats) {
             self.initial_mass = Some(s.mass);
         }
-        let conv = frame.particles.map(|p| p.ibm_convergence()).filter(|c| !c.is_empty());
+        let conv = frame
+            .particles
+            .map(|p| p.ibm_convergence())
+            .filter(|c| !c.is_empty() && frame.step > 0);
         SolverStatsMsg {
             timestamp: Time::from_nanos(ns),
             step: frame.step,
@@ -446,21 +448,23 @@ impl Recorder {
             }
         }
         let Some(pp) = frame.particles else { return Ok(()) };
-        if !self.overlap_warned && pp.dem().deepest_overlap() > OVERLAP_WARNING {
+        // Half the depth at which the run fails.
+        let limit = pp.dem().params().max_overlap_fraction;
+        if !self.overlap_warned && pp.dem().deepest_overlap() > 0.5 * limit {
             self.overlap_warned = true;
             self.log(
                 ns,
                 Level::Warning,
                 "dem",
                 format!(
-                    "step {}: a contact overlap reached {:.1} % of the radius (the run fails at {:.0} %); stiffen the contact",
+                    "by step {}: a contact overlap reached {:.1} % of the radius (the run fails at {:.0} %); stiffen the contact",
                     frame.step,
                     100.0 * pp.dem().deepest_overlap(),
-                    100.0 * pp.dem().params().max_overlap_fraction
+                    100.0 * limit
                 ),
             )?;
         }
-        if self.ibm_warned > IBM_WARNINGS {
+        if self.ibm_warned > IBM_WARNINGS || frame.step == 0 {
             return Ok(());
         }
         let bad: Vec<(u32, u32, f64)> = pp
@@ -497,13 +501,19 @@ impl Observer for Recorder {
 
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, OutputError> {
         let ns = step_nanos(frame.step, frame.dt);
+        // Monitor steps between reported ones carry only their statistics.
+        let reported = frame.step % self.plan.every == 0 || frame.step == self.total_steps;
         if let Some(id) = self.ch.stats {
             let msg = self.stats_message(frame, ns);
             self.write_json(id, ns, &msg, "/solver/stats")?;
         }
+        if !reported {
+            return Ok(Control::Continue);
+        }
         if let (Some(id), Some(pp)) = (self.ch.particles, frame.particles) {
             let p = pp.dem().particles();
-            let conv = pp.ibm_convergence();
+            // The initial state has no IBM iteration yet.
+            let conv = if frame.step == 0 { &[][..] } else { pp.ibm_convergence() };
             let msg = ParticlesMsg {
                 timestamp: Time::from_nanos(ns),
                 step: frame.step,
@@ -565,7 +575,7 @@ impl Observer for Recorder {
                     shapes.as_ref().map(|(c, r)| DiskShapes { centre: c, radius: r }),
                 );
                 let names: Vec<&str> = self.plan.fields.iter().map(|f| f.name()).collect();
-                let g = scene::grid(ns, &names, cols, stride as f64 * h, data);
+                let g = scene::grid(ns, &names, cols, h, stride, data);
                 self.write_proto(id, ns, &g, "/fluid/grid")?;
             }
         }

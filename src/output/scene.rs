@@ -174,14 +174,17 @@ pub fn domain_update(d: &DomainView<'_>) -> SceneUpdate {
     SceneUpdate { deletions: Vec::new(), entities }
 }
 
-/// `/fluid/grid`: packed float32 fields on a `cols × rows` grid of cells `cell` [m] wide, its
-/// corner at the domain origin.
-pub fn grid(ns: u64, names: &[&str], cols: usize, cell: f64, data: Vec<u8>) -> Grid {
+/// `/fluid/grid`: packed float32 fields on a `cols × rows` grid, each value sampled at a
+/// lattice cell of spacing `h` [m] every `stride` cells. The grid's cells are `stride·h` wide
+/// and placed so each one is centred on the lattice cell it samples.
+pub fn grid(ns: u64, names: &[&str], cols: usize, h: f64, stride: usize, data: Vec<u8>) -> Grid {
     let cell_stride = 4 * names.len() as u32;
+    let cell = stride as f64 * h;
+    let corner = 0.5 * h - 0.5 * cell;
     Grid {
         timestamp: Some(timestamp(ns)),
         frame_id: FRAME.into(),
-        pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+        pose: Some(pose(corner, corner, 0.0, 0.0)),
         column_count: cols as u32,
         cell_size: Some(Vector2 { x: cell, y: cell }),
         row_stride: cols as u32 * cell_stride,
@@ -278,8 +281,11 @@ mod tests {
 
     #[test]
     fn grid_strides_match_the_fields() {
-        let g = grid(0, &["speed", "ux"], 10, 0.5, vec![0u8; 10 * 3 * 8]);
+        let g = grid(0, &["speed", "ux"], 10, 0.5, 3, vec![0u8; 10 * 3 * 8]);
         assert_eq!((g.cell_stride, g.row_stride, g.column_count), (8, 80, 10));
         assert_eq!(g.fields[1].offset, 4);
+        // Grid cell 0 spans [-0.5, 1.0): centred on lattice cell 0 at 0.25.
+        let x = g.pose.and_then(|p| p.position).expect("pose").x;
+        assert!((x + 0.5 * 1.5 - 0.25).abs() < 1e-12, "{x}");
     }
 }

@@ -32,6 +32,23 @@ def fail(msg):
     sys.exit(1)
 
 
+def viewer_subset(topic, schema):
+    """The JSON-schema subset the viewers' readers take: no $ref, one type name each."""
+    def walk(node, path):
+        if isinstance(node, dict):
+            if "$ref" in node:
+                fail(f"{topic}: schema uses $ref at {path}")
+            t = node.get("type")
+            if t is not None and not isinstance(t, str):
+                fail(f"{topic}: schema type {t} at {path} is not a single name")
+            for k, v in node.items():
+                walk(v, f"{path}/{k}")
+        elif isinstance(node, list):
+            for i, v in enumerate(node):
+                walk(v, f"{path}/{i}")
+    walk(schema, "")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("path")
@@ -51,6 +68,8 @@ def main():
         for t in args.topics.split(","):
             if t not in topics:
                 fail(f"channel {t} missing (have {sorted(topics)})")
+            if t not in EXPECTED_TOPICS:
+                fail(f"unknown channel {t} asked for")
             enc, schema_name = EXPECTED_TOPICS[t]
             ch = topics[t]
             schema = summary.schemas[ch.schema_id]
@@ -62,6 +81,7 @@ def main():
             if ch.message_encoding == "json":
                 schema = json.loads(summary.schemas[ch.schema_id].data)
                 jsonschema.Draft202012Validator.check_schema(schema)
+                viewer_subset(ch.topic, schema)
                 validators[ch.id] = jsonschema.Draft202012Validator(schema)
 
         factory = DecoderFactory()
