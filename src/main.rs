@@ -379,7 +379,7 @@ impl Observer for CliObserver {
         if let Some(r) = self.recorder.as_mut() {
             r.observe(frame)?;
         }
-        let reported = frame.step % self.every == 0 || frame.step == self.total;
+        let reported = frame.step.is_multiple_of(self.every) || frame.step == self.total;
         if let (Some(w), Some(pp), true) = (self.trace.as_mut(), frame.particles, reported) {
             let p = pp.dem().particles();
             for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
@@ -493,13 +493,13 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
     }
     let recorded = recorded.transpose().context("finishing the recording")?;
     traced.transpose().context("writing the trace")?;
-    if let Some(ibm) = s.particles.as_ref().and_then(|p| p.ibm.as_ref()) {
-        if ibm.unconverged_steps > 0 {
-            eprintln!(
-                "warning: /coupling/tolerance: the IBM iteration stopped at the limit without reaching the tolerance in {} of {} steps (largest slip {:.3e}); raise /coupling/max_iterations, or see /coupling/relaxation and /coupling/markers",
-                ibm.unconverged_steps, s.steps, ibm.residual_max
-            );
-        }
+    if let Some(ibm) = s.particles.as_ref().and_then(|p| p.ibm.as_ref())
+        && ibm.unconverged_steps > 0
+    {
+        eprintln!(
+            "warning: /coupling/tolerance: the IBM iteration stopped at the limit without reaching the tolerance in {} of {} steps (largest slip {:.3e}); raise /coupling/max_iterations, or see /coupling/relaxation and /coupling/markers",
+            ibm.unconverged_steps, s.steps, ibm.residual_max
+        );
     }
     if !o.quiet {
         eprintln!(
@@ -564,10 +564,10 @@ fn submit_cmd(path: &Path, set: &[String], o: SubmitOptions) -> Result<ExitCode>
     match r {
         Ok(done) => {
             println!("{}", done.job_id);
-            if let Some(p) = &done.saved {
-                if !o.quiet {
-                    eprintln!("saved {}", p.display());
-                }
+            if let Some(p) = &done.saved
+                && !o.quiet
+            {
+                eprintln!("saved {}", p.display());
             }
             Ok(match done.status.as_str() {
                 "accepted" | "successful" | "dismissed" => ExitCode::SUCCESS,

@@ -450,7 +450,7 @@ impl Simulation {
             let step = self.fluid.steps();
             let last = step == self.total_steps;
             let mut stats = None;
-            if step % self.monitor.every == 0 || last {
+            if step.is_multiple_of(self.monitor.every) || last {
                 let checked = self.fluid.check(&self.monitor.limits);
                 self.timings.add(Stage::Monitor, t1.elapsed());
                 match checked {
@@ -462,7 +462,7 @@ impl Simulation {
                 }
             }
             // Reported steps, and monitor steps (their field statistics go to the observer).
-            if step % self.observe_every == 0 || last || stats.is_some() {
+            if step.is_multiple_of(self.observe_every) || last || stats.is_some() {
                 let t2 = Instant::now();
                 let frame = Frame {
                     step,

@@ -273,7 +273,7 @@ impl<T: Real> LbmSolver<T> {
         let [bx, by] = self.params.body_force;
         let body = (T::from_f64(bx), T::from_f64(by));
         let uniform = bx != 0.0 || by != 0.0;
-        let even = self.steps % 2 == 0;
+        let even = self.steps.is_multiple_of(2);
         macro_rules! sweep {
             ($op:expr, $force:expr) => {
                 match self.streaming {
@@ -310,7 +310,7 @@ impl<T: Real> LbmSolver<T> {
     pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
         use rayon::prelude::*;
         let pre: Vec<[T; Q]> = solids.par_iter().map(|c| self.pre_collision(c.x, c.y)).collect();
-        let even = self.steps % 2 == 0;
+        let even = self.steps.is_multiple_of(2);
         self.step();
         // Each covered cell's update is independent: compute in parallel, write in order.
         let updated: Vec<([T; Q], [f64; 2])> = solids
@@ -358,7 +358,7 @@ impl<T: Real> LbmSolver<T> {
                 let mut own = None;
                 std::array::from_fn(|i| self.edges.pull(&get, x, y, i, force, &mut own))
             }
-            Streaming::InPlace if self.steps % 2 == 0 => self.f.cell(x, y),
+            Streaming::InPlace if self.steps.is_multiple_of(2) => self.f.cell(x, y),
             Streaming::InPlace => std::array::from_fn(|i| match self.edges.link(x, y, i) {
                 boundary::Link::Cell(sx, sy) => self.f.get(sx, sy, lattice::OPPOSITE[i]),
                 boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t) => {

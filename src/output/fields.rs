@@ -99,7 +99,7 @@ fn solid_fraction(
         for_each_covered_cell(c[0], c[1], r, |i, j, e| {
             let x = i.rem_euclid(nx as i64) as usize;
             let y = j.rem_euclid(ny as i64) as usize;
-            if x % s == 0 && y % s == 0 {
+            if x.is_multiple_of(s) && y.is_multiple_of(s) {
                 let k = (y / s) * cols + x / s;
                 sf[k] = (sf[k] + e).min(1.0);
             }

@@ -432,10 +432,12 @@ impl Recorder {
     }
 
     fn warnings(&mut self, frame: &Frame<'_>, ns: u64) -> Result<(), OutputError> {
-        if let Some(s) = frame.stats {
-            if !self.mach_warned && s.max_mach() > MACH_ACCURACY_LIMIT {
-                self.mach_warned = true;
-                self.log(
+        if let Some(s) = frame.stats
+            && !self.mach_warned
+            && s.max_mach() > MACH_ACCURACY_LIMIT
+        {
+            self.mach_warned = true;
+            self.log(
                     ns,
                     Level::Warning,
                     "lbm",
@@ -445,7 +447,6 @@ impl Recorder {
                         s.max_mach()
                     ),
                 )?;
-            }
         }
         let Some(pp) = frame.particles else { return Ok(()) };
         // Half the depth at which the run fails.
@@ -502,7 +503,7 @@ impl Observer for Recorder {
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, OutputError> {
         let ns = step_nanos(frame.step, frame.dt);
         // Monitor steps between reported ones carry only their statistics.
-        let reported = frame.step % self.plan.every == 0 || frame.step == self.total_steps;
+        let reported = frame.step.is_multiple_of(self.plan.every) || frame.step == self.total_steps;
         if let Some(id) = self.ch.stats {
             let msg = self.stats_message(frame, ns);
             self.write_json(id, ns, &msg, "/solver/stats")?;
@@ -556,28 +557,28 @@ impl Observer for Recorder {
                 .collect();
             self.write_proto(id, ns, &scene::particles_update(ns, &disks), "/scene/particles")?;
         }
-        if let Some(id) = self.ch.grid {
-            if frame.step % self.plan.fields_every == 0 {
-                let h = self.units.h;
-                let shapes = frame.particles.map(|pp| {
-                    let p = pp.dem().particles();
-                    let centre: Vec<[f64; 2]> =
-                        (0..p.len()).map(|i| [p.position(i).x / h, p.position(i).y / h]).collect();
-                    let radius: Vec<f64> = (0..p.len()).map(|i| p.radius(i) / h).collect();
-                    (centre, radius)
-                });
-                let stride = self.plan.fields_stride.max(1) as usize;
-                let (data, cols, _) = fields::sample(
-                    frame.fluid,
-                    &self.units,
-                    &self.plan.fields,
-                    stride,
-                    shapes.as_ref().map(|(c, r)| DiskShapes { centre: c, radius: r }),
-                );
-                let names: Vec<&str> = self.plan.fields.iter().map(|f| f.name()).collect();
-                let g = scene::grid(ns, &names, cols, h, stride, data);
-                self.write_proto(id, ns, &g, "/fluid/grid")?;
-            }
+        if let Some(id) = self.ch.grid
+            && frame.step.is_multiple_of(self.plan.fields_every)
+        {
+            let h = self.units.h;
+            let shapes = frame.particles.map(|pp| {
+                let p = pp.dem().particles();
+                let centre: Vec<[f64; 2]> =
+                    (0..p.len()).map(|i| [p.position(i).x / h, p.position(i).y / h]).collect();
+                let radius: Vec<f64> = (0..p.len()).map(|i| p.radius(i) / h).collect();
+                (centre, radius)
+            });
+            let stride = self.plan.fields_stride.max(1) as usize;
+            let (data, cols, _) = fields::sample(
+                frame.fluid,
+                &self.units,
+                &self.plan.fields,
+                stride,
+                shapes.as_ref().map(|(c, r)| DiskShapes { centre: c, radius: r }),
+            );
+            let names: Vec<&str> = self.plan.fields.iter().map(|f| f.name()).collect();
+            let g = scene::grid(ns, &names, cols, h, stride, data);
+            self.write_proto(id, ns, &g, "/fluid/grid")?;
         }
         self.warnings(frame, ns)?;
         Ok(Control::Continue)

@@ -69,17 +69,18 @@ fn disk_primitives(d: &DiskView, color: Color, e: &mut SceneEntity, arrow_len: f
         colors: Vec::new(),
         indices: Vec::new(),
     });
-    if let Some([fx, fy]) = d.force {
-        if arrow_len > 0.0 && (fx != 0.0 || fy != 0.0) {
-            e.arrows.push(ArrowPrimitive {
-                pose: Some(pose(x, y, thick, fy.atan2(fx))),
-                shaft_length: 0.75 * arrow_len,
-                shaft_diameter: 0.1 * r,
-                head_length: 0.25 * arrow_len,
-                head_diameter: 0.25 * r,
-                color: Some(ARROW),
-            });
-        }
+    if let Some([fx, fy]) = d.force
+        && arrow_len > 0.0
+        && (fx != 0.0 || fy != 0.0)
+    {
+        e.arrows.push(ArrowPrimitive {
+            pose: Some(pose(x, y, thick, fy.atan2(fx))),
+            shaft_length: 0.75 * arrow_len,
+            shaft_diameter: 0.1 * r,
+            head_length: 0.25 * arrow_len,
+            head_diameter: 0.25 * r,
+            color: Some(ARROW),
+        });
     }
 }
 

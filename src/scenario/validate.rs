@@ -703,10 +703,10 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             !matches!(b.bottom, BoundarySpec::Periodic)
         }
     };
-    if let InitialSpec::Uniform { velocity } = fl.initial {
-        if c.finite_vec("/fluid/initial/velocity", velocity) {
-            peak = peak.max(velocity[0].hypot(velocity[1]));
-        }
+    if let InitialSpec::Uniform { velocity } = fl.initial
+        && c.finite_vec("/fluid/initial/velocity", velocity)
+    {
+        peak = peak.max(velocity[0].hypot(velocity[1]));
     }
     if rho_ok && nu_ok {
         for axis in 0..2 {
@@ -787,15 +787,10 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             if cp.max_iterations == 0 {
                 c.error("/coupling/max_iterations", "must be at least 1", json!(0), "≥ 1");
             }
-            if let Some(n) = cp.markers {
-                if n < 3 {
-                    c.error(
-                        "/coupling/markers",
-                        "a disk needs at least 3 markers",
-                        json!(n),
-                        "≥ 3",
-                    );
-                }
+            if let Some(n) = cp.markers
+                && n < 3
+            {
+                c.error("/coupling/markers", "a disk needs at least 3 markers", json!(n), "≥ 3");
             }
             ibm = Some(IbmConfig {
                 markers: cp.markers,

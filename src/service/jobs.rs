@@ -265,10 +265,10 @@ impl Jobs {
                 self.db.delete(id)?;
                 self.lock_live().remove(id);
                 let dir = self.job_dir(id);
-                if dir.exists() {
-                    if let Err(e) = std::fs::remove_dir_all(&dir) {
-                        tracing::error!(job = %id, error = %e, "removing the job's files");
-                    }
+                if dir.exists()
+                    && let Err(e) = std::fs::remove_dir_all(&dir)
+                {
+                    tracing::error!(job = %id, error = %e, "removing the job's files");
                 }
                 Ok(Some(Cancelled::Removed))
             }

@@ -126,12 +126,8 @@ pub async fn serve(
     config: ServiceConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServiceError> {
-    let jobs = jobs::Jobs::open(
-        &config.data_dir,
-        config.limits.clone(),
-        config.queue_limit,
-        config.threads,
-    )?;
+    let jobs =
+        jobs::Jobs::open(&config.data_dir, config.limits, config.queue_limit, config.threads)?;
     let workers = jobs.start_workers(config.workers);
     let cancel = config.cancel_on_shutdown;
     let app =
