@@ -127,17 +127,26 @@ impl Jobs {
             .thread_name(|i| format!("slurry-solver-{i}"))
             .build()
             .map_err(|e| crate::service::ServiceError::Pool(e.to_string()))?;
-        Ok(Arc::new(Jobs {
+        let jobs = Arc::new(Jobs {
             db,
             dir: dir.to_path_buf(),
             limits,
             queue_limit,
-            queue: Mutex::new(queued.into()),
+            queue: Mutex::new(queued.clone().into()),
             wake: Condvar::new(),
             live: Mutex::new(HashMap::new()),
             stopping: AtomicBool::new(false),
             pool,
-        }))
+        });
+        // Re-queued jobs get their event stream back.
+        for id in &queued {
+            jobs.emit(
+                id,
+                "status",
+                json!({"status": "accepted", "message": "queued (again, after a restart)"}),
+            );
+        }
+        Ok(jobs)
     }
 
     /// The database.

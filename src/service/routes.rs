@@ -349,14 +349,9 @@ async fn events(State(s): State<AppState>, Path(id): Path<String>, headers: Head
                     Event { id: 1, kind: "status", data: st.clone() },
                     Event { id: 2, kind: "done", data: st },
                 ];
+                // (Jobs that have not ended always have a live stream.)
                 let past: VecDeque<Event> = evs.into_iter().filter(|e| e.id > after).collect();
-                if !row.status.is_final() {
-                    // Queued at startup but with no stream yet: cannot happen once queued
-                    // jobs emit on start; report the state and end.
-                    (past, None)
-                } else {
-                    (past, None)
-                }
+                (past, None)
             }
             Ok(None) => return Problem::no_job(&id).into_response(),
             Err(e) => return Problem::internal(&e).into_response(),

@@ -1,0 +1,561 @@
+//! The HTTP job service, started for real on port 0 and driven by a real HTTP client: submit →
+//! events → successful → download (full and ranged) → the file parses; cancelling; every error
+//! status with its problem body; a restart on the same data dir; 20 concurrent submissions;
+//! and the routes and statuses of `api/openapi.yaml` against what the server answers.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use futures_util::StreamExt;
+use serde_json::{Value, json};
+use slurry::scenario::{self, ValidationLimits};
+use slurry::service::{RunningService, ServiceConfig, spawn};
+
+fn data_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("slurry-service-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn config(dir: &std::path::Path) -> ServiceConfig {
+    ServiceConfig {
+        data_dir: dir.to_path_buf(),
+        workers: 2,
+        queue_limit: 64,
+        threads: 2,
+        limits: ValidationLimits::default(),
+        max_body_bytes: 64 << 10,
+        cancel_on_shutdown: true,
+        public_url: None,
+    }
+}
+
+fn settling(sets: &[&str]) -> Value {
+    let mut v =
+        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    for s in sets {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    v
+}
+
+/// 100 steps on 50 × 150 cells: a fraction of a second.
+fn quick() -> Value {
+    settling(&["domain.spacing=0.0004", "time.duration=0.16", "output.fields_every=10"])
+}
+
+/// Thousands of steps on 100 × 300 cells: runs long enough to be caught running.
+fn long() -> Value {
+    settling(&["domain.spacing=0.0002", "time.duration=20", "output.every=5"])
+}
+
+struct Api {
+    base: String,
+    http: reqwest::Client,
+}
+
+impl Api {
+    fn new(s: &RunningService) -> Self {
+        Api { base: format!("http://{}", s.addr), http: reqwest::Client::new() }
+    }
+
+    async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
+        self.http
+            .post(format!("{}{path}", self.base))
+            .header("content-type", "application/json")
+            .body(body.to_string())
+            .send()
+            .await
+            .expect("post")
+    }
+
+    async fn get(&self, path: &str) -> reqwest::Response {
+        self.http.get(format!("{}{path}", self.base)).send().await.expect("get")
+    }
+
+    async fn submit(&self, body: &Value) -> String {
+        let r = self.post("/v1/jobs", body).await;
+        assert_eq!(r.status(), 201);
+        let v: Value = r.json().await.expect("json");
+        v["jobID"].as_str().expect("id").to_string()
+    }
+
+    /// Reads the job's events until `until` returns true or the stream ends; returns them
+    /// as (id, kind, data).
+    async fn events_until(
+        &self,
+        id: &str,
+        last_event_id: Option<u64>,
+        mut until: impl FnMut(&str, &Value) -> bool,
+    ) -> Vec<(u64, String, Value)> {
+        let mut req = self.http.get(format!("{}/v1/jobs/{id}/events", self.base));
+        if let Some(l) = last_event_id {
+            req = req.header("last-event-id", l.to_string());
+        }
+        let r = req.send().await.expect("events");
+        assert_eq!(r.status(), 200);
+        assert!(r.headers()["content-type"].to_str().expect("ct").starts_with("text/event-stream"));
+        let mut stream = r.bytes_stream();
+        let (mut buf, mut out) = (String::new(), Vec::new());
+        let (mut eid, mut kind, mut data) = (0u64, String::new(), String::new());
+        while let Some(chunk) = stream.next().await {
+            buf.push_str(&String::from_utf8_lossy(&chunk.expect("chunk")));
+            while let Some(nl) = buf.find('\n') {
+                let line = buf[..nl].to_string();
+                buf.drain(..=nl);
+                if let Some(v) = line.strip_prefix("id:") {
+                    eid = v.trim().parse().expect("event id");
+                } else if let Some(v) = line.strip_prefix("event:") {
+                    kind = v.trim().into();
+                } else if let Some(v) = line.strip_prefix("data:") {
+                    data.push_str(v.trim_start());
+                } else if line.is_empty() && !kind.is_empty() {
+                    let v: Value = serde_json::from_str(&data).expect("event data");
+                    let stop = until(&kind, &v);
+                    out.push((eid, std::mem::take(&mut kind), v));
+                    data.clear();
+                    if stop {
+                        return out;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    async fn wait_done(&self, id: &str) -> Value {
+        let evs = self.events_until(id, None, |k, _| k == "done").await;
+        let (_, kind, data) = evs.last().expect("events").clone();
+        assert_eq!(kind, "done", "{evs:?}");
+        data
+    }
+}
+
+fn mcap_status(bytes: &[u8]) -> String {
+    let summary = mcap::Summary::read(bytes).expect("summary").expect("has summary");
+    let result = summary
+        .metadata_indexes
+        .iter()
+        .map(|i| mcap::read::metadata(bytes, i).expect("metadata"))
+        .find(|m| m.name == "result")
+        .expect("result metadata");
+    result.metadata["status"].clone()
+}
+
+async fn assert_problem(r: reqwest::Response, status: u16) -> Value {
+    assert_eq!(r.status().as_u16(), status);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    let p: Value = r.json().await.expect("problem json");
+    assert_eq!(p["status"], status);
+    assert!(p["title"].is_string() && p["detail"].is_string() && p["type"].is_string(), "{p}");
+    p
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn submit_follow_and_download_full_and_ranged() {
+    let dir = data_dir("flow");
+    let s = spawn("127.0.0.1:0", config(&dir)).await.expect("start");
+    let api = Api::new(&s);
+    let r = api.post("/v1/jobs", &quick()).await;
+    assert_eq!(r.status(), 201);
+    let loc = r.headers()["location"].to_str().expect("location").to_string();
+    let info: Value = r.json().await.expect("json");
+    let id = info["jobID"].as_str().expect("id").to_string();
+    assert_eq!(loc, format!("/v1/jobs/{id}"));
+    assert_eq!(uuid::Uuid::parse_str(&id).expect("uuid").get_version_num(), 7);
+    assert_eq!(info["status"], "accepted");
+    assert_eq!(info["estimate"]["steps"], 100);
+    assert_eq!(info["lattice"]["nx"], 50);
+
+    let evs = api.events_until(&id, None, |k, _| k == "done").await;
+    let ids: Vec<u64> = evs.iter().map(|e| e.0).collect();
+    assert!(ids.windows(2).all(|w| w[1] > w[0]), "{ids:?}");
+    let kinds: BTreeSet<&str> = evs.iter().map(|e| e.1.as_str()).collect();
+    assert!(kinds.contains("status") && kinds.contains("progress"), "{kinds:?}");
+    let (last_id, kind, done) = evs.last().expect("done").clone();
+    assert_eq!((kind.as_str(), done["status"].as_str()), ("done", Some("successful")));
+    // Resuming after the last-but-one event replays only the last.
+    let again = api.events_until(&id, Some(last_id - 1), |k, _| k == "done").await;
+    assert_eq!(again.len(), 1);
+    assert_eq!(again[0].0, last_id);
+
+    let job: Value = api.get(&format!("/v1/jobs/{id}")).await.json().await.expect("json");
+    assert_eq!((job["status"].as_str(), job["progress"].as_u64()), (Some("successful"), Some(100)));
+    assert!(job["finished"].is_string() && job["started"].is_string());
+
+    let res: Value = api.get(&format!("/v1/jobs/{id}/results")).await.json().await.expect("json");
+    assert_eq!(res["summary"]["status"], "completed");
+    let url = res["viewer"]["url"].as_str().expect("url");
+    assert!(url.ends_with(&format!("/v1/jobs/{id}/artifacts/run.mcap")), "{url}");
+    assert!(
+        res["viewer"]["foxglove"]
+            .as_str()
+            .expect("link")
+            .contains("ds=remote-file&ds.url=http%3A%2F%2F")
+    );
+
+    let art = format!("{}/v1/jobs/{id}/artifacts/run.mcap", api.base);
+    let full = api.http.get(&art).send().await.expect("get");
+    assert_eq!(full.status(), 200);
+    let h = full.headers().clone();
+    assert_eq!(h["content-type"], "application/vnd.mcap");
+    assert_eq!(h["accept-ranges"], "bytes");
+    assert!(h.contains_key("etag") && h.get("content-encoding").is_none());
+    let bytes = full.bytes().await.expect("body");
+    assert_eq!(h["content-length"].to_str().expect("len"), bytes.len().to_string());
+    assert_eq!(mcap_status(&bytes), "completed");
+    let part = api.http.get(&art).header("range", "bytes=8-99").send().await.expect("range");
+    assert_eq!(part.status(), 206);
+    assert_eq!(
+        part.headers()["content-range"].to_str().expect("cr"),
+        format!("bytes 8-99/{}", bytes.len())
+    );
+    assert_eq!(part.bytes().await.expect("part").as_ref(), &bytes[8..100]);
+    let head = api.http.head(&art).send().await.expect("head");
+    assert_eq!(head.status(), 200);
+    assert_eq!(head.headers()["content-length"].to_str().expect("len"), bytes.len().to_string());
+    // A viewer on another origin may ask for ranges.
+    let pre = api
+        .http
+        .request(reqwest::Method::OPTIONS, &art)
+        .header("origin", "https://viewer.example")
+        .header("access-control-request-method", "GET")
+        .header("access-control-request-headers", "range")
+        .send()
+        .await
+        .expect("preflight");
+    assert!(pre.status().is_success());
+    let allow = pre.headers()["access-control-allow-headers"].to_str().expect("ah").to_lowercase();
+    assert!(allow.contains("range"), "{allow}");
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_running_job_leaves_a_valid_recording() {
+    let dir = data_dir("cancel");
+    let s = spawn("127.0.0.1:0", config(&dir)).await.expect("start");
+    let api = Api::new(&s);
+    let id = api.submit(&long()).await;
+    // Wait until it is running and has progressed.
+    api.events_until(&id, None, |k, v| k == "progress" && v["step"].as_u64() > Some(0)).await;
+    let r = api.http.delete(format!("{}/v1/jobs/{id}", api.base)).send().await.expect("delete");
+    assert_eq!(r.status(), 202);
+    let done = api.wait_done(&id).await;
+    assert_eq!(done["status"], "dismissed");
+    let job: Value = api.get(&format!("/v1/jobs/{id}")).await.json().await.expect("json");
+    assert_eq!(job["status"], "dismissed");
+    assert!(job["progress"].as_u64().expect("progress") < 100);
+    let bytes =
+        api.get(&format!("/v1/jobs/{id}/artifacts/run.mcap")).await.bytes().await.expect("mcap");
+    assert_eq!(mcap_status(&bytes), "stopped");
+    // Deleting an ended job removes it and its files.
+    let r = api.http.delete(format!("{}/v1/jobs/{id}", api.base)).send().await.expect("delete");
+    assert_eq!(r.status(), 204);
+    assert_problem(api.get(&format!("/v1/jobs/{id}")).await, 404).await;
+    assert!(!dir.join("jobs").join(&id).exists());
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_error_is_a_problem_with_its_status() {
+    let dir = data_dir("errors");
+    let mut cfg = config(&dir);
+    cfg.workers = 1;
+    cfg.queue_limit = 1;
+    cfg.max_body_bytes = 8 << 10;
+    let s = spawn("127.0.0.1:0", cfg).await.expect("start");
+    let api = Api::new(&s);
+    // 422 with every issue and its pointer.
+    let bad = settling(&["time.tau=0.4", "fluid.density=-1"]);
+    let p = assert_problem(api.post("/v1/jobs", &bad).await, 422).await;
+    let pointers: Vec<&str> = p["errors"]
+        .as_array()
+        .expect("errors")
+        .iter()
+        .filter_map(|e| e["pointer"].as_str())
+        .collect();
+    assert!(pointers.contains(&"/time/tau") && pointers.contains(&"/fluid/density"), "{p}");
+    let p = assert_problem(api.post("/v1/scenarios/validate", &bad).await, 422).await;
+    assert!(p["errors"][0]["detail"].is_string());
+    // 400 malformed JSON.
+    let r = api
+        .http
+        .post(format!("{}/v1/jobs", api.base))
+        .header("content-type", "application/json")
+        .body("{\"version\": 1,")
+        .send()
+        .await
+        .expect("post");
+    assert_problem(r, 400).await;
+    // 413 over the body limit (nothing is queued).
+    let mut huge = quick();
+    huge["description"] = json!("x".repeat(20_000));
+    assert_problem(api.post("/v1/jobs", &huge).await, 413).await;
+    // 404 unknown job, route and scenario.
+    assert_problem(api.get("/v1/jobs/01890000-0000-7000-8000-000000000000").await, 404).await;
+    assert_problem(api.get("/v1/nothing").await, 404).await;
+    assert_problem(api.get("/v1/scenarios/nope").await, 404).await;
+    // 400 unknown status filter.
+    assert_problem(api.get("/v1/jobs?status=done").await, 400).await;
+    // One job running, one queued: the third gets 503 with Retry-After; the queued one's
+    // artifact is not ready (409).
+    let running = api.submit(&long()).await;
+    api.events_until(&running, None, |k, v| k == "status" && v["status"] == "running").await;
+    let queued = api.submit(&quick()).await;
+    let r = api.post("/v1/jobs", &quick()).await;
+    assert!(r.headers().contains_key("retry-after"));
+    assert_problem(r, 503).await;
+    assert_problem(api.get(&format!("/v1/jobs/{queued}/artifacts/run.mcap")).await, 409).await;
+    assert_problem(api.get(&format!("/v1/jobs/{running}/results")).await, 409).await;
+    // Dismissing the queued one answers at once.
+    let r = api.http.delete(format!("{}/v1/jobs/{queued}", api.base)).send().await.expect("delete");
+    assert_eq!(r.status(), 200);
+    let v: Value = r.json().await.expect("json");
+    assert_eq!(v["status"], "dismissed");
+    // Validation without running.
+    let r = api.post("/v1/scenarios/validate", &quick()).await;
+    assert_eq!(r.status(), 200);
+    let v: Value = r.json().await.expect("json");
+    assert_eq!((v["valid"].as_bool(), v["estimate"]["cells"].as_u64()), (Some(true), Some(7500)));
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_finds_every_job_reruns_the_queued_and_fails_the_interrupted() {
+    let dir = data_dir("restart");
+    let mut cfg = config(&dir);
+    cfg.workers = 1;
+    let s = spawn("127.0.0.1:0", cfg.clone()).await.expect("start");
+    let api = Api::new(&s);
+    let done = api.submit(&quick()).await;
+    assert_eq!(api.wait_done(&done).await["status"], "successful");
+    let running = api.submit(&long()).await;
+    api.events_until(&running, None, |k, v| k == "status" && v["status"] == "running").await;
+    let queued = api.submit(&quick()).await;
+    // Shut down cancelling: the running job ends dismissed, the queued one stays queued.
+    s.shutdown().await.expect("shutdown");
+    // A job that was running when a process died (its row says running).
+    let crashed = {
+        let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+        let mut row = db.get(&done).expect("get").expect("row");
+        row.id = uuid::Uuid::now_v7().to_string();
+        row.status = slurry::service::db::JobStatus::Running;
+        row.summary = None;
+        db.insert(&row).expect("insert");
+        row.id
+    };
+    let s = spawn("127.0.0.1:0", cfg).await.expect("restart");
+    let api = Api::new(&s);
+    assert_eq!(api.wait_done(&queued).await["status"], "successful");
+    let list: Value = api.get("/v1/jobs").await.json().await.expect("json");
+    assert_eq!(list["total"], 4);
+    let status = |id: &str| {
+        list["jobs"]
+            .as_array()
+            .expect("jobs")
+            .iter()
+            .find(|j| j["jobID"] == id)
+            .map(|j| (j["status"].clone(), j["message"].clone()))
+            .expect("listed")
+    };
+    assert_eq!(status(&done).0, "successful");
+    assert_eq!(status(&running).0, "dismissed");
+    assert_eq!(status(&crashed), (json!("failed"), json!("interrupted")));
+    // The finished job's file survived the restart.
+    let bytes =
+        api.get(&format!("/v1/jobs/{done}/artifacts/run.mcap")).await.bytes().await.expect("mcap");
+    assert_eq!(mcap_status(&bytes), "completed");
+    // Its events, from the database: the final state.
+    let evs = api.events_until(&done, None, |k, _| k == "done").await;
+    assert_eq!(evs.last().expect("done").2["status"], "successful");
+    // Filter and pages.
+    let page: Value =
+        api.get("/v1/jobs?status=successful&limit=1").await.json().await.expect("json");
+    assert_eq!((page["total"].as_u64(), page["jobs"].as_array().map(Vec::len)), (Some(2), Some(1)));
+    assert!(page["links"].as_array().expect("links").iter().any(|l| l["rel"] == "next"));
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn twenty_concurrent_submissions_on_two_workers_all_complete() {
+    let dir = data_dir("twenty");
+    let mut cfg = config(&dir);
+    cfg.queue_limit = 20;
+    let s = spawn("127.0.0.1:0", cfg).await.expect("start");
+    let api = std::sync::Arc::new(Api::new(&s));
+    let body = settling(&["domain.spacing=0.0004", "time.duration=0.08", "output.fields=[]"]);
+    let tasks: Vec<_> = (0..20)
+        .map(|_| {
+            let api = std::sync::Arc::clone(&api);
+            let body = body.clone();
+            tokio::spawn(async move { api.submit(&body).await })
+        })
+        .collect();
+    let mut ids = BTreeSet::new();
+    for t in tasks {
+        ids.insert(t.await.expect("task"));
+    }
+    assert_eq!(ids.len(), 20);
+    for id in &ids {
+        assert_eq!(api.wait_done(id).await["status"], "successful", "{id}");
+    }
+    let list: Value =
+        api.get("/v1/jobs?status=successful&limit=100").await.json().await.expect("json");
+    let listed: BTreeSet<String> = list["jobs"]
+        .as_array()
+        .expect("jobs")
+        .iter()
+        .map(|j| j["jobID"].as_str().expect("id").to_string())
+        .collect();
+    assert_eq!(listed, ids);
+    let api = std::sync::Arc::try_unwrap(api).unwrap_or_else(|_| panic!("api shared"));
+    drop(api);
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_openapi_contract_is_what_the_server_does() {
+    let spec = slurry::service::routes::openapi_json().expect("spec");
+    let dir = data_dir("contract");
+    let mut cfg = config(&dir);
+    cfg.workers = 1;
+    cfg.queue_limit = 1;
+    cfg.max_body_bytes = 8 << 10;
+    let s = spawn("127.0.0.1:0", cfg).await.expect("start");
+    let api = Api::new(&s);
+    let served: Value = api.get("/v1/openapi.json").await.json().await.expect("json");
+    assert_eq!(served, spec);
+
+    // Every (path, method, status) the server is seen to answer, with the body checked
+    // against the declared schema's required properties.
+    let mut seen: BTreeSet<(String, String, String)> = BTreeSet::new();
+    let schemas = spec["components"]["schemas"].clone();
+    let check = |path: &str,
+                 method: &str,
+                 status: u16,
+                 body: Option<&Value>,
+                 seen: &mut BTreeSet<(String, String, String)>| {
+        let op = &spec["paths"][path][method];
+        assert!(op.is_object(), "{method} {path} is not in the contract");
+        let resp = &op["responses"][status.to_string()];
+        assert!(resp.is_object(), "{method} {path} answered {status}, not in the contract");
+        if let (Some(b), Some(content)) = (body, resp["content"].as_object()) {
+            for media in content.values() {
+                if let Some(r) = media["schema"]["$ref"].as_str() {
+                    let name = r.rsplit('/').next().expect("name");
+                    for req in schemas[name]["required"].as_array().into_iter().flatten() {
+                        let k = req.as_str().expect("key");
+                        assert!(
+                            b.get(k).is_some(),
+                            "{method} {path} {status}: {name} needs {k}: {b}"
+                        );
+                    }
+                }
+            }
+        }
+        seen.insert((path.into(), method.into(), status.to_string()));
+    };
+    async fn json_of(r: reqwest::Response) -> (u16, Option<Value>) {
+        let st = r.status().as_u16();
+        let b = r.bytes().await.expect("body");
+        (st, serde_json::from_slice(&b).ok())
+    }
+    let (st, b) = json_of(api.get("/healthz").await).await;
+    check("/healthz", "get", st, b.as_ref(), &mut seen);
+    let (st, b) = json_of(api.get("/v1/openapi.json").await).await;
+    check("/v1/openapi.json", "get", st, b.as_ref(), &mut seen);
+    let (st, b) = json_of(api.get("/v1/scenarios").await).await;
+    check("/v1/scenarios", "get", st, b.as_ref(), &mut seen);
+    for name in ["settling-disk", "nope"] {
+        let (st, b) = json_of(api.get(&format!("/v1/scenarios/{name}")).await).await;
+        check("/v1/scenarios/{name}", "get", st, b.as_ref(), &mut seen);
+    }
+    let mut huge = quick();
+    huge["description"] = json!("x".repeat(20_000));
+    let bad = settling(&["time.tau=0.4"]);
+    for path in ["/v1/scenarios/validate", "/v1/jobs"] {
+        for body in [&bad, &huge] {
+            let (st, b) = json_of(api.post(path, body).await).await;
+            check(path, "post", st, b.as_ref(), &mut seen);
+        }
+        let r = api.http.post(format!("{}{path}", api.base)).body("{").send().await.expect("post");
+        let (st, b) = json_of(r).await;
+        check(path, "post", st, b.as_ref(), &mut seen);
+    }
+    let (st, b) = json_of(api.post("/v1/scenarios/validate", &quick()).await).await;
+    check("/v1/scenarios/validate", "post", st, b.as_ref(), &mut seen);
+    // A finished job, a running one, a queued one, and a refused one.
+    let r = api.post("/v1/jobs", &quick()).await;
+    let (st, b) = json_of(r).await;
+    check("/v1/jobs", "post", st, b.as_ref(), &mut seen);
+    let done = b.expect("body")["jobID"].as_str().expect("id").to_string();
+    api.wait_done(&done).await;
+    let running = api.submit(&long()).await;
+    api.events_until(&running, None, |k, v| k == "status" && v["status"] == "running").await;
+    let queued = api.submit(&quick()).await;
+    let (st, b) = json_of(api.post("/v1/jobs", &quick()).await).await;
+    check("/v1/jobs", "post", st, b.as_ref(), &mut seen);
+    for q in ["", "?status=running", "?status=nope"] {
+        let (st, b) = json_of(api.get(&format!("/v1/jobs{q}")).await).await;
+        check("/v1/jobs", "get", st, b.as_ref(), &mut seen);
+    }
+    let unknown = "01890000-0000-7000-8000-000000000000";
+    for id in [done.as_str(), unknown] {
+        let (st, b) = json_of(api.get(&format!("/v1/jobs/{id}")).await).await;
+        check("/v1/jobs/{id}", "get", st, b.as_ref(), &mut seen);
+        let (st, b) = json_of(api.get(&format!("/v1/jobs/{id}/results")).await).await;
+        check("/v1/jobs/{id}/results", "get", st, b.as_ref(), &mut seen);
+    }
+    let (st, b) = json_of(api.get(&format!("/v1/jobs/{running}/results")).await).await;
+    check("/v1/jobs/{id}/results", "get", st, b.as_ref(), &mut seen);
+    let r = api.get(&format!("/v1/jobs/{done}/events")).await;
+    check("/v1/jobs/{id}/events", "get", r.status().as_u16(), None, &mut seen);
+    let (st, b) = json_of(api.get(&format!("/v1/jobs/{unknown}/events")).await).await;
+    check("/v1/jobs/{id}/events", "get", st, b.as_ref(), &mut seen);
+    let art = |id: &str, name: &str| format!("{}/v1/jobs/{id}/artifacts/{name}", api.base);
+    for (id, name, range) in [
+        (done.as_str(), "run.mcap", None),
+        (done.as_str(), "summary.json", None),
+        (done.as_str(), "run.mcap", Some("bytes=0-9")),
+        (done.as_str(), "run.mcap", Some("bytes=999999999-")),
+        (done.as_str(), "other.bin", None),
+        (unknown, "run.mcap", None),
+        (running.as_str(), "run.mcap", None),
+    ] {
+        let mut req = api.http.get(art(id, name));
+        if let Some(r) = range {
+            req = req.header("range", r);
+        }
+        let r = req.send().await.expect("get");
+        let st = r.status().as_u16();
+        let b: Option<Value> = if st >= 400 { r.json().await.ok() } else { None };
+        check("/v1/jobs/{id}/artifacts/{name}", "get", st, b.as_ref(), &mut seen);
+        let h = api.http.head(art(id, name)).send().await.expect("head");
+        if range.is_none() {
+            check("/v1/jobs/{id}/artifacts/{name}", "head", h.status().as_u16(), None, &mut seen);
+        }
+    }
+    for id in [queued.as_str(), running.as_str(), done.as_str(), unknown] {
+        let r = api.http.delete(format!("{}/v1/jobs/{id}", api.base)).send().await.expect("delete");
+        let (st, b) = json_of(r).await;
+        check("/v1/jobs/{id}", "delete", st, b.as_ref(), &mut seen);
+    }
+    // Every status the contract declares was seen.
+    let mut declared = BTreeSet::new();
+    for (path, ops) in spec["paths"].as_object().expect("paths") {
+        for (method, op) in ops.as_object().expect("ops") {
+            for status in op["responses"].as_object().expect("responses").keys() {
+                declared.insert((path.clone(), method.clone(), status.clone()));
+            }
+        }
+    }
+    let missing: Vec<_> = declared.difference(&seen).collect();
+    assert!(missing.is_empty(), "declared but never answered: {missing:?}");
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
