@@ -146,6 +146,16 @@
               }
             }
           },
+          "415": {
+            "description": "Not sent as Content-Type: application/json.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
           "422": {
             "description": "Invalid scenario: every issue with its JSON pointer.",
             "content": {
@@ -205,6 +215,16 @@
           },
           "413": {
             "description": "Body over the limit.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "415": {
+            "description": "Not sent as Content-Type: application/json.",
             "content": {
               "application/problem+json": {
                 "schema": {

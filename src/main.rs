@@ -136,6 +136,12 @@ enum Command {
         #[arg(long)]
         public_url: Option<String>,
     },
+    /// Check that a service answers `/healthz` (exit 0 healthy, 1 not).
+    Health {
+        /// Base URL of the service.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        server: String,
+    },
     /// Submit a scenario to a running service; with --wait follow it and download its MCAP.
     Submit {
         /// Scenario JSON file, or the name of a bundled scenario.
@@ -237,6 +243,10 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
                 public_url,
             };
             serve_cmd(&addr, config)
+        }
+        Command::Health { server } => {
+            let ok = client::block_on(client::healthy(&server))?;
+            Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
         Command::Submit { scenario, server, wait, out, set, quiet } => {
             submit_cmd(&scenario, &set, SubmitOptions { server, wait, out, quiet })

@@ -483,8 +483,12 @@ async fn the_openapi_contract_is_what_the_server_does() {
             let (st, b) = json_of(api.post(path, body).await).await;
             check(path, "post", st, b.as_ref(), &mut seen);
         }
-        let r = api.http.post(format!("{}{path}", api.base)).body("{").send().await.expect("post");
-        let (st, b) = json_of(r).await;
+        let url = format!("{}{path}", api.base);
+        let r = api.http.post(&url).header("content-type", "application/json").body("{").send();
+        let (st, b) = json_of(r.await.expect("post")).await;
+        check(path, "post", st, b.as_ref(), &mut seen);
+        let r = api.http.post(&url).header("content-type", "text/plain").body(quick().to_string());
+        let (st, b) = json_of(r.send().await.expect("post")).await;
         check(path, "post", st, b.as_ref(), &mut seen);
     }
     let (st, b) = json_of(api.post("/v1/scenarios/validate", &quick()).await).await;
@@ -557,5 +561,44 @@ async fn the_openapi_contract_is_what_the_server_does() {
     let missing: Vec<_> = declared.difference(&seen).collect();
     assert!(missing.is_empty(), "declared but never answered: {missing:?}");
     s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_with_open_streams_lets_the_running_job_finish_and_keeps_the_queued() {
+    let dir = data_dir("drain");
+    let mut cfg = config(&dir);
+    cfg.workers = 1;
+    cfg.cancel_on_shutdown = false;
+    let s = spawn("127.0.0.1:0", cfg).await.expect("start");
+    let api = std::sync::Arc::new(Api::new(&s));
+    let running = api.submit(&settling(&["domain.spacing=0.0002", "time.duration=0.4"])).await;
+    api.events_until(&running, None, |k, v| k == "status" && v["status"] == "running").await;
+    let queued = api.submit(&quick()).await;
+    // A client follows the queued job; the service must still be able to stop.
+    let (open_tx, open_rx) = tokio::sync::oneshot::channel();
+    let follower = {
+        let api = std::sync::Arc::clone(&api);
+        let q = queued.clone();
+        let mut open = Some(open_tx);
+        tokio::spawn(async move {
+            api.events_until(&q, None, |k, _| {
+                if let Some(t) = open.take() {
+                    let _ = t.send(()); // the stream is open: its first event arrived
+                }
+                k == "done"
+            })
+            .await
+        })
+    };
+    open_rx.await.expect("stream open");
+    s.shutdown().await.expect("shutdown");
+    let seen = follower.await.expect("follower");
+    assert!(seen.iter().all(|e| e.1 != "done"), "the queued job did not run: {seen:?}");
+    let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+    let status = |id: &str| db.get(id).expect("get").expect("row").status;
+    assert_eq!(status(&running), slurry::service::db::JobStatus::Successful);
+    assert_eq!(status(&queued), slurry::service::db::JobStatus::Accepted);
+    drop(db);
     std::fs::remove_dir_all(&dir).expect("clean");
 }

@@ -176,20 +176,36 @@ async fn download(
     out: &Path,
 ) -> Result<Option<PathBuf>, ClientError> {
     let r = http.get(url).send().await?;
-    if r.status() == reqwest::StatusCode::NOT_FOUND {
-        return Ok(None);
-    }
     if !r.status().is_success() {
         return Err(problem(r).await);
     }
-    let io = |e| ClientError::Io(out.to_path_buf(), e);
-    let mut f = std::fs::File::create(out).map_err(io)?;
+    // Written aside and renamed when complete: a broken download leaves no truncated file.
+    let mut partial = out.as_os_str().to_owned();
+    partial.push(".partial");
+    let partial = PathBuf::from(partial);
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| ClientError::Io(p, e)
+    };
+    let mut f = std::fs::File::create(&partial).map_err(io(&partial))?;
     let mut stream = r.bytes_stream();
     while let Some(chunk) = stream.next().await {
-        f.write_all(&chunk?).map_err(io)?;
+        f.write_all(&chunk?).map_err(io(&partial))?;
     }
-    f.sync_all().map_err(io)?;
+    f.sync_all().map_err(io(&partial))?;
+    drop(f);
+    std::fs::rename(&partial, out).map_err(io(out))?;
     Ok(Some(out.to_path_buf()))
+}
+
+/// Whether the service at `server` answers `GET /healthz` with 200 within 5 s.
+pub async fn healthy(server: &str) -> bool {
+    let url = format!("{}/healthz", server.trim_end_matches('/'));
+    let client = reqwest::Client::builder().timeout(std::time::Duration::from_secs(5)).build();
+    match client {
+        Ok(c) => c.get(url).send().await.is_ok_and(|r| r.status().is_success()),
+        Err(_) => false,
+    }
 }
 
 /// Runs `f` on a small runtime of its own (for the command line, which has none).

@@ -94,6 +94,8 @@ pub struct JobStore {
 
 const COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, scenario, derived, summary";
 
+const LIST_COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, '' AS scenario, derived, NULL AS summary";
+
 fn row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
     let status: String = r.get(1)?;
     Ok(JobRow {
@@ -178,7 +180,8 @@ impl JobStore {
         })
     }
 
-    /// Jobs, newest first, optionally of one status; `limit` rows after skipping `offset`.
+    /// Jobs, newest first, optionally of one status; `limit` rows after skipping `offset`
+    /// (without their `scenario` and `summary`).
     pub fn list(
         &self,
         status: Option<JobStatus>,
@@ -193,8 +196,9 @@ impl JobStore {
                 |r| r.get(0),
             )?;
             let offset = i64::try_from(offset).unwrap_or(i64::MAX);
+            // Without the scenario and summary texts: a page stays small.
             let mut q = c.prepare(&format!(
-                "SELECT {COLUMNS} FROM jobs WHERE ?1 IS NULL OR status = ?1 ORDER BY id DESC LIMIT ?2 OFFSET ?3"
+                "SELECT {LIST_COLUMNS} FROM jobs WHERE ?1 IS NULL OR status = ?1 ORDER BY id DESC LIMIT ?2 OFFSET ?3"
             ))?;
             let rows = q.query_map(params![s, limit, offset], row)?.collect::<Result<_, _>>()?;
             Ok((rows, total.max(0) as u64))

@@ -43,12 +43,12 @@ struct Live {
 }
 
 impl Live {
-    fn new() -> Self {
+    fn new(first_id: u64) -> Self {
         Live {
             cancel: Arc::new(AtomicBool::new(false)),
             tx: broadcast::channel(256).0,
             history: VecDeque::new(),
-            next_id: 1,
+            next_id: first_id,
             progress: 0,
             done: false,
         }
@@ -97,7 +97,17 @@ pub struct Jobs {
     wake: Condvar,
     live: Mutex<HashMap<String, Live>>,
     stopping: AtomicBool,
+    stop_tx: tokio::sync::watch::Sender<bool>,
+    first_event_id: u64,
     pool: rayon::ThreadPool,
+}
+
+/// The first event id of this process: its start time in ms, shifted left by 20 bits, so the
+/// ids of a later process are all larger and a `Last-Event-ID` from before a restart replays
+/// everything the new process has.
+fn first_event_id() -> u64 {
+    let ms = SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_millis());
+    ((ms as u64) << 20) + 1
 }
 
 /// Now as RFC 3339.
@@ -136,6 +146,8 @@ impl Jobs {
             wake: Condvar::new(),
             live: Mutex::new(HashMap::new()),
             stopping: AtomicBool::new(false),
+            stop_tx: tokio::sync::watch::channel(false).0,
+            first_event_id: first_event_id(),
             pool,
         });
         // Re-queued jobs get their event stream back.
@@ -207,11 +219,14 @@ impl Jobs {
     /// Publishes an event of job `id` to its subscribers and its history.
     fn emit(&self, id: &str, kind: &'static str, data: Value) {
         let mut live = self.lock_live();
-        let l = live.entry(id.to_string()).or_insert_with(Live::new);
+        let first = self.first_event_id;
+        let l = live.entry(id.to_string()).or_insert_with(|| Live::new(first));
         let e = Event { id: l.next_id, kind, data };
         l.next_id += 1;
         if kind == "done" {
             l.done = true;
+            // An ended job keeps only its status changes and warnings for late readers.
+            l.history.retain(|e| e.kind != "progress");
         }
         if l.history.len() == HISTORY {
             // Keep the first (status) events; drop the oldest progress.
@@ -236,6 +251,16 @@ impl Jobs {
         let l = live.get(id)?;
         let past = l.history.iter().filter(|e| e.id > after).cloned().collect();
         Some((past, l.tx.subscribe(), l.done))
+    }
+
+    /// Resolves when the service starts shutting down (event streams end then).
+    pub fn stopping(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.stop_tx.subscribe()
+    }
+
+    /// The id events of a job get when its stream is rebuilt from the database.
+    pub fn first_event_id(&self) -> u64 {
+        self.first_event_id
     }
 
     /// The live progress of a running job, percent.
@@ -301,6 +326,7 @@ impl Jobs {
     /// files are finished cleanly and they end `dismissed`). Queued jobs stay queued.
     pub fn shutdown(&self, cancel: bool) {
         self.stopping.store(true, Ordering::SeqCst);
+        let _ = self.stop_tx.send(true);
         if cancel {
             for l in self.lock_live().values() {
                 l.cancel.store(true, Ordering::SeqCst);
@@ -323,10 +349,21 @@ impl Jobs {
                     q = self.wake.wait(q).unwrap_or_else(|p| p.into_inner());
                 }
             };
-            if let Err(e) = self.run(&id) {
+            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(&id)));
+            let failure = match ran {
+                Ok(Ok(())) => None,
+                Ok(Err(e)) => Some(e.to_string()),
+                Err(_) => Some("the solver panicked".to_string()),
+            };
+            if let Some(e) = failure {
                 tracing::error!(job = %id, error = %e, "job failed in the service");
                 let msg = "internal error (see the service log)";
-                let _ = self.db.finish(&id, JobStatus::Failed, msg, 0, None, &now());
+                let progress = self.progress(&id).unwrap_or(0);
+                if let Err(e) = self.db.finish(&id, JobStatus::Failed, msg, progress, None, &now())
+                {
+                    tracing::error!(job = %id, error = %e, "recording the failure");
+                }
+                self.emit(&id, "status", json!({"status": "failed", "message": msg}));
                 self.emit(&id, "done", json!({"status": "failed", "message": msg}));
             }
         }
@@ -338,12 +375,10 @@ impl Jobs {
         }
         let cancel = {
             let mut live = self.lock_live();
-            let l = live.entry(id.to_string()).or_insert_with(Live::new);
+            let first = self.first_event_id;
+            let l = live.entry(id.to_string()).or_insert_with(|| Live::new(first));
             Arc::clone(&l.cancel)
         };
-        if self.stopping.load(Ordering::SeqCst) {
-            cancel.store(true, Ordering::SeqCst);
-        }
         self.emit(id, "status", json!({"status": "running"}));
         let row = self.db.get(id)?.ok_or(crate::service::ServiceError::Lost(id.into()))?;
         let value: Value = serde_json::from_str(&row.scenario)

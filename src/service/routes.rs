@@ -8,7 +8,7 @@ use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
-use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, Method, StatusCode, header};
 use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -48,14 +48,11 @@ pub const MCAP_MEDIA_TYPE: &str = "application/vnd.mcap";
 
 /// The service's router.
 pub fn router(state: AppState) -> Router {
+    // Browsers on other origins (a hosted viewer) may read, never submit or delete.
     let cors = CorsLayer::new()
         .allow_origin(Any)
-        .allow_methods([Method::GET, Method::HEAD, Method::POST, Method::DELETE, Method::OPTIONS])
-        .allow_headers([
-            header::RANGE,
-            header::CONTENT_TYPE,
-            "last-event-id".parse().expect("name"),
-        ])
+        .allow_methods([Method::GET, Method::HEAD, Method::OPTIONS])
+        .allow_headers([header::RANGE, HeaderName::from_static("last-event-id")])
         .expose_headers([
             header::ACCEPT_RANGES,
             header::CONTENT_RANGE,
@@ -91,8 +88,28 @@ async fn not_found(req: Request) -> Problem {
     )
 }
 
+/// Runs blocking work (the database, validation) off the async threads.
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> Result<T, Problem> {
+    tokio::task::spawn_blocking(f).await.map_err(|e| Problem::internal(&e))
+}
+
+/// The job row `id`, read off the async threads; 404 if there is none.
+async fn job_row(s: &AppState, id: &str) -> Result<crate::service::db::JobRow, Problem> {
+    let jobs = Arc::clone(&s.jobs);
+    let id2 = id.to_string();
+    match blocking(move || jobs.db().get(&id2)).await? {
+        Ok(Some(row)) => Ok(row),
+        Ok(None) => Err(Problem::no_job(id)),
+        Err(e) => Err(Problem::internal(&e)),
+    }
+}
+
 async fn health(State(s): State<AppState>) -> Response {
-    let queued = s.jobs.db().queued_count();
+    let jobs = Arc::clone(&s.jobs);
+    let queued = match blocking(move || jobs.db().queued_count()).await {
+        Ok(q) => q,
+        Err(p) => return p.into_response(),
+    };
     match queued {
         Ok(q) => axum::Json(json!({"status": "ok", "workers": s.config.workers, "queued": q}))
             .into_response(),
@@ -135,7 +152,30 @@ async fn get_scenario(Path(name): Path<String>) -> Response {
     }
 }
 
-/// The body as a validated scenario, or the problem that stops it (400, 413, 422).
+/// The body as a validated scenario, or the problem that stops it (400, 413, 415, 422),
+/// validated off the async threads.
+async fn accept_async(
+    s: &AppState,
+    headers: &HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<scenario::Validated, Problem> {
+    let json = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
+    if !json {
+        return Err(Problem::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "Unsupported media type",
+            "send the scenario as Content-Type: application/json",
+        ));
+    }
+    let s2 = s.clone();
+    blocking(move || accept(&s2, body)).await?
+}
+
 fn accept(
     s: &AppState,
     body: Result<Bytes, BytesRejection>,
@@ -162,8 +202,12 @@ fn accept(
     })
 }
 
-async fn validate(State(s): State<AppState>, body: Result<Bytes, BytesRejection>) -> Response {
-    match accept(&s, body) {
+async fn validate(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Response {
+    match accept_async(&s, &headers, body).await {
         Ok(v) => {
             let mut d = derived_of(&v);
             d["valid"] = json!(true);
@@ -173,8 +217,12 @@ async fn validate(State(s): State<AppState>, body: Result<Bytes, BytesRejection>
     }
 }
 
-async fn submit(State(s): State<AppState>, body: Result<Bytes, BytesRejection>) -> Response {
-    let v = match accept(&s, body) {
+async fn submit(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Response {
+    let v = match accept_async(&s, &headers, body).await {
         Ok(v) => v,
         Err(p) => return p.into_response(),
     };
@@ -252,7 +300,12 @@ async fn list_jobs(
     };
     let limit = q.limit.unwrap_or(50).clamp(1, 1000);
     let offset = q.offset.unwrap_or(0);
-    match s.jobs.db().list(status, limit, offset) {
+    let jobs = Arc::clone(&s.jobs);
+    let listed = match blocking(move || jobs.db().list(status, limit, offset)).await {
+        Ok(l) => l,
+        Err(p) => return p.into_response(),
+    };
+    match listed {
         Ok((rows, total)) => {
             let jobs: Vec<StatusInfo> =
                 rows.iter().map(|r| StatusInfo::of(r, s.jobs.progress(&r.id))).collect();
@@ -286,10 +339,9 @@ async fn list_jobs(
 }
 
 async fn get_job(State(s): State<AppState>, Path(id): Path<String>) -> Response {
-    match s.jobs.db().get(&id) {
-        Ok(Some(row)) => axum::Json(StatusInfo::of(&row, s.jobs.progress(&id))).into_response(),
-        Ok(None) => Problem::no_job(&id).into_response(),
-        Err(e) => Problem::internal(&e).into_response(),
+    match job_row(&s, &id).await {
+        Ok(row) => axum::Json(StatusInfo::of(&row, s.jobs.progress(&id))).into_response(),
+        Err(p) => p.into_response(),
     }
 }
 
@@ -299,8 +351,8 @@ async fn delete_job(State(s): State<AppState>, Path(id): Path<String>) -> Respon
     let r = tokio::task::spawn_blocking(move || jobs.cancel(&id2)).await;
     match r {
         Ok(Ok(Some(Cancelled::Removed))) => StatusCode::NO_CONTENT.into_response(),
-        Ok(Ok(Some(how))) => match s.jobs.db().get(&id) {
-            Ok(Some(row)) => {
+        Ok(Ok(Some(how))) => match job_row(&s, &id).await {
+            Ok(row) => {
                 let mut info = StatusInfo::of(&row, s.jobs.progress(&id));
                 let code = if how == Cancelled::Requested {
                     info.message =
@@ -311,8 +363,7 @@ async fn delete_job(State(s): State<AppState>, Path(id): Path<String>) -> Respon
                 };
                 (code, axum::Json(info)).into_response()
             }
-            Ok(None) => Problem::no_job(&id).into_response(),
-            Err(e) => Problem::internal(&e).into_response(),
+            Err(p) => p.into_response(),
         },
         Ok(Ok(None)) => Problem::no_job(&id).into_response(),
         Ok(Err(e)) => Problem::internal(&e).into_response(),
@@ -331,6 +382,7 @@ struct Stream {
     rx: Option<tokio::sync::broadcast::Receiver<Event>>,
     last: u64,
     ended: bool,
+    stop: tokio::sync::watch::Receiver<bool>,
 }
 
 async fn events(State(s): State<AppState>, Path(id): Path<String>, headers: HeaderMap) -> Response {
@@ -341,23 +393,24 @@ async fn events(State(s): State<AppState>, Path(id): Path<String>, headers: Head
         .unwrap_or(0);
     let (buf, rx) = match s.jobs.subscribe(&id, after) {
         Some((past, rx, done)) => (VecDeque::from(past), (!done).then_some(rx)),
-        None => match s.jobs.db().get(&id) {
+        None => match job_row(&s, &id).await {
             // Ended before this process started: its final state, as two events.
-            Ok(Some(row)) => {
+            Ok(row) => {
                 let st = json!({"status": row.status.name(), "message": row.message});
+                let first = s.jobs.first_event_id();
                 let evs = [
-                    Event { id: 1, kind: "status", data: st.clone() },
-                    Event { id: 2, kind: "done", data: st },
+                    Event { id: first, kind: "status", data: st.clone() },
+                    Event { id: first + 1, kind: "done", data: st },
                 ];
                 // (Jobs that have not ended always have a live stream.)
                 let past: VecDeque<Event> = evs.into_iter().filter(|e| e.id > after).collect();
                 (past, None)
             }
-            Ok(None) => return Problem::no_job(&id).into_response(),
-            Err(e) => return Problem::internal(&e).into_response(),
+            Err(p) => return p.into_response(),
         },
     };
-    let state = Stream { jobs: Arc::clone(&s.jobs), id, buf, rx, last: after, ended: false };
+    let stop = s.jobs.stopping();
+    let state = Stream { jobs: Arc::clone(&s.jobs), id, buf, rx, last: after, ended: false, stop };
     let stream = futures_util::stream::unfold(state, |mut st| async move {
         loop {
             if st.ended {
@@ -371,8 +424,15 @@ async fn events(State(s): State<AppState>, Path(id): Path<String>, headers: Head
                 st.ended = e.kind == "done";
                 return Some((Ok::<_, Infallible>(sse_event(&e)), st));
             }
+            if *st.stop.borrow() {
+                return None; // shutting down: end the stream so the server can stop
+            }
             let rx = st.rx.as_mut()?;
-            match rx.recv().await {
+            let next = tokio::select! {
+                e = rx.recv() => e,
+                _ = st.stop.changed() => return None,
+            };
+            match next {
                 Ok(e) => st.buf.push_back(e),
                 Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {
                     // Fell behind: catch up from the history.
@@ -409,7 +469,12 @@ fn base_url(s: &AppState, headers: &HeaderMap) -> String {
         return u.trim_end_matches('/').to_string();
     }
     let host = headers.get(header::HOST).and_then(|h| h.to_str().ok()).unwrap_or("localhost");
-    format!("http://{host}")
+    let proto = headers
+        .get("x-forwarded-proto")
+        .and_then(|h| h.to_str().ok())
+        .filter(|p| *p == "https")
+        .unwrap_or("http");
+    format!("{proto}://{host}")
 }
 
 fn not_ready(id: &str, status: JobStatus) -> Problem {
@@ -426,10 +491,9 @@ async fn results(
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Response {
-    let row = match s.jobs.db().get(&id) {
-        Ok(Some(r)) => r,
-        Ok(None) => return Problem::no_job(&id).into_response(),
-        Err(e) => return Problem::internal(&e).into_response(),
+    let row = match job_row(&s, &id).await {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
     };
     if !row.status.is_final() {
         return not_ready(&id, row.status).into_response();
@@ -483,10 +547,9 @@ async fn artifact(
             .into_response();
         }
     };
-    let row = match s.jobs.db().get(&id) {
-        Ok(Some(r)) => r,
-        Ok(None) => return Problem::no_job(&id).into_response(),
-        Err(e) => return Problem::internal(&e).into_response(),
+    let row = match job_row(&s, &id).await {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
     };
     if !row.status.is_final() {
         return not_ready(&id, row.status).into_response();
