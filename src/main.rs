@@ -127,6 +127,9 @@ enum Command {
         /// Most disks per job.
         #[arg(long, default_value_t = 100_000)]
         max_particles: u64,
+        /// Largest recording per job, uncompressed [MiB].
+        #[arg(long, default_value_t = 8192)]
+        max_recording_mib: u64,
         /// On SIGINT/SIGTERM cancel running jobs (their recordings end cleanly) instead of
         /// letting them finish.
         #[arg(long)]
@@ -224,6 +227,7 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             max_memory_mib,
             max_steps,
             max_particles,
+            max_recording_mib,
             cancel_on_shutdown,
             public_url,
         } => {
@@ -237,6 +241,7 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
                     max_lattice_bytes: max_memory_mib << 20,
                     max_steps,
                     max_particles,
+                    max_recording_bytes: max_recording_mib << 20,
                 },
                 max_body_bytes: max_body_kib << 10,
                 cancel_on_shutdown,

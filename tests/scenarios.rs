@@ -135,6 +135,15 @@ fn recording_plan_defaults_and_a_field_message_too_large_for_a_viewer() {
     ));
     assert!(got.contains(&"/output/fields_every".to_string()), "{got:?}");
     assert!(got.contains(&"/output/fields/1".to_string()), "{got:?}");
+    // A recording too large for the disk budget: refused with intervals that fit.
+    let limits = ValidationLimits { max_recording_bytes: 1 << 30, ..Default::default() };
+    let every_step =
+        with(bundled("settling-disk"), &["output.fields_every=1", "output.fields_stride=1"]);
+    let Err(e) = scenario::from_value(every_step, &limits) else { panic!("accepted 4.8 GB") };
+    let issue = e.issues().into_iter().find(|i| i.pointer == "/output").expect("/output");
+    assert!(issue.message.contains("fields every 5"), "{issue}");
+    let fits = with(bundled("settling-disk"), &["output.fields_every=5", "output.fields_stride=1"]);
+    assert!(scenario::from_value(fits, &limits).is_ok());
 }
 
 #[test]

@@ -74,6 +74,8 @@ pub struct ValidationLimits {
     pub max_steps: u64,
     /// Largest number of disks accepted, generators expanded (default 100 000).
     pub max_particles: u64,
+    /// Largest recording accepted, uncompressed [bytes] (default 64 GiB).
+    pub max_recording_bytes: u64,
 }
 
 impl Default for ValidationLimits {
@@ -82,6 +84,7 @@ impl Default for ValidationLimits {
             max_lattice_bytes: 4 << 30,
             max_steps: 1_000_000_000,
             max_particles: 100_000,
+            max_recording_bytes: 64 << 30,
         }
     }
 }
@@ -229,11 +232,36 @@ impl OutputPlan {
     }
 }
 
+/// Disks the particle list expands to (generators counted, not expanded).
+fn disk_count(items: &[ParticleSpec]) -> u64 {
+    items
+        .iter()
+        .map(|p| match p {
+            ParticleSpec::Disk { .. } => 1,
+            ParticleSpec::Lattice { count, .. } => u64::from(count[0]) * u64::from(count[1]),
+        })
+        .sum()
+}
+
+/// Uncompressed size of a recording [bytes]: per reported frame about 350 bytes of statistics,
+/// 460 per disk in `/particles` and 280 per disk in `/scene/particles`; the grids in full.
+pub fn recording_bytes(plan: &OutputPlan, nx: usize, ny: usize, steps: u64, disks: u64) -> u64 {
+    let frames = steps / plan.every + 1;
+    let per_frame = if plan.stats { 350 } else { 0 }
+        + if plan.particles { 460 * disks } else { 0 }
+        + if plan.scene { 280 * disks } else { 0 };
+    let (cols, rows) = plan.grid_shape(nx, ny);
+    let grids = if plan.fields.is_empty() { 0 } else { steps / plan.fields_every + 1 };
+    frames * per_frame + grids * (cols * rows * 4 * plan.fields.len()) as u64
+}
+
 fn validate_output(
     c: &mut Collector,
     o: &OutputSpec,
     lattice: Option<(usize, usize)>,
     steps: u64,
+    disks: u64,
+    max_bytes: u64,
 ) -> OutputPlan {
     if o.every == 0 {
         c.error("/output/every", "must be at least 1", json!(0), "≥ 1");
@@ -302,7 +330,7 @@ fn validate_output(
             &format!("≥ {fit}"),
         );
     }
-    OutputPlan {
+    let plan = OutputPlan {
         every,
         particles: o.particles,
         stats: o.stats,
@@ -311,7 +339,25 @@ fn validate_output(
         fields,
         fields_every,
         fields_stride,
+    };
+    let total = recording_bytes(&plan, nx, ny, steps, disks);
+    if lattice.is_some() && total > max_bytes {
+        // The intervals, scaled alike, that would fit.
+        let k = total.div_ceil(max_bytes.max(1));
+        c.error(
+            "/output",
+            format!(
+                "the recording would take about {:.1} GiB uncompressed, over the {:.1} GiB limit; record every {} steps and fields every {} (or fewer fields, a larger fields_stride)",
+                total as f64 / (1u64 << 30) as f64,
+                max_bytes as f64 / (1u64 << 30) as f64,
+                every * k,
+                plan.fields_every * k
+            ),
+            json!({"every": every, "fields_every": plan.fields_every}),
+            &format!("≤ {max_bytes} bytes"),
+        );
     }
+    plan
 }
 
 /// Validated particle settings (SI units).
@@ -768,7 +814,14 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     if !(m.mach_max > 0.0 && m.mach_max <= 1.0) {
         c.error("/monitor/mach_max", "out of range", json!(m.mach_max), "0 < mach_max ≤ 1");
     }
-    let output = validate_output(&mut c, &file.output, nx.zip(ny), steps);
+    let output = validate_output(
+        &mut c,
+        &file.output,
+        nx.zip(ny),
+        steps,
+        disk_count(&file.particles),
+        limits.max_recording_bytes,
+    );
 
     // Particles.
     let mut particles = None;
@@ -815,14 +868,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             });
         }
         // Count before expanding, so a generator cannot exhaust memory.
-        let count: u64 = file
-            .particles
-            .iter()
-            .map(|p| match p {
-                ParticleSpec::Disk { .. } => 1,
-                ParticleSpec::Lattice { count, .. } => u64::from(count[0]) * u64::from(count[1]),
-            })
-            .sum();
+        let count = disk_count(&file.particles);
         let disks = if count > limits.max_particles {
             c.error(
                 "/particles",

@@ -80,6 +80,7 @@ impl Default for ServiceConfig {
                 max_lattice_bytes: 2 << 30,
                 max_steps: 100_000_000,
                 max_particles: 100_000,
+                max_recording_bytes: 8 << 30,
             },
             max_body_bytes: 1 << 20,
             cancel_on_shutdown: false,
