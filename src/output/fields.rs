@@ -52,7 +52,7 @@ pub fn sample(
             let (rho, ux, uy) = fluid.macroscopic(x, y);
             for (k, f) in fields.iter().enumerate() {
                 let v = match f {
-                    FieldKind::Speed => to_si(ux.hypot(uy)),
+                    FieldKind::Speed => to_si((ux * ux + uy * uy).sqrt()),
                     FieldKind::Ux => to_si(ux),
                     FieldKind::Uy => to_si(uy),
                     FieldKind::Density => rho * units.rho0,
