@@ -98,12 +98,12 @@ fn json_ns(data: &[u8]) -> (u64, Value) {
 
 #[test]
 fn a_settling_disk_recording_has_every_channel_and_step() {
-    // IBM at h = 0.4 mm (D/h = 6.25), 40 steps, every step logged, fields every 10.
+    // IBM at h = 0.2 mm (D/h = 12.5), 40 steps, every step logged, fields every 10.
     let v = scene(
         "settling-disk",
         &[
-            "domain.spacing=0.0004",
-            "time.duration=0.064",
+            "domain.spacing=0.0002",
+            "time.duration=0.016",
             "coupling.method=\"ibm\"",
             "output.every=1",
             "output.fields_every=10",
@@ -246,6 +246,7 @@ fn a_stopped_run_is_valid_up_to_its_last_step_and_unasked_channels_are_absent() 
         &[
             "domain.spacing=0.0004",
             "time.duration=0.032",
+            "coupling.method=\"imb\"",
             "output.every=2",
             "output.fields=[]",
             "output.scene=false",
@@ -276,6 +277,7 @@ fn monitor_steps_between_reported_ones_add_statistics_only() {
         &[
             "domain.spacing=0.0004",
             "time.duration=0.048",
+            "coupling.method=\"imb\"",
             "output.every=7",
             "monitor.every=5",
             "output.fields=[]",

@@ -30,9 +30,12 @@ fn config(dir: &std::path::Path) -> ServiceConfig {
     }
 }
 
+/// The settling disk with IMB coupling, which stays stable on the coarse grids these service
+/// tests use (IBM at D/h = 6.25 is not: its hydrodynamic force turns unstable within 50 steps).
 fn settling(sets: &[&str]) -> Value {
     let mut v =
         scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    scenario::apply_override(&mut v, "coupling.method=\"imb\"").expect("imb");
     for s in sets {
         scenario::apply_override(&mut v, s).expect("override");
     }

@@ -45,7 +45,7 @@ fn peak_and_landing(track: &Track) -> (f64, f64) {
 
 #[test]
 fn settling_disk_matches_wan_and_turek_at_half_resolution() {
-    let (valid, sim, _, track) = run_settling(&[]);
+    let (valid, sim, _, track) = run_settling(&["coupling.method=\"imb\""]);
     assert_eq!(valid.derived.nx, 100);
     let (peak, landing) = peak_and_landing(&track);
     assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
@@ -61,9 +61,10 @@ fn settling_disk_matches_wan_and_turek_at_half_resolution() {
 #[test]
 fn settling_disk_with_ibm_reports_its_iterations() {
     // Same scene with the immersed boundary (default ⌈πD/h⌉ = 40 markers, Peskin kernel,
-    // Jacobi-scaled corrections). At D/h = 12.5 the diffuse interface adds drag: peak 5.36
-    // cm/s, landing 0.836 s (at the seed's D/h = 25: 5.48 cm/s, 0.799 s). Tolerances: 3 % on
-    // the peak speed, landing within 0.76–0.86 s.
+    // conjugate-gradient corrections, every step converged in 37 sweeps on average). At
+    // D/h = 12.5 the diffuse interface adds drag: peak 5.34 cm/s, landing 0.836 s (at the
+    // seed's D/h = 25: 5.48 cm/s, 0.799 s). Tolerances: 3 % on the peak speed, landing within
+    // 0.76–0.86 s.
     let (valid, _, report, track) = run_settling(&["coupling.method=\"ibm\""]);
     let (peak, landing) = peak_and_landing(&track);
     assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
@@ -71,8 +72,8 @@ fn settling_disk_with_ibm_reports_its_iterations() {
     let ibm = report.particles.expect("particles").ibm.expect("ibm statistics");
     assert_eq!(ibm.steps, valid.derived.steps);
     assert!(ibm.iterations_mean >= 1.0 && ibm.iterations_max <= 100);
-    // Steps that hit the iteration limit are counted, not hidden.
-    assert!(ibm.unconverged_steps <= ibm.steps);
+    // Every step reached the tolerance (Jacobi sweeps did not, at 40 markers).
+    assert_eq!(ibm.unconverged_steps, 0);
     assert!(ibm.residual_max.is_finite() && ibm.residual_max > 0.0);
 }
 

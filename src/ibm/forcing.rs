@@ -46,8 +46,14 @@ pub enum Relaxation {
     None,
     /// Jacobi: `δU_l / A_ll`-style scaling by the row sum `r_l = Σ_x δ_l(x) Σ_k δ_k(x) Δs_k` of
     /// the interpolation–spreading operator `A = D E`, so that the largest eigenvalue of the
-    /// scaled operator is at most one (after Zhang et al. 2020's `ω ≈ 1/‖A‖∞`). The default.
+    /// scaled operator is at most one (after Zhang et al. 2020's `ω ≈ 1/‖A‖∞`).
     Jacobi,
+    /// Conjugate gradients on the same system, `M h = δU` with `M_lj = Σ_x δ_l(x) δ_j(x)`
+    /// symmetric positive (semi-)definite and `h_l = Δs_l × correction` (Hestenes & Stiefel
+    /// 1952). It reaches the same fixed point as the iterations above in about √κ rather than
+    /// κ sweeps (κ the condition number of `M`, large when markers are dense), each sweep one
+    /// interpolation and one spreading as before. The default.
+    ConjugateGradient,
 }
 
 /// A marker for one step: position, desired velocity, arc length, owner.
@@ -125,9 +131,21 @@ pub fn solve(
     let mut iterations = 0;
     let mut du = vec![Vec2::ZERO; nodes.len()];
     let mut speed_scale = vec![0.0f64; n_bodies];
+    if cfg.relaxation == Relaxation::ConjugateGradient {
+        let nb = n_bodies;
+        let mut st = CgState { u, force, body_force, body_torque, conv, speed_scale };
+        let iterations = conjugate_gradient(cfg, markers, centres, &stencils, &rho, nb, &mut st);
+        return ForcingResult {
+            node_force: nodes.into_iter().zip(st.force).collect(),
+            body_force: st.body_force,
+            body_torque: st.body_torque,
+            convergence: st.conv,
+            iterations,
+        };
+    }
     // Row sums of A = D E for the Jacobi scaling.
     let scale: Vec<f64> = match cfg.relaxation {
-        Relaxation::None => vec![1.0; markers.len()],
+        Relaxation::None | Relaxation::ConjugateGradient => vec![1.0; markers.len()],
         Relaxation::Jacobi => {
             let mut s_node = vec![0.0; nodes.len()];
             for (m, st) in markers.iter().zip(&stencils) {
@@ -146,19 +164,20 @@ pub fn solve(
     };
     loop {
         // Interpolate and measure the slip (gather over markers).
-        let slip: Vec<(Vec2, f64)> = markers
-            .par_iter()
-            .zip(&stencils)
-            .map(|(m, st)| {
-                let mut ui = Vec2::ZERO;
-                let mut ri = 0.0;
-                for &(k, w) in st {
-                    ui = ui + u[k].scale(w);
-                    ri += rho[k] * w;
-                }
-                (m.velocity - ui, ri)
-            })
-            .collect();
+        let one = |(m, st): (&MarkerState, &Vec<(usize, f64)>)| {
+            let mut ui = Vec2::ZERO;
+            let mut ri = 0.0;
+            for &(k, w) in st {
+                ui = ui + u[k].scale(w);
+                ri += rho[k] * w;
+            }
+            (m.velocity - ui, ri)
+        };
+        let slip: Vec<(Vec2, f64)> = if markers.len() < 4096 {
+            markers.iter().zip(&stencils).map(one).collect()
+        } else {
+            markers.par_iter().zip(&stencils).map(one).collect()
+        };
         let mut residual = vec![0.0f64; n_bodies];
         for (m, (s, _)) in markers.iter().zip(&slip) {
             residual[m.body] = residual[m.body].max(s.norm());
@@ -205,6 +224,110 @@ pub fn solve(
         convergence: conv,
         iterations,
     }
+}
+
+struct CgState {
+    u: Vec<Vec2>,
+    force: Vec<Vec2>,
+    body_force: Vec<Vec2>,
+    body_torque: Vec<f64>,
+    conv: Vec<BodyConvergence>,
+    speed_scale: Vec<f64>,
+}
+
+/// Interpolates `u` at every marker (a gather, parallel over markers).
+fn interpolate_all(stencils: &[Vec<(usize, f64)>], u: &[Vec2]) -> Vec<Vec2> {
+    let one = |st: &Vec<(usize, f64)>| st.iter().fold(Vec2::ZERO, |a, &(k, w)| a + u[k].scale(w));
+    // A few thousand markers are cheaper on one thread than the cost of waking the others.
+    if stencils.len() < 4096 {
+        stencils.iter().map(one).collect()
+    } else {
+        stencils.par_iter().map(one).collect()
+    }
+}
+
+/// Spreads marker values `p` (already weighted by arc length) onto the nodes, in marker
+/// order.
+fn spread_all(stencils: &[Vec<(usize, f64)>], p: &[Vec2], out: &mut [Vec2]) {
+    out.iter_mut().for_each(|d| *d = Vec2::ZERO);
+    for (st, v) in stencils.iter().zip(p) {
+        for &(k, w) in st {
+            out[k] = out[k] + v.scale(w);
+        }
+    }
+}
+
+/// Conjugate gradients for `M h = δU` (see [`Relaxation::ConjugateGradient`]); updates the
+/// velocities, forces and convergence in `st`; returns the sweeps taken.
+fn conjugate_gradient(
+    cfg: &ForcingConfig,
+    markers: &[MarkerState],
+    centres: &[Vec2],
+    stencils: &[Vec<(usize, f64)>],
+    rho: &[f64],
+    n_bodies: usize,
+    st: &mut CgState,
+) -> u32 {
+    let dot = |a: &[Vec2], b: &[Vec2]| a.iter().zip(b).map(|(x, y)| x.dot(*y)).sum::<f64>();
+    let rho_l: Vec<f64> =
+        stencils.iter().map(|s| s.iter().map(|&(k, w)| rho[k] * w).sum()).collect();
+    let interp = interpolate_all(stencils, &st.u);
+    let mut r: Vec<Vec2> = markers.iter().zip(&interp).map(|(m, ui)| m.velocity - *ui).collect();
+    for (m, ui) in markers.iter().zip(&interp) {
+        let b = m.body;
+        st.speed_scale[b] = st.speed_scale[b].max(m.velocity.norm()).max(ui.norm());
+    }
+    let mut p = r.clone();
+    let mut rr = dot(&r, &r);
+    let mut du = vec![Vec2::ZERO; st.u.len()];
+    let mut iterations = 0;
+    loop {
+        let mut residual = vec![0.0f64; n_bodies];
+        for (m, ri) in markers.iter().zip(&r) {
+            residual[m.body] = residual[m.body].max(ri.norm());
+        }
+        for b in 0..n_bodies {
+            st.conv[b].residual = residual[b];
+            let limit = (cfg.tolerance * st.speed_scale[b]).max(1e-15);
+            if !st.conv[b].converged && residual[b] <= limit {
+                st.conv[b].converged = true;
+                st.conv[b].iterations = iterations;
+            }
+        }
+        if st.conv.iter().all(|c| c.converged) || iterations >= cfg.max_iterations || rr == 0.0 {
+            break;
+        }
+        iterations += 1;
+        // q = M p: spread p, interpolate back.
+        spread_all(stencils, &p, &mut du);
+        let q = interpolate_all(stencils, &du);
+        let pq = dot(&p, &q);
+        if pq.is_nan() || pq <= 0.0 {
+            break; // p in the null space of M: nothing more to correct
+        }
+        let alpha = rr / pq;
+        for k in 0..du.len() {
+            let d = du[k].scale(alpha);
+            st.u[k] = st.u[k] + d;
+            st.force[k] = st.force[k] + d.scale(2.0 * rho[k]);
+        }
+        for (l, m) in markers.iter().enumerate() {
+            let fl = p[l].scale(2.0 * rho_l[l] * alpha);
+            st.body_force[m.body] = st.body_force[m.body] + fl;
+            st.body_torque[m.body] += (m.position - centres[m.body]).cross(fl);
+            r[l] = r[l] - q[l].scale(alpha);
+        }
+        let rr_new = dot(&r, &r);
+        let beta = rr_new / rr;
+        rr = rr_new;
+        for (pl, rl) in p.iter_mut().zip(&r) {
+            *pl = *rl + pl.scale(beta);
+        }
+    }
+    for c in st.conv.iter_mut().filter(|c| !c.converged) {
+        c.iterations = iterations;
+    }
+    iterations
 }
 
 #[cfg(test)]
@@ -282,5 +405,78 @@ mod tests {
         cfg.relaxation = Relaxation::Jacobi;
         let jacobi = solve(&grid, &cfg, &markers, &centre, &rest);
         assert!(jacobi.convergence[0].converged, "{:?}", jacobi.convergence[0]);
+    }
+
+    fn ring(n: usize, r: f64, v: Vec2) -> Vec<MarkerState> {
+        (0..n)
+            .map(|l| {
+                let a = 2.0 * std::f64::consts::PI * l as f64 / n as f64;
+                MarkerState {
+                    position: Vec2::new(32.3 + r * a.cos(), 31.8 + r * a.sin()),
+                    velocity: v,
+                    ds: 2.0 * std::f64::consts::PI * r / n as f64,
+                    body: 0,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn conjugate_gradients_converge_for_dense_markers_where_jacobi_stalls() {
+        // D/h = 25 with ⌈πD/h⌉ = 79 markers (spacing 0.99 h), the default layout: 100 Jacobi
+        // sweeps leave a relative slip of 7e-4, CG reaches 1e-5 in 66, and both head for the
+        // same force.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let markers = ring(79, 12.5, Vec2::new(0.0, -0.005));
+        let centre = [Vec2::new(32.3, 31.8)];
+        let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
+        let mut cfg = ForcingConfig {
+            kernel: DeltaKernel::Peskin4,
+            tolerance: 1e-5,
+            max_iterations: 100,
+            relaxation: Relaxation::Jacobi,
+        };
+        let jacobi = solve(&grid, &cfg, &markers, &centre, &rest);
+        assert!(!jacobi.convergence[0].converged, "{:?}", jacobi.convergence[0]);
+        cfg.relaxation = Relaxation::ConjugateGradient;
+        let cg = solve(&grid, &cfg, &markers, &centre, &rest);
+        let c = cg.convergence[0];
+        assert!(c.converged && c.iterations < 100, "{c:?}");
+        assert!(c.residual <= 1e-5 * 0.005);
+        // Reference: CG run to a far tighter tolerance; the Jacobi result is off by more.
+        cfg.tolerance = 1e-10;
+        cfg.max_iterations = 1000;
+        let tight = solve(&grid, &cfg, &markers, &centre, &rest);
+        let f = tight.body_force[0];
+        assert!((cg.body_force[0] - f).norm() < 1e-3 * f.norm(), "{:?} vs {f:?}", cg.body_force[0]);
+        assert!((jacobi.body_force[0] - f).norm() > (cg.body_force[0] - f).norm());
+        // Lagrangian and Eulerian forces agree.
+        let eul = cg.node_force.iter().fold(Vec2::ZERO, |a, (_, f)| a + *f);
+        assert!((eul - cg.body_force[0]).norm() < 1e-10 * f.norm());
+    }
+
+    #[test]
+    fn conjugate_gradients_match_the_converged_plain_iteration() {
+        // 40 markers on r = 8 (spacing 1.26 h), where the Jacobi iteration converges given
+        // enough sweeps: both reach the same force, CG in fewer sweeps.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let markers = ring(40, 8.0, Vec2::new(0.01, 0.004));
+        let centre = [Vec2::new(32.3, 31.8)];
+        let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
+        let mut cfg = ForcingConfig {
+            kernel: DeltaKernel::Peskin4,
+            tolerance: 1e-9,
+            max_iterations: 20_000,
+            relaxation: Relaxation::Jacobi,
+        };
+        let jacobi = solve(&grid, &cfg, &markers, &centre, &rest);
+        assert!(jacobi.convergence[0].converged, "{:?}", jacobi.convergence[0]);
+        cfg.relaxation = Relaxation::ConjugateGradient;
+        let cg = solve(&grid, &cfg, &markers, &centre, &rest);
+        assert!(cg.convergence[0].converged);
+        assert!(cg.convergence[0].iterations < jacobi.convergence[0].iterations);
+        let (a, b) = (jacobi.body_force[0], cg.body_force[0]);
+        assert!((a - b).norm() < 1e-6 * a.norm(), "{a:?} vs {b:?}");
+        assert!((jacobi.body_torque[0] - cg.body_torque[0]).abs() < 1e-6 * a.norm());
     }
 }

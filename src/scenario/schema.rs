@@ -444,7 +444,8 @@ pub struct CouplingSpec {
     /// How the fluid inside an IBM particle enters its force (default `grid`).
     #[serde(default)]
     pub internal_mass: InternalMassSpec,
-    /// Scaling of the IBM corrections (default `jacobi`; `none` is the seed paper's).
+    /// How the IBM iteration corrects the slip (default `cg`; `jacobi`; `none` is the seed
+    /// paper's).
     #[serde(default)]
     pub relaxation: RelaxationSpec,
 }
@@ -453,8 +454,11 @@ pub struct CouplingSpec {
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum RelaxationSpec {
-    /// Each marker's correction divided by its row sum of the transfer operator.
+    /// Conjugate gradients on the interpolation–spreading system: the same fixed point,
+    /// reached in far fewer sweeps when markers are dense.
     #[default]
+    Cg,
+    /// Each marker's correction divided by its row sum of the transfer operator.
     Jacobi,
     /// Unscaled (the seed paper's algorithm; diverges for sparse markers).
     None,

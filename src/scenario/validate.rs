@@ -857,6 +857,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                     tolerance: cp.tolerance,
                     max_iterations: cp.max_iterations,
                     relaxation: match cp.relaxation {
+                        RelaxationSpec::Cg => Relaxation::ConjugateGradient,
                         RelaxationSpec::Jacobi => Relaxation::Jacobi,
                         RelaxationSpec::None => Relaxation::None,
                     },
