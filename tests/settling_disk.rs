@@ -138,9 +138,50 @@ fn a_diverging_ibm_iteration_fails_the_run_with_its_diagnosis() {
         RunStatus::ParticlesFailed(
             e @ slurry::coupling::ParticleError::IbmDiverged { particle: 0, .. },
         ) => {
-            assert!(e.to_string().contains("jacobi"), "{e}");
+            assert!(e.to_string().contains("cg"), "{e}");
         }
         other => panic!("expected an IBM divergence, got {other:?}"),
     }
     assert!(report.steps < valid.derived.steps);
+}
+
+#[test]
+fn an_unstable_ibm_coupling_is_stopped_as_a_runaway_disk_with_its_cause() {
+    // At D/h = 6.25 and ρ_s/ρ_f = 1.25 the IBM force on the disk feeds its own acceleration:
+    // within about 70 steps the disk races off. The run must stop when the disk outruns the
+    // lattice (before it crashes into a wall), naming the density ratio and a cure.
+    let mut v =
+        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    for s in
+        ["coupling.method=\"ibm\"", "domain.spacing=0.0004", "time.tau=0.6", "time.duration=0.1"]
+    {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    let mut sim = valid.build().expect("build");
+    let report = sim.run(&mut slurry::coupling::NullObserver);
+    match &report.status {
+        RunStatus::ParticlesFailed(
+            e @ slurry::coupling::ParticleError::Runaway {
+                particle: 0, lattice_speed, limit, ..
+            },
+        ) => {
+            assert!(lattice_speed > limit);
+            let text = e.to_string();
+            assert!(text.contains("ρ_s/ρ_f = 1.25") && text.contains("imb"), "{text}");
+        }
+        other => panic!("expected a runaway disk, got {other:?}"),
+    }
+    assert!(report.steps < valid.derived.steps);
+    // The same scene with IMB settles quietly.
+    let mut v =
+        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
+    for s in
+        ["coupling.method=\"imb\"", "domain.spacing=0.0004", "time.tau=0.6", "time.duration=0.1"]
+    {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    let report = valid.build().expect("build").run(&mut slurry::coupling::NullObserver);
+    assert_eq!(report.status, RunStatus::Completed);
 }

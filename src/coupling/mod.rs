@@ -148,7 +148,7 @@ pub enum ParticleError {
     Dem(#[from] DemError),
     /// The IBM forcing iteration diverged instead of converging.
     #[error(
-        "IBM forcing diverged at step {step} for particle {particle}: marker slip {residual:.3e} (lattice velocity) after {iterations} iterations; markers {spacing:.2} h apart — use coupling.relaxation = \"jacobi\" or about π D/h markers"
+        "IBM forcing diverged at step {step} for particle {particle}: marker slip {residual:.3e} (lattice velocity) after {iterations} iterations; markers {spacing:.2} h apart — use coupling.relaxation = \"cg\" or about π D/h markers"
     )]
     IbmDiverged {
         /// Fluid step.
@@ -162,6 +162,36 @@ pub enum ParticleError {
         /// Marker spacing in cells.
         spacing: f64,
     },
+    /// A disk outran the lattice: the coupling has become unstable (its hydrodynamic force
+    /// feeds its own acceleration).
+    #[error(
+        "particle {particle} ran away at step {step}: speed {speed:.3e} m/s is {lattice_speed:.3} in lattice units, above the Mach limit's {limit:.3}; {hint}"
+    )]
+    Runaway {
+        /// Fluid step.
+        step: u64,
+        /// Particle id.
+        particle: u32,
+        /// Speed [m/s].
+        speed: f64,
+        /// Speed in lattice units.
+        lattice_speed: f64,
+        /// Largest admissible lattice speed (`mach_max · c_s`).
+        limit: f64,
+        /// What would help.
+        hint: String,
+    },
+}
+
+/// What would cure a runaway disk of density ratio `ratio` under `method`.
+fn runaway_hint(method: &Method, ratio: f64) -> String {
+    match method {
+        Method::Ibm(_) if ratio < 1.5 => format!(
+            "with ρ_s/ρ_f = {ratio:.2} the immersed boundary's internal-fluid term nearly cancels the disk's inertia and the explicit coupling is unstable; use coupling.method = \"imb\", or a finer lattice"
+        ),
+        Method::Ibm(_) => "shorten the time step (τ closer to ½ or a finer lattice), or use coupling.method = \"imb\"".into(),
+        Method::Imb(_) => "shorten the time step, or refine the lattice".into(),
+    }
 }
 
 /// How often and how strictly the run is watched.
@@ -546,8 +576,26 @@ impl Simulation {
             pp.dem.advance(self.units.dt, pp.substeps, &pp.hydro_force, &pp.hydro_torque)?;
             let p = pp.dem.particles();
             let now = (self.fluid.steps()) as f64 * self.units.dt;
+            let limit = self.monitor.limits.mach_max * crate::units::CS2.sqrt();
             for i in 0..p.len() {
-                pp.peak_speed = pp.peak_speed.max(p.velocity(i).norm());
+                let speed = p.velocity(i).norm();
+                let lattice_speed = speed * self.units.dt / self.units.h;
+                if lattice_speed > limit {
+                    let ratio = p.mass(i)
+                        / (pp.dem.params().fluid_density
+                            * std::f64::consts::PI
+                            * p.radius(i)
+                            * p.radius(i));
+                    return Err(ParticleError::Runaway {
+                        step: self.fluid.steps(),
+                        particle: p.id(i).0,
+                        speed,
+                        lattice_speed,
+                        limit,
+                        hint: runaway_hint(&pp.method, ratio),
+                    });
+                }
+                pp.peak_speed = pp.peak_speed.max(speed);
                 if pp.first_contact[i].is_none() && p.contact_force(i) != Vec2::ZERO {
                     pp.first_contact[i] = Some(now);
                 }

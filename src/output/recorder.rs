@@ -349,6 +349,9 @@ impl Recorder {
                 crate::coupling::RunStatus::ParticlesFailed(
                     crate::coupling::ParticleError::IbmDiverged { .. },
                 ) => "ibm",
+                crate::coupling::RunStatus::ParticlesFailed(
+                    crate::coupling::ParticleError::Runaway { .. },
+                ) => "coupling",
                 crate::coupling::RunStatus::ParticlesFailed(_) => "dem",
                 _ => "run",
             };

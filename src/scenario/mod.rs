@@ -168,7 +168,9 @@ impl Validated {
                 [px, py],
             )),
             Some(ibm) => {
-                let radii: Vec<f64> = pc.disks.iter().map(|d| d.radius / self.units.h).collect();
+                // The marker rings, retracted inside the surfaces.
+                let radii: Vec<f64> =
+                    pc.disks.iter().map(|d| d.radius / self.units.h - ibm.retraction).collect();
                 let counts: Vec<usize> = radii
                     .iter()
                     .map(|r| {

@@ -448,6 +448,11 @@ pub struct CouplingSpec {
     /// paper's).
     #[serde(default)]
     pub relaxation: RelaxationSpec,
+    /// IBM markers placed this many lattice spacings inside the disk's surface, so the diffuse
+    /// interface's hydrodynamic radius comes closer to the true one (Breugem 2012 suggests
+    /// 0.3 for multi-direct forcing); 0 to 0.5, default 0.
+    #[serde(default)]
+    pub retraction: f64,
 }
 
 /// Scaling of the IBM corrections.
@@ -475,6 +480,7 @@ impl Default for CouplingSpec {
             max_iterations: default_max_iterations(),
             internal_mass: InternalMassSpec::default(),
             relaxation: RelaxationSpec::default(),
+            retraction: 0.0,
         }
     }
 }

@@ -388,6 +388,8 @@ pub struct IbmConfig {
     pub forcing: ForcingConfig,
     /// Internal-fluid treatment.
     pub internal: InternalMass,
+    /// Markers this many lattice spacings inside the surface.
+    pub retraction: f64,
 }
 
 /// Expands the particle list, each disk tagged with the pointer of the item it came from.
@@ -845,6 +847,14 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             {
                 c.error("/coupling/markers", "a disk needs at least 3 markers", json!(n), "≥ 3");
             }
+            if !(0.0..=0.5).contains(&cp.retraction) {
+                c.error(
+                    "/coupling/retraction",
+                    "out of range",
+                    json!(cp.retraction),
+                    "0 ≤ retraction ≤ 0.5 (lattice spacings)",
+                );
+            }
             ibm = Some(IbmConfig {
                 markers: cp.markers,
                 forcing: ForcingConfig {
@@ -866,6 +876,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                     InternalMassSpec::Grid => InternalMass::Grid,
                     InternalMassSpec::Rigid => InternalMass::Rigid,
                 },
+                retraction: cp.retraction.clamp(0.0, 0.5),
             });
         }
         // Count before expanding, so a generator cannot exhaust memory.
@@ -897,10 +908,9 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             let p = disk.position;
             let r = disk.radius;
             if let (Some(ibm), true) = (&ibm, h_ok) {
-                let n = ibm
-                    .markers
-                    .unwrap_or_else(|| crate::ibm::markers::default_count(2.0 * r / d.spacing));
-                let spacing = 2.0 * std::f64::consts::PI * r / n as f64 / d.spacing;
+                let rm = r / d.spacing - ibm.retraction; // marker ring radius, cells
+                let n = ibm.markers.unwrap_or_else(|| crate::ibm::markers::default_count(2.0 * rm));
+                let spacing = 2.0 * std::f64::consts::PI * rm / n as f64;
                 if spacing < 0.25 {
                     c.error(
                         "/coupling/markers",
