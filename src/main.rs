@@ -259,10 +259,13 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
     }
 }
 
+/// Reads, overrides and validates a scenario; `recording` false lifts the recording-size limit
+/// (nothing will be recorded).
 fn load(
     path: &Path,
     set: &[String],
     max_memory_mib: u64,
+    recording: bool,
 ) -> Result<Result<Validated, ScenarioError>> {
     let bundled = path.to_str().and_then(scenario::bundled);
     let text = match bundled {
@@ -279,7 +282,11 @@ fn load(
     for s in set {
         scenario::apply_override(&mut value, s)?;
     }
-    let limits = ValidationLimits { max_lattice_bytes: max_memory_mib << 20, ..Default::default() };
+    let mut limits =
+        ValidationLimits { max_lattice_bytes: max_memory_mib << 20, ..Default::default() };
+    if !recording {
+        limits.max_recording_bytes = u64::MAX;
+    }
     Ok(scenario::from_value(value, &limits))
 }
 
@@ -290,7 +297,7 @@ fn print_issues(e: &ScenarioError) {
 }
 
 fn validate_cmd(path: &Path, json: bool, set: &[String], mem: u64) -> Result<ExitCode> {
-    match load(path, set, mem)? {
+    match load(path, set, mem, true)? {
         Ok(v) => {
             if json {
                 let out = serde_json::json!({"valid": true, "derived": v.derived, "warnings": v.warnings});
@@ -435,7 +442,7 @@ struct RunOpts {
 
 fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
     use std::io::IsTerminal;
-    let v = match load(path, set, o.mem)? {
+    let v = match load(path, set, o.mem, !o.no_record)? {
         Ok(v) => v,
         Err(e) => {
             print_issues(&e);

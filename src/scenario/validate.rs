@@ -252,7 +252,8 @@ pub fn recording_bytes(plan: &OutputPlan, nx: usize, ny: usize, steps: u64, disk
         + if plan.scene { 280 * disks } else { 0 };
     let (cols, rows) = plan.grid_shape(nx, ny);
     let grids = if plan.fields.is_empty() { 0 } else { steps / plan.fields_every + 1 };
-    frames * per_frame + grids * (cols * rows * 4 * plan.fields.len()) as u64
+    let grid_bytes = (cols * rows * 4 * plan.fields.len()) as u64;
+    frames.saturating_mul(per_frame).saturating_add(grids.saturating_mul(grid_bytes))
 }
 
 fn validate_output(
