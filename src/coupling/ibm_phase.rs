@@ -24,6 +24,9 @@ pub enum InternalMass {
     Rigid,
 }
 
+/// A cell a disk covers: column, row, solid fraction ε, cell centre minus disk centre (cells).
+type CoveredCell = (usize, usize, f64, Vec2);
+
 /// State of the IBM coupling between steps.
 #[derive(Clone, Debug)]
 pub struct IbmCoupling {
@@ -36,6 +39,8 @@ pub struct IbmCoupling {
     forced: Vec<(usize, usize)>,
     /// `∫ u dV` and `∫ r × u dV` per particle at the previous step (lattice units).
     previous: Option<Vec<(Vec2, f64)>>,
+    /// Covered cells `(x, y, ε, offset from the centre)` of each fixed particle, computed once.
+    fixed_cells: Vec<Option<Vec<CoveredCell>>>,
     /// Marker force and torque of the step before the last.
     last_marker: Option<(Vec<Vec2>, Vec<f64>)>,
     /// Marker force on the fluid per particle at the last step.
@@ -69,6 +74,7 @@ impl IbmCoupling {
             grid,
             forced: Vec::new(),
             previous: None,
+            fixed_cells: vec![None; n],
             last_marker: None,
             marker_force: vec![Vec2::ZERO; n],
             marker_torque: vec![0.0; n],
@@ -154,17 +160,47 @@ impl IbmCoupling {
         self.convergence = result.convergence;
     }
 
-    /// `∫ u dV` and `∫ (x − X_c) × u dV` per particle (lattice units).
+    /// The cells a disk covers: `(x, y, ε, offset of the cell centre from the disk's)`.
+    fn covered(
+        p: &ParticleSet,
+        i: usize,
+        h: f64,
+        nx: i64,
+        ny: i64,
+    ) -> Vec<(usize, usize, f64, Vec2)> {
+        let c = p.position(i).scale(1.0 / h);
+        let mut out = Vec::new();
+        for_each_covered_cell(c.x, c.y, p.radius(i) / h, |ci, cj, eps| {
+            let (x, y) = (ci.rem_euclid(nx) as usize, cj.rem_euclid(ny) as usize);
+            out.push((x, y, eps, Vec2::new(ci as f64 + 0.5 - c.x, cj as f64 + 0.5 - c.y)));
+        });
+        out
+    }
+
+    /// `∫ u dV` and `∫ (x − X_c) × u dV` per particle (lattice units), in parallel over the
+    /// particles (each sum in a fixed cell order, so the result does not depend on threads);
+    /// the covered cells of fixed particles are computed once.
     fn internal_integrals(
-        &self,
+        &mut self,
         p: &ParticleSet,
         fluid: &LbmSolver<f64>,
         h: f64,
         dt: f64,
     ) -> Vec<(Vec2, f64)> {
+        use rayon::prelude::*;
         let (nx, ny) = (fluid.params().nx as i64, fluid.params().ny as i64);
+        if self.internal == InternalMass::Grid {
+            for i in 0..p.len() {
+                if p.is_fixed(i) && self.fixed_cells[i].is_none() {
+                    self.fixed_cells[i] = Some(Self::covered(p, i, h, nx, ny));
+                }
+            }
+        }
+        let fixed = &self.fixed_cells;
+        let internal = self.internal;
         (0..p.len())
-            .map(|i| match self.internal {
+            .into_par_iter()
+            .map(|i| match internal {
                 InternalMass::Rigid => {
                     let r = p.radius(i) / h;
                     let area = std::f64::consts::PI * r * r;
@@ -174,17 +210,22 @@ impl IbmCoupling {
                     (v.scale(area), w * std::f64::consts::PI * r.powi(4) / 2.0)
                 }
                 InternalMass::Grid => {
-                    let c = p.position(i).scale(1.0 / h);
+                    let moving;
+                    let cells = match &fixed[i] {
+                        Some(c) => c,
+                        None => {
+                            moving = Self::covered(p, i, h, nx, ny);
+                            &moving
+                        }
+                    };
                     let mut m = Vec2::ZERO;
                     let mut l = 0.0;
-                    for_each_covered_cell(c.x, c.y, p.radius(i) / h, |ci, cj, eps| {
-                        let (x, y) = (ci.rem_euclid(nx) as usize, cj.rem_euclid(ny) as usize);
+                    for &(x, y, eps, r) in cells {
                         let (_, ux, uy) = fluid.macroscopic(x, y);
                         let u = Vec2::new(ux, uy);
-                        let r = Vec2::new(ci as f64 + 0.5 - c.x, cj as f64 + 0.5 - c.y);
                         m = m + u.scale(eps);
                         l += eps * r.cross(u);
-                    });
+                    }
                     (m, l)
                 }
             })
