@@ -542,26 +542,16 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
 }
 
 fn serve_cmd(addr: &str, config: ServiceConfig) -> Result<ExitCode> {
-    let rt = tokio_runtime()?;
-    rt.block_on(async {
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
-            .with_context(|| format!("listening on {addr}"))?;
+    slurry::service::serve_until_signal(addr, config, |local, config| {
         eprintln!(
-            "slurry {} serving on http://{} (data in {}, {} workers)",
+            "slurry {} serving on http://{local} (data in {}, {} workers)",
             env!("CARGO_PKG_VERSION"),
-            listener.local_addr()?,
             config.data_dir.display(),
             config.workers
         );
-        slurry::service::serve(listener, config, slurry::service::shutdown_signal()).await?;
-        eprintln!("stopped");
-        anyhow::Ok(ExitCode::SUCCESS)
-    })
-}
-
-fn tokio_runtime() -> Result<tokio::runtime::Runtime> {
-    Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?)
+    })?;
+    eprintln!("stopped");
+    Ok(ExitCode::SUCCESS)
 }
 
 fn submit_cmd(path: &Path, set: &[String], o: SubmitOptions) -> Result<ExitCode> {

@@ -155,6 +155,28 @@ pub async fn serve(
     result.map_err(|e| ServiceError::Bind("the listener".into(), e))
 }
 
+/// Serves on `addr` on a runtime of its own until SIGINT or SIGTERM (the command line's
+/// `slurry serve`); `started` is told the bound address first.
+pub fn serve_until_signal(
+    addr: &str,
+    config: ServiceConfig,
+    started: impl FnOnce(SocketAddr, &ServiceConfig),
+) -> Result<(), ServiceError> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| ServiceError::Pool(e.to_string()))?;
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| ServiceError::Bind(addr.into(), e))?;
+        let local = listener.local_addr().map_err(|e| ServiceError::Bind(addr.into(), e))?;
+        started(local, &config);
+        serve(listener, config, shutdown_signal()).await
+    })
+}
+
 /// Resolves on SIGINT or SIGTERM.
 pub async fn shutdown_signal() {
     let ctrl_c = async {
