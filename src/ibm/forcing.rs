@@ -132,9 +132,8 @@ pub fn solve(
     let mut du = vec![Vec2::ZERO; nodes.len()];
     let mut speed_scale = vec![0.0f64; n_bodies];
     if cfg.relaxation == Relaxation::ConjugateGradient {
-        let nb = n_bodies;
         let mut st = CgState { u, force, body_force, body_torque, conv, speed_scale };
-        let iterations = conjugate_gradient(cfg, markers, centres, &stencils, &rho, nb, &mut st);
+        let iterations = conjugate_gradient(cfg, markers, centres, &stencils, &rho, &mut st);
         return ForcingResult {
             node_force: nodes.into_iter().zip(st.force).collect(),
             body_force: st.body_force,
@@ -162,45 +161,24 @@ pub fn solve(
                 .collect()
         }
     };
+    let rho_l = marker_density(&stencils, &rho);
     loop {
         // Interpolate and measure the slip (gather over markers).
-        let one = |(m, st): (&MarkerState, &Vec<(usize, f64)>)| {
-            let mut ui = Vec2::ZERO;
-            let mut ri = 0.0;
-            for &(k, w) in st {
-                ui = ui + u[k].scale(w);
-                ri += rho[k] * w;
-            }
-            (m.velocity - ui, ri)
-        };
-        let slip: Vec<(Vec2, f64)> = if markers.len() < 4096 {
-            markers.iter().zip(&stencils).map(one).collect()
-        } else {
-            markers.par_iter().zip(&stencils).map(one).collect()
-        };
-        let mut residual = vec![0.0f64; n_bodies];
-        for (m, (s, _)) in markers.iter().zip(&slip) {
-            residual[m.body] = residual[m.body].max(s.norm());
-            if iterations == 0 {
-                let fluid = (m.velocity - *s).norm();
-                speed_scale[m.body] = speed_scale[m.body].max(m.velocity.norm()).max(fluid);
-            }
+        let interp = interpolate_all(&stencils, &u);
+        if iterations == 0 {
+            velocity_scale(markers, &interp, &mut speed_scale);
         }
-        for b in 0..n_bodies {
-            conv[b].residual = residual[b];
-            let limit = (cfg.tolerance * speed_scale[b]).max(1e-15);
-            if !conv[b].converged && residual[b] <= limit {
-                conv[b].converged = true;
-                conv[b].iterations = iterations;
-            }
-        }
-        if conv.iter().all(|c| c.converged) || iterations >= cfg.max_iterations {
+        let slip: Vec<Vec2> = markers.iter().zip(&interp).map(|(m, ui)| m.velocity - *ui).collect();
+        let done = record_convergence(cfg, markers, &slip, &speed_scale, iterations, &mut conv);
+        if done || iterations >= cfg.max_iterations {
             break;
         }
         iterations += 1;
         // Spread the slip in marker order, correct the velocity, accumulate forces.
         du.iter_mut().for_each(|d| *d = Vec2::ZERO);
-        for (((m, st), (s, rl)), a) in markers.iter().zip(&stencils).zip(&slip).zip(&scale) {
+        for (((m, st), (s, rl)), a) in
+            markers.iter().zip(&stencils).zip(slip.iter().zip(&rho_l)).zip(&scale)
+        {
             let s = s.scale(*a);
             for &(k, w) in st {
                 du[k] = du[k] + s.scale(w * m.ds);
@@ -224,6 +202,44 @@ pub fn solve(
         convergence: conv,
         iterations,
     }
+}
+
+/// Fluid density interpolated at each marker, `ρ_l = Σ_x ρ(x) δ_l(x)` (fixed during a step).
+fn marker_density(stencils: &[Vec<(usize, f64)>], rho: &[f64]) -> Vec<f64> {
+    stencils.iter().map(|s| s.iter().map(|&(k, w)| rho[k] * w).sum()).collect()
+}
+
+/// Each body's velocity scale for the relative tolerance: the largest desired marker speed
+/// and fluid speed interpolated at its markers before the first correction.
+fn velocity_scale(markers: &[MarkerState], interp: &[Vec2], scale: &mut [f64]) {
+    for (m, ui) in markers.iter().zip(interp) {
+        scale[m.body] = scale[m.body].max(m.velocity.norm()).max(ui.norm());
+    }
+}
+
+/// Records each body's largest slip and whether (and when) it met the tolerance; true when
+/// every body has.
+fn record_convergence(
+    cfg: &ForcingConfig,
+    markers: &[MarkerState],
+    slip: &[Vec2],
+    speed_scale: &[f64],
+    iterations: u32,
+    conv: &mut [BodyConvergence],
+) -> bool {
+    let mut residual = vec![0.0f64; conv.len()];
+    for (m, s) in markers.iter().zip(slip) {
+        residual[m.body] = residual[m.body].max(s.norm());
+    }
+    for (b, c) in conv.iter_mut().enumerate() {
+        c.residual = residual[b];
+        let limit = (cfg.tolerance * speed_scale[b]).max(1e-15);
+        if !c.converged && residual[b] <= limit {
+            c.converged = true;
+            c.iterations = iterations;
+        }
+    }
+    conv.iter().all(|c| c.converged)
 }
 
 struct CgState {
@@ -265,36 +281,20 @@ fn conjugate_gradient(
     centres: &[Vec2],
     stencils: &[Vec<(usize, f64)>],
     rho: &[f64],
-    n_bodies: usize,
     st: &mut CgState,
 ) -> u32 {
     let dot = |a: &[Vec2], b: &[Vec2]| a.iter().zip(b).map(|(x, y)| x.dot(*y)).sum::<f64>();
-    let rho_l: Vec<f64> =
-        stencils.iter().map(|s| s.iter().map(|&(k, w)| rho[k] * w).sum()).collect();
+    let rho_l = marker_density(stencils, rho);
     let interp = interpolate_all(stencils, &st.u);
     let mut r: Vec<Vec2> = markers.iter().zip(&interp).map(|(m, ui)| m.velocity - *ui).collect();
-    for (m, ui) in markers.iter().zip(&interp) {
-        let b = m.body;
-        st.speed_scale[b] = st.speed_scale[b].max(m.velocity.norm()).max(ui.norm());
-    }
+    velocity_scale(markers, &interp, &mut st.speed_scale);
     let mut p = r.clone();
     let mut rr = dot(&r, &r);
     let mut du = vec![Vec2::ZERO; st.u.len()];
     let mut iterations = 0;
     loop {
-        let mut residual = vec![0.0f64; n_bodies];
-        for (m, ri) in markers.iter().zip(&r) {
-            residual[m.body] = residual[m.body].max(ri.norm());
-        }
-        for b in 0..n_bodies {
-            st.conv[b].residual = residual[b];
-            let limit = (cfg.tolerance * st.speed_scale[b]).max(1e-15);
-            if !st.conv[b].converged && residual[b] <= limit {
-                st.conv[b].converged = true;
-                st.conv[b].iterations = iterations;
-            }
-        }
-        if st.conv.iter().all(|c| c.converged) || iterations >= cfg.max_iterations || rr == 0.0 {
+        let done = record_convergence(cfg, markers, &r, &st.speed_scale, iterations, &mut st.conv);
+        if done || iterations >= cfg.max_iterations || rr == 0.0 {
             break;
         }
         iterations += 1;
