@@ -15,7 +15,7 @@ use tokio::sync::broadcast;
 
 use crate::coupling::{Control, Frame, Observer, RunStatus};
 use crate::output::recorder::rfc3339;
-use crate::output::{OutputError, Recorder, RecorderInfo, RunSummary};
+use crate::output::{LogEntry, OutputError, Recorder, RecorderInfo, RunSummary};
 use crate::scenario::{self, Validated, ValidationLimits};
 use crate::service::db::{DbError, JobRow, JobStatus, JobStore};
 
@@ -240,6 +240,18 @@ impl Jobs {
         let _ = l.tx.send(e);
     }
 
+    /// Publishes the recording's `/log` entries as `warning` events.
+    fn emit_logged(&self, id: &str, entries: Vec<LogEntry>) {
+        for w in entries {
+            let level = format!("{:?}", w.level).to_lowercase();
+            self.emit(
+                id,
+                "warning",
+                json!({"level": level, "subsystem": w.subsystem, "message": w.message, "sim_time_s": w.time_ns as f64 * 1e-9}),
+            );
+        }
+    }
+
     /// The events of job `id` after `after`, a receiver for the ones to come, and whether the
     /// stream has ended; `None` if the job has no live stream (it ended before a restart).
     pub fn subscribe(
@@ -406,9 +418,7 @@ impl Jobs {
         };
         let report = self.pool.install(|| sim.run(&mut obs));
         let JobObserver { mut rec, .. } = obs;
-        for w in rec.take_logged() {
-            self.emit(id, "warning", json!({"level": format!("{:?}", w.level).to_lowercase(), "subsystem": w.subsystem, "message": w.message}));
-        }
+        self.emit_logged(id, rec.take_logged());
         rec.finish(&report)?;
         let summary = serde_json::to_string_pretty(&RunSummary::new(&v, &report))
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
@@ -455,13 +465,7 @@ impl Observer for JobObserver<'_> {
 
     fn observe(&mut self, f: &Frame<'_>) -> Result<Control, OutputError> {
         self.rec.observe(f)?;
-        for w in self.rec.take_logged() {
-            self.jobs.emit(
-                self.id,
-                "warning",
-                json!({"level": format!("{:?}", w.level).to_lowercase(), "subsystem": w.subsystem, "message": w.message, "sim_time_s": w.time_ns as f64 * 1e-9}),
-            );
-        }
+        self.jobs.emit_logged(self.id, self.rec.take_logged());
         let now = Instant::now();
         let due = self.last_event.is_none_or(|t| now.duration_since(t).as_secs_f64() >= 0.25);
         if due || f.step == self.total {
