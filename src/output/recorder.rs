@@ -264,11 +264,6 @@ impl Recorder {
         std::mem::take(&mut self.logged)
     }
 
-    /// The file the recording becomes when finished.
-    pub fn path(&self) -> &Path {
-        &self.target
-    }
-
     fn write_raw(&mut self, channel: u16, ns: u64, data: &[u8]) -> Result<(), OutputError> {
         let seq = self.seq.entry(channel).or_insert(0);
         *seq += 1;

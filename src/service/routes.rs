@@ -18,7 +18,7 @@ use tower::ServiceExt;
 use tower_http::cors::{Any, CorsLayer};
 use tower_http::services::ServeFile;
 
-use crate::scenario::{self, ScenarioError};
+use crate::scenario;
 use crate::service::ServiceConfig;
 use crate::service::db::JobStatus;
 use crate::service::dto::{Link, Problem, StatusInfo, derived_of};
@@ -197,9 +197,7 @@ fn accept(
     let value = scenario::parse_value(text).map_err(|e| {
         Problem::new(StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON", e.to_string())
     })?;
-    scenario::from_value(value, s.jobs.limits()).map_err(|e| match e {
-        ScenarioError::Parse { .. } | ScenarioError::Invalid(_) => Problem::invalid(&e.issues()),
-    })
+    scenario::from_value(value, s.jobs.limits()).map_err(|e| Problem::invalid(&e.issues()))
 }
 
 async fn validate(
