@@ -9,6 +9,7 @@
 //! - [`coupling`]: the time loop, its stages and the [`coupling::Observer`] that sees each step;
 //! - [`scenario`]: the JSON scenario, its validation into typed values, and building a run;
 //! - [`output`]: the MCAP recording and the run summary;
+//! - [`sweep`]: runs a scenario over a product of settings and measures cost against error;
 //! - [`service`]: the HTTP job service and its client (the only module with tokio and axum).
 //!
 //! The solver core does no I/O; everything it reports goes through the observer.
@@ -22,4 +23,5 @@ pub mod math;
 pub mod output;
 pub mod scenario;
 pub mod service;
+pub mod sweep;
 pub mod units;

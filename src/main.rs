@@ -96,6 +96,38 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run a scenario over the product of varied settings; write sweep.csv, sweep.json,
+    /// tradeoff.svg and sweep.md, and print the cheapest setting within each target error.
+    Sweep {
+        /// Scenario JSON file, or the name of a bundled scenario.
+        scenario: PathBuf,
+        /// A varied key and its values, parsed as --set does (repeatable; the runs are the
+        /// cartesian product, the last --vary varying fastest).
+        #[arg(long = "vary", value_name = "KEY=V1,V2,...", required = true)]
+        vary: Vec<String>,
+        /// What errors are measured against: auto, poiseuille, ergun, wan-turek, finest.
+        #[arg(long, default_value = "auto")]
+        reference: String,
+        /// Directory for the sweep's files.
+        #[arg(long, default_value = "sweep")]
+        out: PathBuf,
+        /// Target relative errors for the recommendations (comma-separated).
+        #[arg(long, value_delimiter = ',', default_values_t = [0.01, 0.05, 0.1])]
+        target: Vec<f64>,
+        /// Key whose value names a run's plot series (default coupling.method if varied, else
+        /// the first --vary).
+        #[arg(long)]
+        series: Option<String>,
+        /// Override a scenario key in every run (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No per-run lines.
+        #[arg(long)]
+        quiet: bool,
+        /// Largest lattice memory accepted per run [MiB].
+        #[arg(long, default_value_t = 4096)]
+        max_memory_mib: u64,
+    },
     /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
     Schema,
     /// Run the HTTP job service (api/openapi.yaml).
@@ -213,6 +245,21 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             };
             bench_cmd(&BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json })
         }
+        Command::Sweep {
+            scenario,
+            vary,
+            reference,
+            out,
+            target,
+            series,
+            set,
+            quiet,
+            max_memory_mib,
+        } => {
+            let args =
+                SweepArgs { vary, reference, out, target, series, set, quiet, max_memory_mib };
+            sweep_cmd(&scenario, &args)
+        }
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&scenario::json_schema())?);
             Ok(ExitCode::SUCCESS)
@@ -267,6 +314,20 @@ fn load(
     max_memory_mib: u64,
     recording: bool,
 ) -> Result<Result<Validated, ScenarioError>> {
+    let value = match load_value(path, set)? {
+        Ok(v) => v,
+        Err(e) => return Ok(Err(e)),
+    };
+    let mut limits =
+        ValidationLimits { max_lattice_bytes: max_memory_mib << 20, ..Default::default() };
+    if !recording {
+        limits.max_recording_bytes = u64::MAX;
+    }
+    Ok(scenario::from_value(value, &limits))
+}
+
+/// Reads a scenario file (or a bundled one) as JSON and applies the overrides.
+fn load_value(path: &Path, set: &[String]) -> Result<Result<serde_json::Value, ScenarioError>> {
     let bundled = path.to_str().and_then(scenario::bundled);
     let text = match bundled {
         Some(t) if !path.exists() => t.to_string(),
@@ -282,12 +343,79 @@ fn load(
     for s in set {
         scenario::apply_override(&mut value, s)?;
     }
-    let mut limits =
-        ValidationLimits { max_lattice_bytes: max_memory_mib << 20, ..Default::default() };
-    if !recording {
-        limits.max_recording_bytes = u64::MAX;
+    Ok(Ok(value))
+}
+
+struct SweepArgs {
+    vary: Vec<String>,
+    reference: String,
+    out: PathBuf,
+    target: Vec<f64>,
+    series: Option<String>,
+    set: Vec<String>,
+    quiet: bool,
+    max_memory_mib: u64,
+}
+
+/// The command line as typed, quoted where a shell would need it.
+fn command_line() -> String {
+    let mut words = vec!["slurry".to_string()];
+    for a in std::env::args().skip(1) {
+        let plain = a.chars().all(|c| c.is_ascii_alphanumeric() || "-_.,=/:+".contains(c));
+        words.push(if plain { a } else { format!("'{}'", a.replace('\'', r"'\''")) });
     }
-    Ok(scenario::from_value(value, &limits))
+    words.join(" ")
+}
+
+fn sweep_cmd(path: &Path, a: &SweepArgs) -> Result<ExitCode> {
+    use slurry::sweep::{Axis, ReferenceChoice, Sweep};
+    let base = match load_value(path, &a.set)? {
+        Ok(v) => v,
+        Err(e) => {
+            print_issues(&e);
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let axes = a.vary.iter().map(|s| Axis::parse(s)).collect::<Result<Vec<_>, _>>()?;
+    let limits =
+        ValidationLimits { max_lattice_bytes: a.max_memory_mib << 20, ..Default::default() };
+    let mut sweep = Sweep::plan(base, axes, ReferenceChoice::parse(&a.reference)?, limits)?;
+    if let Some(k) = &a.series {
+        sweep.series_key = k.clone();
+    }
+    if a.target.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+        anyhow::bail!("--target: each target must be a positive relative error (0.01 = 1 %)");
+    }
+    sweep.targets = a.target.clone();
+    let n = sweep.points.len();
+    if !a.quiet {
+        eprintln!(
+            "sweep of {}: {n} runs, reference {} ({})",
+            sweep.name,
+            sweep.reference.name(),
+            sweep.reference.description()
+        );
+    }
+    let report = sweep.run(&command_line(), |r| {
+        if !a.quiet {
+            let err = r.error.map_or("–".to_string(), |e| format!("{:.3} %", 100.0 * e));
+            eprintln!(
+                "[{}/{n}] {}: {} in {:.2} s ({:.0} MLUPS), error {err}{}",
+                r.index + 1,
+                r.label(),
+                r.status,
+                r.wall_time,
+                r.mlups,
+                r.reason.as_ref().map_or(String::new(), |m| format!(" — {m}"))
+            );
+        }
+    });
+    slurry::sweep::write_all(&report, &a.out)?;
+    for line in report.recommendation_lines() {
+        println!("{line}");
+    }
+    println!("wrote {}/{{sweep.csv,sweep.json,tradeoff.svg,sweep.md}}", a.out.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn print_issues(e: &ScenarioError) {

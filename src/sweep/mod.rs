@@ -1,0 +1,551 @@
+//! Sweeps: run a scenario over the cartesian product of chosen settings and measure, for each
+//! run, what it cost (wall time, MLUPS, memory, IBM sweeps) and how far it is from a reference
+//! (analytic, published, or the sweep's finest run); then mark the runs no other beats on both
+//! (the Pareto front) and name the cheapest within a target error.
+//!
+//! ```text
+//! base scenario + axes ──product──▶ points ──run each──▶ PointResult ──▶ SweepReport
+//!                                                                  └──▶ sweep.csv / .json / tradeoff.svg / sweep.md
+//! ```
+//!
+//! Runs are sequential; each uses the whole rayon pool, so wall times are comparable. Nothing is
+//! recorded (no MCAP) and the probe reads only what the reference needs.
+
+mod plan;
+mod reference;
+mod report;
+
+use serde::Serialize;
+use serde_json::Value;
+use thiserror::Error;
+
+pub use plan::{Axis, MAX_POINTS, Point, product};
+pub use reference::{
+    LANDING_GAP, Probe, Quantity, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
+    WAN_TUREK_TERMINAL_SPEED, bed_geometry, ergun_velocity, fits,
+};
+pub use report::{write_all, write_csv, write_markdown, write_svg};
+
+use crate::coupling::RunStatus;
+use crate::scenario::{self, Severity, ValidationLimits};
+
+/// Why a sweep could not be planned.
+#[derive(Debug, Error)]
+pub enum SweepError {
+    /// A malformed `--vary`.
+    #[error("--vary {spec}: {why}")]
+    Axis {
+        /// The text given.
+        spec: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// The product is too large.
+    #[error("the sweep plans more than {limit} runs")]
+    TooManyPoints {
+        /// [`MAX_POINTS`].
+        limit: usize,
+    },
+    /// The reference does not apply.
+    #[error("reference: {0}")]
+    Reference(String),
+    /// The base scenario itself is invalid.
+    #[error("the base scenario: {0}")]
+    Base(String),
+    /// Writing a report file failed.
+    #[error("writing {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The failure.
+        source: std::io::Error,
+    },
+}
+
+/// Default target errors for the recommendations (1 %, 5 %, 10 %).
+pub const DEFAULT_TARGETS: [f64; 3] = [0.01, 0.05, 0.1];
+
+/// A planned sweep.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    /// The base scenario (after any fixed overrides).
+    pub base: Value,
+    /// Name of the scenario, for reports.
+    pub name: String,
+    /// What varies.
+    pub axes: Vec<Axis>,
+    /// The runs.
+    pub points: Vec<Point>,
+    /// What each run is compared with.
+    pub reference: Reference,
+    /// Key whose value names a run's series in the plot (default `coupling.method` if varied,
+    /// else the first axis).
+    pub series_key: String,
+    /// Targets for the recommendations (relative errors).
+    pub targets: Vec<f64>,
+    /// Limits each run is validated against (the recording limit is lifted: nothing is
+    /// recorded).
+    pub limits: ValidationLimits,
+}
+
+impl Sweep {
+    /// Plans a sweep: checks the axes, the base scenario and the reference.
+    pub fn plan(
+        base: Value,
+        axes: Vec<Axis>,
+        choice: ReferenceChoice,
+        limits: ValidationLimits,
+    ) -> Result<Sweep, SweepError> {
+        let points = product(&axes)?;
+        let mut limits = limits;
+        limits.max_recording_bytes = u64::MAX;
+        let v = scenario::from_value(base.clone(), &limits)
+            .map_err(|e| SweepError::Base(e.to_string()))?;
+        let reference = Reference::resolve(choice, &v)?;
+        let name = v.file.name.clone().unwrap_or_else(|| "scenario".into());
+        let series_key =
+            axes.iter().find(|a| a.key == "coupling.method").unwrap_or(&axes[0]).key.clone();
+        Ok(Sweep {
+            base,
+            name,
+            axes,
+            points,
+            reference,
+            series_key,
+            targets: DEFAULT_TARGETS.to_vec(),
+            limits,
+        })
+    }
+
+    /// Runs every point in order, calling `progress` after each; then fills in the errors
+    /// against the finest run (if that is the reference), the Pareto front and the
+    /// recommendations.
+    pub fn run(&self, command: &str, mut progress: impl FnMut(&PointResult)) -> SweepReport {
+        let mut results = Vec::with_capacity(self.points.len());
+        let mut seen = Vec::new();
+        for p in &self.points {
+            let r = self.run_point(p, &mut seen);
+            progress(&r);
+            results.push(r);
+        }
+        self.finish(command, results)
+    }
+
+    /// Turns a list of results (one per point, in order) into the report.
+    pub fn finish(&self, command: &str, mut results: Vec<PointResult>) -> SweepReport {
+        let mut reference_point = None;
+        if self.reference == Reference::Finest {
+            let best = results
+                .iter()
+                .filter(|r| r.status == "completed")
+                .max_by(|a, b| {
+                    (a.cell_updates, a.wall_time)
+                        .partial_cmp(&(b.cell_updates, b.wall_time))
+                        .unwrap_or(std::cmp::Ordering::Equal)
+                })
+                .map(|r| r.index);
+            reference_point = best;
+            if let Some(i) = best {
+                let want = results[i].quantities.clone();
+                for r in results.iter_mut().filter(|r| r.status == "completed") {
+                    r.error = reference::finest_error(&r.quantity_list(), &want_list(&want));
+                }
+            }
+        }
+        mark_pareto(&mut results);
+        let recommendations = self
+            .targets
+            .iter()
+            .map(|&target| Recommendation {
+                target,
+                point: results
+                    .iter()
+                    .filter(|r| {
+                        r.error.is_some_and(|e| e <= target) && Some(r.index) != reference_point
+                    })
+                    .min_by(|a, b| a.wall_time.total_cmp(&b.wall_time))
+                    .map(|r| r.index),
+            })
+            .collect();
+        SweepReport {
+            scenario: self.name.clone(),
+            command: command.to_string(),
+            reference: self.reference.name().into(),
+            reference_description: self.reference.description().into(),
+            reference_point,
+            axes: self
+                .axes
+                .iter()
+                .map(|a| AxisReport { key: a.key.clone(), values: a.values.clone() })
+                .collect(),
+            series_key: self.series_key.clone(),
+            threads: rayon::current_num_threads(),
+            points: results,
+            recommendations,
+        }
+    }
+
+    /// Runs one point (validation failures and solver failures become its status). A point
+    /// whose scene is the same as an earlier one's in `seen` (a setting with no effect, such as
+    /// `coupling.markers` with IMB) is skipped and says which run it repeats.
+    pub fn run_point(&self, p: &Point, seen: &mut Vec<(Value, usize)>) -> PointResult {
+        let mut out = PointResult::new(p, &self.series_key);
+        let mut doc = self.base.clone();
+        for a in p.assignments() {
+            if let Err(e) = scenario::apply_override(&mut doc, &a) {
+                out.status = "invalid".into();
+                out.reason = Some(e.to_string());
+                return out;
+            }
+        }
+        let mut v = match scenario::from_value(doc, &self.limits) {
+            Ok(v) => v,
+            Err(e) => {
+                out.status = "invalid".into();
+                out.reason = Some(
+                    e.issues()
+                        .iter()
+                        .filter(|i| i.severity == Severity::Error)
+                        .map(|i| i.to_string())
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                );
+                return out;
+            }
+        };
+        let scene = effective_scene(&v);
+        if let Some((_, k)) = seen.iter().find(|(s, _)| *s == scene) {
+            out.status = "skipped".into();
+            out.reason = Some(format!("the same scene as run {k}: these settings have no effect"));
+            return out;
+        }
+        seen.push((scene, p.index));
+        if let Err(e) = fits(self.reference, &v) {
+            out.status = "invalid".into();
+            out.reason = Some(e.to_string());
+            return out;
+        }
+        out.series = match self.series_key.as_str() {
+            "coupling.method" => {
+                if v.particles.as_ref().is_some_and(|p| p.ibm.is_some()) { "ibm" } else { "imb" }
+                    .into()
+            }
+            k => p.get(k).unwrap_or("").trim_matches('"').to_string(),
+        };
+        // The disk's landing needs every step; a frame costs the probe nothing else.
+        if v.particles.is_some() {
+            v.observe_every = 1;
+        }
+        out.nx = v.derived.nx;
+        out.ny = v.derived.ny;
+        out.tau = v.derived.tau;
+        out.dt = v.derived.dt;
+        out.warnings = v
+            .warnings
+            .iter()
+            .filter(|w| w.severity == Severity::Warning)
+            .map(|w| w.to_string())
+            .collect();
+        let mut sim = match v.build() {
+            Ok(s) => s,
+            Err(e) => {
+                out.status = "invalid".into();
+                out.reason = Some(e.to_string());
+                return out;
+            }
+        };
+        out.memory_bytes = sim.fluid().memory_bytes() as u64;
+        let mut probe = Probe::new(v.derived.steps, self.reference == Reference::Poiseuille);
+        let report = sim.run(&mut probe);
+        out.status = report.status.name().into();
+        out.reason = report.status.reason();
+        out.steps = report.steps;
+        out.cell_updates = report.steps * (out.nx * out.ny) as u64;
+        out.wall_time = report.wall_time;
+        out.mlups = report.mlups;
+        out.stage_times =
+            report.timings.seconds().into_iter().map(|(k, t)| (k.to_string(), t)).collect();
+        out.ibm_iterations_mean =
+            report.particles.as_ref().and_then(|p| p.ibm.map(|b| b.iterations_mean));
+        let u = &v.units;
+        let s = &report.final_stats;
+        let mean = [u.velocity_to_si(s.mean_velocity[0]), u.velocity_to_si(s.mean_velocity[1])];
+        let (qs, err) =
+            reference::assess(self.reference, &v, &probe, mean, u.velocity_to_si(s.max_speed));
+        out.quantities = qs.into_iter().map(QuantityReport::from).collect();
+        out.error = if report.status == RunStatus::Completed { err } else { None };
+        out
+    }
+}
+
+/// The accepted scenario without the keys the chosen coupling ignores (IBM settings under IMB,
+/// the IMB weighting under IBM, all coupling settings without particles), so that runs differing
+/// only in those compare equal.
+fn effective_scene(v: &crate::scenario::Validated) -> Value {
+    let mut doc = v.accepted_json();
+    if let Some(o) = doc.as_object_mut() {
+        o.remove("output");
+        o.remove("description");
+    }
+    let ibm = v.particles.as_ref().map(|p| p.ibm.is_some());
+    if let Some(c) = doc.get_mut("coupling").and_then(Value::as_object_mut) {
+        match ibm {
+            None => c.clear(),
+            Some(true) => {
+                c.remove("weighting");
+            }
+            Some(false) => {
+                for k in [
+                    "markers",
+                    "kernel",
+                    "tolerance",
+                    "max_iterations",
+                    "internal_mass",
+                    "relaxation",
+                    "retraction",
+                ] {
+                    c.remove(k);
+                }
+            }
+        }
+    }
+    doc
+}
+
+fn want_list(q: &[QuantityReport]) -> Vec<Quantity> {
+    q.iter().map(QuantityReport::to_quantity).collect()
+}
+
+/// Marks the completed runs with an error that no other run beats on both wall time and error.
+fn mark_pareto(results: &mut [PointResult]) {
+    let scored: Vec<(usize, f64, f64)> =
+        results.iter().filter_map(|r| r.error.map(|e| (r.index, r.wall_time, e))).collect();
+    for r in results.iter_mut() {
+        let Some(e) = r.error else { continue };
+        r.pareto = !scored.iter().any(|&(i, t, f)| {
+            i != r.index && t <= r.wall_time && f <= e && (t < r.wall_time || f < e)
+        });
+    }
+}
+
+/// One quantity in the report.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct QuantityReport {
+    /// Name.
+    pub name: String,
+    /// Unit.
+    pub unit: String,
+    /// Measured value (absent if the run did not produce it).
+    pub value: Option<f64>,
+    /// Expected value (analytic and published references).
+    pub expected: Option<f64>,
+}
+
+impl From<Quantity> for QuantityReport {
+    fn from(q: Quantity) -> Self {
+        QuantityReport {
+            name: q.name.into(),
+            unit: q.unit.into(),
+            value: q.value.filter(|v| v.is_finite()),
+            expected: q.expected,
+        }
+    }
+}
+
+impl QuantityReport {
+    fn to_quantity(&self) -> Quantity {
+        Quantity {
+            name: "",
+            unit: unit_static(&self.unit),
+            value: self.value,
+            expected: self.expected,
+        }
+    }
+}
+
+fn unit_static(u: &str) -> &'static str {
+    match u {
+        "m/s" => "m/s",
+        "s" => "s",
+        _ => "1",
+    }
+}
+
+/// One run of a sweep: its settings, cost, quantities and error.
+#[derive(Clone, Debug, Serialize)]
+pub struct PointResult {
+    /// Position in the plan.
+    pub index: usize,
+    /// The varied settings, in axis order, as given.
+    pub settings: Vec<(String, String)>,
+    /// The plot series the run belongs to.
+    pub series: String,
+    /// `completed`, `stopped`, `diverged`, `failed` or `invalid`.
+    pub status: String,
+    /// Why it did not complete.
+    pub reason: Option<String>,
+    /// Validation warnings.
+    pub warnings: Vec<String>,
+    /// Lattice cells along x.
+    pub nx: usize,
+    /// Lattice cells along y.
+    pub ny: usize,
+    /// Relaxation time.
+    pub tau: f64,
+    /// Time step [s].
+    pub dt: f64,
+    /// Steps completed.
+    pub steps: u64,
+    /// Cells × steps.
+    pub cell_updates: u64,
+    /// Wall time of the time loop [s].
+    pub wall_time: f64,
+    /// Million lattice updates per second.
+    pub mlups: f64,
+    /// Fluid memory (populations, scratch, force field) [bytes].
+    pub memory_bytes: u64,
+    /// Wall time per stage [s].
+    pub stage_times: Vec<(String, f64)>,
+    /// Mean IBM sweeps per step (IBM runs).
+    pub ibm_iterations_mean: Option<f64>,
+    /// What was measured.
+    pub quantities: Vec<QuantityReport>,
+    /// Relative error against the reference (completed runs that produced their quantities).
+    pub error: Option<f64>,
+    /// On the Pareto front of error against wall time.
+    pub pareto: bool,
+}
+
+impl PointResult {
+    fn new(p: &Point, series_key: &str) -> Self {
+        PointResult {
+            index: p.index,
+            settings: p.settings.clone(),
+            series: p.get(series_key).unwrap_or("").trim_matches('"').to_string(),
+            status: "invalid".into(),
+            reason: None,
+            warnings: Vec::new(),
+            nx: 0,
+            ny: 0,
+            tau: 0.0,
+            dt: 0.0,
+            steps: 0,
+            cell_updates: 0,
+            wall_time: 0.0,
+            mlups: 0.0,
+            memory_bytes: 0,
+            stage_times: Vec::new(),
+            ibm_iterations_mean: None,
+            quantities: Vec::new(),
+            error: None,
+            pareto: false,
+        }
+    }
+
+    fn quantity_list(&self) -> Vec<Quantity> {
+        want_list(&self.quantities)
+    }
+
+    /// `k=v k=v`.
+    pub fn label(&self) -> String {
+        self.settings.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(" ")
+    }
+}
+
+/// The cheapest run within a target error.
+#[derive(Clone, Debug, Serialize)]
+pub struct Recommendation {
+    /// Target relative error.
+    pub target: f64,
+    /// Index of the cheapest run within it (none if no run is).
+    pub point: Option<usize>,
+}
+
+/// An axis as reported.
+#[derive(Clone, Debug, Serialize)]
+pub struct AxisReport {
+    /// Dotted key.
+    pub key: String,
+    /// Values.
+    pub values: Vec<String>,
+}
+
+/// Everything a sweep found (`sweep.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// The command that produced it.
+    pub command: String,
+    /// Reference name.
+    pub reference: String,
+    /// What the error means, with the reference's source.
+    pub reference_description: String,
+    /// For the `finest` reference, the run used.
+    pub reference_point: Option<usize>,
+    /// What varied.
+    pub axes: Vec<AxisReport>,
+    /// The key that names the plot's series.
+    pub series_key: String,
+    /// Solver threads.
+    pub threads: usize,
+    /// One entry per run, in plan order.
+    pub points: Vec<PointResult>,
+    /// The cheapest run within each target.
+    pub recommendations: Vec<Recommendation>,
+}
+
+impl SweepReport {
+    /// Lines naming the recommended setting per target.
+    pub fn recommendation_lines(&self) -> Vec<String> {
+        self.recommendations
+            .iter()
+            .map(|r| match r.point {
+                Some(i) => {
+                    let p = &self.points[i];
+                    format!(
+                        "within {} %: {} ({:.3} s wall, error {:.2} %)",
+                        fmt_percent(r.target),
+                        p.label(),
+                        p.wall_time,
+                        100.0 * p.error.unwrap_or(f64::NAN)
+                    )
+                }
+                None => format!("within {} %: no run of this sweep", fmt_percent(r.target)),
+            })
+            .collect()
+    }
+}
+
+fn fmt_percent(t: f64) -> String {
+    let p = 100.0 * t;
+    if (p - p.round()).abs() < 1e-9 { format!("{}", p.round()) } else { format!("{p}") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(index: usize, wall: f64, error: Option<f64>) -> PointResult {
+        let p = Point { index, settings: vec![("a".into(), index.to_string())] };
+        let mut r = PointResult::new(&p, "a");
+        r.status = "completed".into();
+        r.wall_time = wall;
+        r.error = error;
+        r
+    }
+
+    #[test]
+    fn the_pareto_front_keeps_runs_no_other_beats_on_both() {
+        let mut rs = vec![
+            result(0, 1.0, Some(0.10)),
+            result(1, 2.0, Some(0.05)),
+            result(2, 3.0, Some(0.08)), // beaten by 1
+            result(3, 4.0, Some(0.01)),
+            result(4, 0.5, None), // failed runs are never on it
+        ];
+        mark_pareto(&mut rs);
+        let front: Vec<bool> = rs.iter().map(|r| r.pareto).collect();
+        assert_eq!(front, vec![true, true, false, true, false]);
+    }
+}

@@ -1,0 +1,149 @@
+//! Sweeps: the product of settings is run, each run is measured against its reference, and the
+//! files say which setting is cheapest within a target error.
+
+use slurry::scenario::{self, ValidationLimits};
+use slurry::sweep::{Axis, Reference, ReferenceChoice, Sweep};
+
+fn base(name: &str, set: &[&str]) -> serde_json::Value {
+    let mut v = scenario::parse_value(scenario::bundled(name).expect("bundled")).expect("json");
+    for s in set {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    v
+}
+
+/// Removes the directory when dropped.
+struct Dir(std::path::PathBuf);
+impl Dir {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn axes(specs: &[&str]) -> Vec<Axis> {
+    specs.iter().map(|s| Axis::parse(s).expect("axis")).collect()
+}
+
+/// Plane Poiseuille flow between half-way bounce-back walls: TRT with Λ = 3/16 puts the walls
+/// exactly mid-link, so its profile is exact at any resolution (Ginzburg et al. 2008); BGK's
+/// wall slip error is second order in h at fixed τ. The run ends at t = H²/ν, where the slowest
+/// transient has decayed to e^{−π²} ≈ 5e-5 of the steady profile.
+#[test]
+fn a_poiseuille_sweep_measures_second_order_bgk_and_exact_trt_and_recommends_the_cheapest() {
+    let sweep = Sweep::plan(
+        base("poiseuille-channel", &[]),
+        axes(&["domain.spacing=0.0001,0.00005", "fluid.collision=bgk,trt"]),
+        ReferenceChoice::Auto,
+        ValidationLimits::default(),
+    )
+    .expect("plan");
+    assert_eq!(sweep.reference, Reference::Poiseuille);
+    assert_eq!(sweep.points.len(), 4);
+    let mut seen = 0;
+    let report = sweep.run("slurry sweep poiseuille-channel …", |_| seen += 1);
+    assert_eq!(seen, 4);
+    let e: Vec<f64> = report.points.iter().map(|p| p.error.expect("error")).collect();
+    assert!(e[1] < 2e-4 && e[3] < 2e-4, "TRT errors {} {}", e[1], e[3]);
+    let order = (e[0] / e[2]).log2();
+    assert!((1.7..2.3).contains(&order), "BGK order {order} from errors {} {}", e[0], e[2]);
+    // Pareto: a finer BGK run is beaten by the coarse TRT run on both counts.
+    assert!(!report.points[2].pareto || report.points[2].wall_time < report.points[1].wall_time);
+    // Within 10 % the cheapest of all runs qualifies; within 0.1 % only TRT does.
+    let mut s2 = sweep.clone();
+    s2.targets = vec![0.1, 0.001];
+    let r2 = s2.finish("x", report.points.clone());
+    let cheapest = report
+        .points
+        .iter()
+        .min_by(|a, b| a.wall_time.total_cmp(&b.wall_time))
+        .expect("runs")
+        .index;
+    assert_eq!(r2.recommendations[0].point, Some(cheapest));
+    let pick = r2.recommendations[1].point.expect("a TRT run qualifies");
+    assert_eq!(report.points[pick].settings[1].1, "trt");
+
+    let d = std::env::temp_dir().join(format!("slurry-sweep-{}", std::process::id()));
+    slurry::sweep::write_all(&report, &d).expect("write");
+    let dir = Dir(d);
+    let csv = std::fs::read_to_string(dir.path().join("sweep.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 5);
+    assert!(
+        csv.lines()
+            .next()
+            .expect("header")
+            .starts_with("run,domain.spacing,fluid.collision,status")
+    );
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("sweep.json")).expect("json"),
+    )
+    .expect("valid json");
+    assert_eq!(json["points"].as_array().expect("points").len(), 4);
+    assert_eq!(json["reference"], "poiseuille");
+    let svg = std::fs::read_to_string(dir.path().join("tradeoff.svg")).expect("svg");
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    assert_eq!(svg.matches("<title>run ").count(), 4, "one marker per run");
+    let md = std::fs::read_to_string(dir.path().join("sweep.md")).expect("md");
+    assert!(md.contains("slurry sweep poiseuille-channel") && md.contains("within 1 %"));
+}
+
+/// The sweep's Ergun reference is the packed-bed test's (tests/packed_bed.rs): IMB within 20 %
+/// at D/h = 8.5. A value that fails validation becomes an `invalid` run naming the field, not a
+/// failed sweep.
+#[test]
+fn a_packed_bed_sweep_compares_with_ergun_and_reports_invalid_settings() {
+    let sweep = Sweep::plan(
+        base("packed-bed", &["domain.spacing=0.0002", "time.duration=0.5"]),
+        axes(&["time.tau=0.6,0.49"]),
+        ReferenceChoice::Ergun,
+        ValidationLimits::default(),
+    )
+    .expect("plan");
+    let report = sweep.run("x", |_| {});
+    let ok = &report.points[0];
+    assert_eq!(ok.status, "completed");
+    let err = ok.error.expect("error");
+    assert!(err < 0.2, "IMB vs Ergun {err}");
+    let q = &ok.quantities[0];
+    assert_eq!(q.name, "superficial_velocity");
+    let want = slurry::sweep::ergun_velocity(0.4325 * 100.0, 1e-3, 1000.0, 0.4325, 0.0017);
+    assert!((q.expected.expect("Ergun") / want - 1.0).abs() < 1e-3);
+    let bad = &report.points[1];
+    assert_eq!(bad.status, "invalid");
+    assert!(bad.reason.as_deref().expect("why").contains("/time/tau"), "{:?}", bad.reason);
+    assert_eq!(bad.error, None);
+}
+
+/// Settings the chosen coupling ignores do not cost a run: with IMB, `coupling.markers` changes
+/// nothing, and the second run says which one it repeats. An explicit reference that does not fit
+/// the scene is refused at planning.
+#[test]
+fn settings_without_effect_are_skipped_and_unfit_references_refused() {
+    let b = base(
+        "settling-disk",
+        &["domain.spacing=0.0004", "time.duration=0.02", "coupling.method=imb"],
+    );
+    let sweep = Sweep::plan(
+        b.clone(),
+        axes(&["coupling.markers=10,20"]),
+        ReferenceChoice::Finest,
+        ValidationLimits::default(),
+    )
+    .expect("plan");
+    let report = sweep.run("x", |_| {});
+    assert_eq!(report.points[0].status, "completed");
+    assert_eq!(report.points[1].status, "skipped");
+    assert!(report.points[1].reason.as_deref().expect("why").contains("run 0"));
+    assert_eq!(report.reference_point, Some(0));
+    let refused = Sweep::plan(
+        b,
+        axes(&["coupling.markers=10"]),
+        ReferenceChoice::Ergun,
+        ValidationLimits::default(),
+    );
+    assert!(refused.is_err());
+}
