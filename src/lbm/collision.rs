@@ -113,7 +113,7 @@ pub fn moments<T: Real>(f: &[T; 9]) -> (T, T, T) {
 /// One equilibrium population `w_i ρ [1 + 3 c·u + 9/2 (c·u)² − 3/2 u²]`, given `c·u` and
 /// `3/2 u²` (Qian et al. 1992; Krüger et al. 2017, eq. 3.54).
 #[inline(always)]
-fn feq_i<T: Real>(i: usize, rho: T, cu: T, usq15: T) -> T {
+pub(crate) fn feq_i<T: Real>(i: usize, rho: T, cu: T, usq15: T) -> T {
     T::from_f64(W[i]) * rho * (T::ONE + T::from_f64(3.0) * cu + T::from_f64(4.5) * cu * cu - usq15)
 }
 

@@ -90,8 +90,12 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 for i in 0..Q {
                     blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
                 }
+                let pre = F::SOLIDS.then_some(blk);
                 let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
                 op.collide_block(&mut blk, fb.as_ref());
+                if let Some(pre) = &pre {
+                    force.post_block(base + k, pre, &mut blk);
+                }
                 for i in 0..Q {
                     let o = OPPOSITE[i] * nx + k;
                     row[o..o + LANES].copy_from_slice(&blk[i]);
@@ -100,7 +104,11 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             }
             while k < nx {
                 let mut f: [T; Q] = std::array::from_fn(|i| row[i * nx + k]);
+                let pre = F::SOLIDS.then_some(f);
                 op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
+                if let Some(pre) = &pre {
+                    force.post(base + k, pre, &mut f);
+                }
                 for i in 0..Q {
                     row[OPPOSITE[i] * nx + k] = f[i];
                 }
@@ -196,8 +204,12 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
             std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
         }
     }
+    let pre = F::SOLIDS.then_some(blk);
     let fb = F::FORCED.then(|| force.block::<L>(base + k));
     op.collide_block(&mut blk, fb.as_ref());
+    if let Some(pre) = &pre {
+        force.post_block(base + k, pre, &mut blk);
+    }
     for i in 0..Q {
         assert!(writes[i] + k + L <= len);
         // SAFETY: in bounds (checked); the slots `A[x + c_i][i]` belong to the same cells,
@@ -236,7 +248,11 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         Link::Cell(sx, sy) => read(idx(sx, sy, OPPOSITE[i])),
         Link::Bounce(term) | Link::AntiBounce(term) => read(idx(x, y, i)) + term,
     });
+    let pre = F::SOLIDS.then_some(f);
     op.collide(&mut f, F::FORCED.then(|| force.at(y * edges.nx + x)));
+    if let Some(pre) = &pre {
+        force.post(y * edges.nx + x, pre, &mut f);
+    }
     for i in 0..Q {
         match edges.link(x, y, OPPOSITE[i]) {
             Link::Cell(dx, dy) => write(idx(dx, dy, i), f[i]),

@@ -26,6 +26,28 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     fn at(&self, cell: usize) -> (T, T);
 
     /// Force densities of the `L` cells starting at linear index `cell`, as `[fx, fy]`.
+    /// Whether [`ForceSource::post`] may change a cell (partially saturated cells); kernels
+    /// skip the hook, and the copy of the pre-collision populations it needs, when not.
+    const SOLIDS: bool = false;
+
+    /// Replaces `post`, the fluid collision of `pre` at `cell`, where a solid covers the cell
+    /// (the Noble–Torczynski update, [`crate::lbm::psm`]). Default: nothing.
+    #[inline(always)]
+    fn post(&self, _cell: usize, _pre: &[T; Q], _post: &mut [T; Q]) {}
+
+    /// [`ForceSource::post`] for `L` consecutive cells held as planes.
+    #[inline(always)]
+    fn post_block<const L: usize>(&self, cell: usize, pre: &[[T; L]; Q], post: &mut [[T; L]; Q]) {
+        for l in 0..L {
+            let a: [T; Q] = std::array::from_fn(|i| pre[i][l]);
+            let mut b: [T; Q] = std::array::from_fn(|i| post[i][l]);
+            self.post(cell + l, &a, &mut b);
+            for i in 0..Q {
+                post[i][l] = b[i];
+            }
+        }
+    }
+
     #[inline(always)]
     fn block<const L: usize>(&self, cell: usize) -> [[T; L]; 2] {
         let mut out = [[T::ZERO; L]; 2];
@@ -164,8 +186,12 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         for i in 0..Q {
             blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
         }
+        let pre = F::SOLIDS.then_some(blk);
         let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
         op.collide_block(&mut blk, fb.as_ref());
+        if let Some(pre) = &pre {
+            force.post_block(base + k, pre, &mut blk);
+        }
         for i in 0..Q {
             let start = i * nx + 1 + k;
             row[start..start + LANES].copy_from_slice(&blk[i]);
@@ -174,7 +200,11 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     }
     while k < n {
         let mut f: [T; Q] = std::array::from_fn(|i| srcs[i][k]);
+        let pre = F::SOLIDS.then_some(f);
         op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
+        if let Some(pre) = &pre {
+            force.post(base + k, pre, &mut f);
+        }
         for i in 0..Q {
             row[i * nx + 1 + k] = f[i];
         }
@@ -198,7 +228,11 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let mut own = None;
     let here = force.at(y * nx + x);
     let mut f: [T; Q] = std::array::from_fn(|i| edges.pull(&get, x, y, i, here, &mut own));
+    let pre = F::SOLIDS.then_some(f);
     op.collide(&mut f, F::FORCED.then_some(here));
+    if let Some(pre) = &pre {
+        force.post(y * nx + x, pre, &mut f);
+    }
     for i in 0..Q {
         row[i * nx + x] = f[i];
     }

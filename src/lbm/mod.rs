@@ -28,7 +28,9 @@ pub use psm::SolidCell;
 
 use crate::math::Real;
 use boundary::Edges;
-use collision::{Bgk, Collide, Mrt, Trt, equilibrium};
+#[cfg(test)]
+use collision::Collide;
+use collision::{Bgk, Mrt, Trt, equilibrium};
 use kernel::{FieldForce, NoForce, UniformForce, stream_collide};
 use lattice::Q;
 
@@ -145,6 +147,8 @@ pub struct LbmSolver<T: Real = f64> {
     edges: Edges<T>,
     op: Operator<T>,
     force_field: Option<ForceField<T>>,
+    /// The covered cells of the last [`LbmSolver::step_with_solids`], kept for its buffers.
+    solids: Option<psm::SolidMap>,
     steps: u64,
     streaming: Streaming,
 }
@@ -219,7 +223,17 @@ impl<T: Real> LbmSolver<T> {
                 (inplace::streamed(&f, &edges), Distributions::zeros(0, 0))
             }
         };
-        Ok(LbmSolver { edges, scratch, f, op, params, force_field: None, steps: 0, streaming })
+        Ok(LbmSolver {
+            edges,
+            scratch,
+            f,
+            op,
+            params,
+            force_field: None,
+            solids: None,
+            steps: 0,
+            streaming,
+        })
     }
 
     /// The parameters the solver was built with.
@@ -265,11 +279,17 @@ impl<T: Real> LbmSolver<T> {
     /// Memory held by the lattice [bytes].
     pub fn memory_bytes(&self) -> usize {
         let ff = self.force_field.as_ref().map_or(0, |f| 2 * f.fx.len() * T::BYTES);
-        self.f.bytes() + self.scratch.bytes() + ff
+        let solids = self.solids.as_ref().map_or(0, psm::SolidMap::bytes);
+        self.f.bytes() + self.scratch.bytes() + ff + solids
     }
 
     /// Advances one time step: pull streaming, boundary conditions and collision in one sweep.
     pub fn step(&mut self) {
+        self.sweep(None);
+    }
+
+    /// One sweep, with the partially saturated collision fused in where `solids` has a solid.
+    fn sweep(&mut self, solids: Option<&psm::SolidMap>) {
         let [bx, by] = self.params.body_force;
         let body = (T::from_f64(bx), T::from_f64(by));
         let uniform = bx != 0.0 || by != 0.0;
@@ -286,12 +306,20 @@ impl<T: Real> LbmSolver<T> {
                 }
             };
         }
+        macro_rules! with_solids {
+            ($op:expr, $force:expr) => {
+                match solids {
+                    Some(map) => sweep!($op, &psm::Psm { inner: $force, map }),
+                    None => sweep!($op, $force),
+                }
+            };
+        }
         macro_rules! with_force {
             ($op:expr) => {
                 match &self.force_field {
-                    Some(ff) => sweep!($op, &FieldForce { fx: &ff.fx, fy: &ff.fy, body }),
-                    None if uniform => sweep!($op, &UniformForce(body.0, body.1)),
-                    None => sweep!($op, &NoForce),
+                    Some(ff) => with_solids!($op, &FieldForce { fx: &ff.fx, fy: &ff.fy, body }),
+                    None if uniform => with_solids!($op, &UniformForce(body.0, body.1)),
+                    None => with_solids!($op, &NoForce),
                 }
             };
         }
@@ -303,11 +331,25 @@ impl<T: Real> LbmSolver<T> {
         self.steps += 1;
     }
 
-    /// One step in which the cells `solids` collide as partially saturated cells
-    /// ([`psm::collide_psm`]); `exchange[k]` receives the force on the solid from cell `k`
-    /// (lattice units). The sweep runs as usual; the covered cells are then recomputed from
-    /// their pre-collision populations, gathered before the sweep.
+    /// One step in which the cells `solids` (each at most once) collide as partially saturated
+    /// cells ([`psm::collide_psm`], Noble & Torczynski 1998 eqs. 8–9); `exchange[k]` receives
+    /// the force on the solid from cell `k` (lattice units). The solid collision is fused into
+    /// the stream–collide sweep: one pass over the lattice, whatever the number of covered
+    /// cells.
     pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
+        let (nx, ny) = (self.params.nx, self.params.ny);
+        let mut map = self.solids.take().unwrap_or_else(|| psm::SolidMap::new(nx, ny));
+        map.set(solids);
+        self.sweep(Some(&map));
+        exchange.clear();
+        exchange.extend(solids.iter().map(|c| map.exchange(c)));
+        self.solids = Some(map);
+    }
+
+    /// [`LbmSolver::step_with_solids`] the unfused way: the plain sweep, then every covered
+    /// cell recomputed from its pre-collision populations (the fused kernels' reference).
+    #[cfg(test)]
+    fn step_with_solids_reference(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
         use rayon::prelude::*;
         let pre: Vec<[T; Q]> = solids.par_iter().map(|c| self.pre_collision(c.x, c.y)).collect();
         let even = self.steps.is_multiple_of(2);
@@ -370,6 +412,7 @@ impl<T: Real> LbmSolver<T> {
 
     /// Overwrites the post-collision population `i` of cell `(x, y)` written by the step just
     /// taken (`even`: whether it was an even step of the in-place pattern).
+    #[cfg(test)]
     fn write_output(&mut self, x: usize, y: usize, i: usize, v: T, even: bool) {
         let o = lattice::OPPOSITE[i];
         match self.streaming {
@@ -489,4 +532,80 @@ fn divergence_hint(p: &FluidParams, v: &Violation) -> String {
         hints.push("TRT (Λ = 1/4) or MRT are markedly more stable than BGK near τ = 1/2".into());
     }
     hints.join("; ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cells of a disk that overlaps the bottom wall and the periodic left edge, with weights
+    /// between 0 and 1 and a rigid-body velocity that changes with `step`.
+    fn solid_cells(nx: usize, ny: usize, step: u64) -> Vec<SolidCell> {
+        let mut out = Vec::new();
+        for y in 0..ny {
+            for x in 0..nx {
+                let (dx, dy) = (x as f64 - 1.5, y as f64 - 2.0);
+                let r2 = dx * dx + dy * dy;
+                if r2 < 16.0 {
+                    let w = 1.0 - r2 / 16.0;
+                    let spin = 1e-3 * (1.0 + step as f64);
+                    out.push(SolidCell { x, y, weight: w, velocity: [0.01 - spin * dy, spin * dx] });
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_fused_solid_collision_equals_the_unfused_one_bit_for_bit() {
+        let (nx, ny) = (23, 9);
+        let channel = Boundaries {
+            left: Boundary::Periodic,
+            right: Boundary::Periodic,
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.03, 0.0] },
+        };
+        let models =
+            [CollisionModel::Bgk, CollisionModel::Trt { magic: 0.25 }, CollisionModel::Mrt(MrtRates::default())];
+        for collision in models {
+            for streaming in [Streaming::Pull, Streaming::InPlace] {
+                for field in [false, true] {
+                    let params = FluidParams {
+                        nx,
+                        ny,
+                        tau: 0.7,
+                        collision,
+                        boundaries: channel.clone(),
+                        body_force: [1e-6, 0.0],
+                    };
+                    let init = |x: usize, y: usize| {
+                        (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 9.0), -0.002)
+                    };
+                    let mut fused =
+                        LbmSolver::<f64>::with_streaming(params, streaming, init).expect("solver");
+                    if field {
+                        for y in 0..ny {
+                            for x in 0..nx {
+                                fused.force_field_mut().add(x, y, 1e-5 * (x % 3) as f64, -1e-5);
+                            }
+                        }
+                    }
+                    let mut plain = fused.clone();
+                    let (mut e1, mut e2) = (Vec::new(), Vec::new());
+                    for step in 0..5 {
+                        let cells = solid_cells(nx, ny, step);
+                        fused.step_with_solids(&cells, &mut e1);
+                        plain.step_with_solids_reference(&cells, &mut e2);
+                        assert_eq!(e1, e2, "{collision:?} {streaming:?} step {step}");
+                        assert!(e1.iter().any(|f| f[0] != 0.0));
+                    }
+                    assert_eq!(fused.distributions(), plain.distributions(), "{collision:?} {streaming:?}");
+                    // A plain step after the solids have gone leaves no trace of them.
+                    fused.step_with_solids(&[], &mut e1);
+                    plain.step();
+                    assert_eq!(fused.distributions(), plain.distributions());
+                }
+            }
+        }
+    }
 }

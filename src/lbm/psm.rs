@@ -11,7 +11,10 @@
 //! The lattice only sees cells with a weight and a velocity; which particle covers which cell is
 //! the coupling's business.
 
-use crate::lbm::collision::{equilibrium, moments};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::lbm::collision::{dot_c, equilibrium, feq_i, moments};
+use crate::lbm::kernel::ForceSource;
 use crate::lbm::lattice::{C, OPPOSITE, Q};
 use crate::math::Real;
 
@@ -31,7 +34,7 @@ pub struct SolidCell {
 /// The partially saturated update of one cell: `f` pre-collision, `fluid` the fluid
 /// collision's result for the same `f`, `force` the force density on the cell. Returns the
 /// post-collision populations and the force on the solid.
-#[inline]
+#[inline(always)]
 pub fn collide_psm<T: Real>(
     f: &[T; Q],
     fluid: &[T; Q],
@@ -56,6 +59,206 @@ pub fn collide_psm<T: Real>(
         momentum[1] += b * omega_s * C[i][1] as f64;
     }
     (out, [-momentum[0], -momentum[1]])
+}
+
+/// [`collide_psm`] for `L` cells held as planes, lane by lane in the same operation order (so
+/// bit for bit the same), written plane-wise so the lanes compute side by side. Lanes with
+/// `weight == 0` keep `post`. Returns the force on the solid per lane.
+#[inline(always)]
+fn collide_psm_lanes<T: Real, const L: usize>(
+    pre: &[[T; L]; Q],
+    post: &mut [[T; L]; Q],
+    force: &[[f64; L]; 2],
+    weight: &[f64; L],
+    us: &[[f64; L]; 2],
+) -> [[f64; L]; 2] {
+    let fd: [[f64; L]; Q] = std::array::from_fn(|i| std::array::from_fn(|l| pre[i][l].to_f64()));
+    let mut rho = [0.0; L];
+    let mut ux = [0.0; L];
+    let mut uy = [0.0; L];
+    let mut u2 = [0.0; L];
+    let mut s2 = [0.0; L];
+    for l in 0..L {
+        let f: [f64; Q] = std::array::from_fn(|i| fd[i][l]);
+        let (r, jx, jy) = moments(&f);
+        rho[l] = r;
+        ux[l] = (jx + 0.5 * force[0][l]) / r;
+        uy[l] = (jy + 0.5 * force[1][l]) / r;
+        u2[l] = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);
+        s2[l] = 1.5 * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
+    }
+    let feq_u: [[f64; L]; Q] = std::array::from_fn(|i| {
+        std::array::from_fn(|l| feq_i(i, rho[l], dot_c(i, ux[l], uy[l]), u2[l]))
+    });
+    let feq_s: [[f64; L]; Q] = std::array::from_fn(|i| {
+        std::array::from_fn(|l| feq_i(i, rho[l], dot_c(i, us[0][l], us[1][l]), s2[l]))
+    });
+    let mut m = [[0.0; L]; 2];
+    for i in 0..Q {
+        let o = OPPOSITE[i];
+        let (cx, cy) = (C[i][0] as f64, C[i][1] as f64);
+        for l in 0..L {
+            let b = weight[l];
+            let omega_s = (fd[o][l] - feq_u[o][l]) - (fd[i][l] - feq_s[i][l]);
+            let fluid_change = post[i][l].to_f64() - fd[i][l];
+            let out = T::from_f64(fd[i][l] + (1.0 - b) * fluid_change + b * omega_s);
+            post[i][l] = if b != 0.0 { out } else { post[i][l] };
+            m[0][l] += b * omega_s * cx;
+            m[1][l] += b * omega_s * cy;
+        }
+    }
+    [std::array::from_fn(|l| -m[0][l]), std::array::from_fn(|l| -m[1][l])]
+}
+
+/// The solid cells of a step as per-cell arrays the fused kernels read: weight, solid velocity,
+/// and the force on the solid each covered cell produced (stored as `f64` bits in atomics, so
+/// the row-parallel kernels write their disjoint cells without `unsafe`; relaxed stores, read
+/// after the sweep has joined).
+#[derive(Debug)]
+pub(crate) struct SolidMap {
+    nx: usize,
+    weight: Vec<f64>,
+    velocity: Vec<[f64; 2]>,
+    exchange: Vec<[AtomicU64; 2]>,
+    active: Vec<usize>,
+    last: Vec<SolidCell>,
+}
+
+impl SolidMap {
+    /// An empty map of an `nx × ny` lattice.
+    pub(crate) fn new(nx: usize, ny: usize) -> Self {
+        let n = nx * ny;
+        SolidMap {
+            nx,
+            weight: vec![0.0; n],
+            velocity: vec![[0.0; 2]; n],
+            exchange: (0..n).map(|_| [AtomicU64::new(0), AtomicU64::new(0)]).collect(),
+            active: Vec::new(),
+            last: Vec::new(),
+        }
+    }
+
+    /// Bytes held.
+    pub(crate) fn bytes(&self) -> usize {
+        self.weight.len() * (8 + 16 + 16)
+            + self.active.capacity() * 8
+            + self.last.capacity() * std::mem::size_of::<SolidCell>()
+    }
+
+    /// Replaces the covered cells by `cells` (each cell at most once); nothing to do when they
+    /// are the last call's (fixed disks).
+    pub(crate) fn set(&mut self, cells: &[SolidCell]) {
+        if self.last == cells {
+            return;
+        }
+        self.last.clear();
+        self.last.extend_from_slice(cells);
+        for &k in &self.active {
+            self.weight[k] = 0.0;
+        }
+        self.active.clear();
+        for c in cells {
+            let k = c.y * self.nx + c.x;
+            self.weight[k] = c.weight;
+            self.velocity[k] = c.velocity;
+            self.active.push(k);
+        }
+    }
+
+    /// The force on the solid from `cell` in the last sweep (zero for a weight of zero).
+    pub(crate) fn exchange(&self, cell: &SolidCell) -> [f64; 2] {
+        let k = cell.y * self.nx + cell.x;
+        if self.weight[k] == 0.0 {
+            return [0.0; 2];
+        }
+        let [a, b] = &self.exchange[k];
+        [f64::from_bits(a.load(Ordering::Relaxed)), f64::from_bits(b.load(Ordering::Relaxed))]
+    }
+}
+
+impl Clone for SolidMap {
+    fn clone(&self) -> Self {
+        let load = |a: &AtomicU64| AtomicU64::new(a.load(Ordering::Relaxed));
+        SolidMap {
+            nx: self.nx,
+            weight: self.weight.clone(),
+            velocity: self.velocity.clone(),
+            exchange: self.exchange.iter().map(|[a, b]| [load(a), load(b)]).collect(),
+            active: self.active.clone(),
+            last: self.last.clone(),
+        }
+    }
+}
+
+/// A force source that also applies the partially saturated collision where the map has a
+/// solid: the fused form of [`collide_psm`] inside the stream–collide sweep.
+pub(crate) struct Psm<'a, F> {
+    /// The fluid's own force (body force, coupling field).
+    pub inner: &'a F,
+    /// The covered cells.
+    pub map: &'a SolidMap,
+}
+
+impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
+    const FORCED: bool = F::FORCED;
+    const SOLIDS: bool = true;
+
+    #[inline(always)]
+    fn at(&self, cell: usize) -> (T, T) {
+        self.inner.at(cell)
+    }
+
+    #[inline(always)]
+    fn block<const L: usize>(&self, cell: usize) -> [[T; L]; 2] {
+        self.inner.block::<L>(cell)
+    }
+
+    #[inline(always)]
+    fn post(&self, cell: usize, pre: &[T; Q], post: &mut [T; Q]) {
+        let b = self.map.weight[cell];
+        if b == 0.0 {
+            return;
+        }
+        let force = if F::FORCED {
+            let (fx, fy) = self.inner.at(cell);
+            (fx.to_f64(), fy.to_f64())
+        } else {
+            (0.0, 0.0)
+        };
+        let solid = SolidCell { x: 0, y: 0, weight: b, velocity: self.map.velocity[cell] };
+        let (out, fs) = collide_psm(pre, post, force, &solid);
+        *post = out;
+        let [a, c] = &self.map.exchange[cell];
+        a.store(fs[0].to_bits(), Ordering::Relaxed);
+        c.store(fs[1].to_bits(), Ordering::Relaxed);
+    }
+
+    /// Branch-free over the lanes (an uncovered lane keeps the fluid's result by a select), so
+    /// the lanes can be computed side by side; a block without solid is left untouched.
+    #[inline(always)]
+    fn post_block<const L: usize>(&self, cell: usize, pre: &[[T; L]; Q], post: &mut [[T; L]; Q]) {
+        let weight = &self.map.weight[cell..cell + L];
+        if weight.iter().all(|&b| b == 0.0) {
+            return;
+        }
+        let force: [[f64; L]; 2] = if F::FORCED {
+            let f = self.inner.block::<L>(cell);
+            [std::array::from_fn(|l| f[0][l].to_f64()), std::array::from_fn(|l| f[1][l].to_f64())]
+        } else {
+            [[0.0; L]; 2]
+        };
+        let v = &self.map.velocity[cell..cell + L];
+        let us = [std::array::from_fn(|l| v[l][0]), std::array::from_fn(|l| v[l][1])];
+        let w: [f64; L] = std::array::from_fn(|l| weight[l]);
+        let exchange = collide_psm_lanes(pre, post, &force, &w, &us);
+        for l in 0..L {
+            if w[l] != 0.0 {
+                let [a, c] = &self.map.exchange[cell + l];
+                a.store(exchange[0][l].to_bits(), Ordering::Relaxed);
+                c.store(exchange[1][l].to_bits(), Ordering::Relaxed);
+            }
+        }
+    }
 }
 
 #[cfg(test)]
