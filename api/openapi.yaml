@@ -635,6 +635,215 @@
           }
         }
       }
+    },
+    "/v1/sweeps": {
+      "post": {
+        "operationId": "createSweep",
+        "summary": "Run a scenario over the product of varied settings: one job per point, all queued or none; the same plan, references and files as `slurry sweep`.",
+        "requestBody": {
+          "required": true,
+          "content": {
+            "application/json": {
+              "schema": {
+                "$ref": "#/components/schemas/SweepRequest"
+              }
+            }
+          }
+        },
+        "responses": {
+          "201": {
+            "description": "Planned and queued.",
+            "headers": {
+              "Location": {
+                "schema": {
+                  "type": "string"
+                },
+                "description": "The sweep's URL."
+              }
+            },
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/SweepStatus"
+                }
+              }
+            }
+          },
+          "400": {
+            "description": "Malformed JSON.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "413": {
+            "description": "Body over the limit.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "415": {
+            "description": "Not sent as Content-Type: application/json.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "422": {
+            "description": "Invalid request: base scenario (pointers under /scenario), axes (/vary/N), reference or targets.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "503": {
+            "description": "The queue has no room for every point (nothing was queued), or shutting down.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            },
+            "headers": {
+              "Retry-After": {
+                "schema": {
+                  "type": "integer"
+                },
+                "description": "Seconds."
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/sweeps/{id}": {
+      "get": {
+        "operationId": "getSweep",
+        "summary": "A sweep's state and its points' jobs.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string"
+            }
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "The sweep.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "$ref": "#/components/schemas/SweepStatus"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such sweep.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
+    },
+    "/v1/sweeps/{id}/artifacts/{name}": {
+      "get": {
+        "operationId": "getSweepArtifact",
+        "summary": "A sweep's files, made from its jobs' summaries once every job has ended: sweep.json, sweep.csv, tradeoff.svg, sweep.md.",
+        "parameters": [
+          {
+            "name": "id",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string"
+            }
+          },
+          {
+            "name": "name",
+            "in": "path",
+            "required": true,
+            "schema": {
+              "type": "string",
+              "enum": [
+                "sweep.json",
+                "sweep.csv",
+                "tradeoff.svg",
+                "sweep.md"
+              ]
+            }
+          }
+        ],
+        "responses": {
+          "200": {
+            "description": "The file.",
+            "content": {
+              "application/json": {
+                "schema": {
+                  "type": "object"
+                }
+              },
+              "text/csv": {
+                "schema": {
+                  "type": "string"
+                }
+              },
+              "image/svg+xml": {
+                "schema": {
+                  "type": "string"
+                }
+              },
+              "text/markdown": {
+                "schema": {
+                  "type": "string"
+                }
+              }
+            }
+          },
+          "404": {
+            "description": "No such sweep or file.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "409": {
+            "description": "Some of the sweep's jobs have not ended.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          }
+        }
+      }
     }
   },
   "components": {
@@ -970,6 +1179,155 @@
                   ]
                 }
               }
+            }
+          }
+        }
+      },
+      "SweepRequest": {
+        "type": "object",
+        "required": [
+          "scenario",
+          "vary"
+        ],
+        "additionalProperties": false,
+        "properties": {
+          "scenario": {
+            "description": "The base scenario (api/scenario.schema.json), or the name of a bundled scenario.",
+            "oneOf": [
+              {
+                "$ref": "scenario.schema.json"
+              },
+              {
+                "type": "string"
+              }
+            ]
+          },
+          "vary": {
+            "type": "array",
+            "minItems": 1,
+            "description": "Varied keys in order; the points are their cartesian product, the last varying fastest (at most 1000).",
+            "items": {
+              "type": "object",
+              "required": [
+                "key",
+                "values"
+              ],
+              "additionalProperties": false,
+              "properties": {
+                "key": {
+                  "type": "string",
+                  "description": "Dotted scenario key, e.g. domain.spacing."
+                },
+                "values": {
+                  "type": "array",
+                  "minItems": 1,
+                  "items": {}
+                }
+              }
+            }
+          },
+          "reference": {
+            "type": "string",
+            "enum": [
+              "auto",
+              "poiseuille",
+              "ergun",
+              "wan-turek",
+              "finest"
+            ],
+            "default": "auto"
+          },
+          "targets": {
+            "type": "array",
+            "items": {
+              "type": "number",
+              "exclusiveMinimum": 0
+            },
+            "description": "Relative errors for the recommendations (default [0.01, 0.05, 0.1])."
+          },
+          "series": {
+            "type": "string",
+            "description": "Key naming a point's plot series (default coupling.method if varied, else the first key)."
+          }
+        }
+      },
+      "SweepStatus": {
+        "type": "object",
+        "required": [
+          "sweepID",
+          "status",
+          "created",
+          "reference",
+          "points",
+          "links"
+        ],
+        "properties": {
+          "sweepID": {
+            "type": "string"
+          },
+          "status": {
+            "type": "string",
+            "enum": [
+              "accepted",
+              "running",
+              "successful",
+              "dismissed"
+            ],
+            "description": "successful once every job has ended (failed runs are results too)."
+          },
+          "created": {
+            "type": "string",
+            "format": "date-time"
+          },
+          "reference": {
+            "type": "string"
+          },
+          "axes": {
+            "type": "array"
+          },
+          "counts": {
+            "type": "object",
+            "additionalProperties": {
+              "type": "integer"
+            },
+            "description": "Points per state."
+          },
+          "points": {
+            "type": "array",
+            "items": {
+              "type": "object",
+              "required": [
+                "index",
+                "settings",
+                "status"
+              ],
+              "properties": {
+                "index": {
+                  "type": "integer"
+                },
+                "settings": {
+                  "type": "object"
+                },
+                "jobID": {
+                  "type": [
+                    "string",
+                    "null"
+                  ]
+                },
+                "status": {
+                  "type": "string",
+                  "description": "The job's status, or invalid / skipped for points that do not run."
+                },
+                "message": {
+                  "type": "string"
+                }
+              }
+            }
+          },
+          "links": {
+            "type": "array",
+            "items": {
+              "$ref": "#/components/schemas/Link"
             }
           }
         }

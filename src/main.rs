@@ -118,6 +118,10 @@ enum Command {
         /// the first --vary).
         #[arg(long)]
         series: Option<String>,
+        /// Also write a stability map (map.md, map.svg) of two varied keys, one panel per
+        /// series value.
+        #[arg(long, value_name = "X_KEY,Y_KEY")]
+        map: Option<String>,
         /// Override a scenario key in every run (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -252,12 +256,13 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             out,
             target,
             series,
+            map,
             set,
             quiet,
             max_memory_mib,
         } => {
             let args =
-                SweepArgs { vary, reference, out, target, series, set, quiet, max_memory_mib };
+                SweepArgs { vary, reference, out, target, series, map, set, quiet, max_memory_mib };
             sweep_cmd(&scenario, &args)
         }
         Command::Schema => {
@@ -352,6 +357,7 @@ struct SweepArgs {
     out: PathBuf,
     target: Vec<f64>,
     series: Option<String>,
+    map: Option<String>,
     set: Vec<String>,
     quiet: bool,
     max_memory_mib: u64,
@@ -387,6 +393,15 @@ fn sweep_cmd(path: &Path, a: &SweepArgs) -> Result<ExitCode> {
         anyhow::bail!("--target: each target must be a positive relative error (0.01 = 1 %)");
     }
     sweep.targets = a.target.clone();
+    if let Some(m) = &a.map {
+        let ok = m.split_once(',').is_some_and(|(x, y)| {
+            let varied = |k: &str| sweep.axes.iter().any(|ax| ax.key == k.trim());
+            varied(x) && varied(y)
+        });
+        if !ok {
+            anyhow::bail!("--map {m}: give two varied keys, X_KEY,Y_KEY");
+        }
+    }
     let n = sweep.points.len();
     if !a.quiet {
         eprintln!(
@@ -411,6 +426,13 @@ fn sweep_cmd(path: &Path, a: &SweepArgs) -> Result<ExitCode> {
         }
     });
     slurry::sweep::write_all(&report, &a.out)?;
+    if let Some(m) = &a.map {
+        let (x, y) = m.split_once(',').context("--map takes X_KEY,Y_KEY")?;
+        let (md, svg) = slurry::sweep::write_map(&report, x.trim(), y.trim())?;
+        std::fs::write(a.out.join("map.md"), md).context("writing map.md")?;
+        std::fs::write(a.out.join("map.svg"), svg).context("writing map.svg")?;
+        println!("wrote {}/{{map.md,map.svg}}", a.out.display());
+    }
     for line in report.recommendation_lines() {
         println!("{line}");
     }

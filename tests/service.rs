@@ -504,9 +504,43 @@ async fn the_openapi_contract_is_what_the_server_does() {
     api.wait_done(&done).await;
     let running = api.submit(&long()).await;
     api.events_until(&running, None, |k, v| k == "status" && v["status"] == "running").await;
-    let queued = api.submit(&quick()).await;
+    // A sweep of one point takes the queue's one place: its job is the queued one, and its
+    // files wait for it.
+    let sweep_body =
+        json!({"scenario": quick(), "vary": [{"key": "time.duration", "values": [0.16]}]});
+    let (st, b) = json_of(api.post("/v1/sweeps", &sweep_body).await).await;
+    check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
+    let b = b.expect("sweep");
+    let sweep = b["sweepID"].as_str().expect("sweep id").to_string();
+    let queued = b["points"][0]["jobID"].as_str().expect("job id").to_string();
+    let (st, b) = json_of(api.get(&format!("/v1/sweeps/{sweep}/artifacts/sweep.csv")).await).await;
+    assert_eq!(st, 409);
+    check("/v1/sweeps/{id}/artifacts/{name}", "get", st, b.as_ref(), &mut seen);
     let (st, b) = json_of(api.post("/v1/jobs", &quick()).await).await;
     check("/v1/jobs", "post", st, b.as_ref(), &mut seen);
+    let (st, b) = json_of(api.post("/v1/sweeps", &sweep_body).await).await;
+    assert_eq!(st, 503, "no room for the sweep: nothing queued");
+    check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
+    for bad in [
+        json!({"scenario": quick(), "vary": []}),
+        json!({"scenario": "nope", "vary": [{"key": "time.tau", "values": [0.8]}]}),
+        json!({"scenario": quick(), "vary": [{"key": "time.tau", "values": [0.8]}], "reference": "ergun"}),
+        json!({"vary": 3}),
+    ] {
+        let (st, b) = json_of(api.post("/v1/sweeps", &bad).await).await;
+        assert_eq!(st, 422, "{bad}: {b:?}");
+        check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
+    }
+    let huge_sweep = json!({"scenario": huge, "vary": [{"key": "time.tau", "values": [0.8]}]});
+    let (st, b) = json_of(api.post("/v1/sweeps", &huge_sweep).await).await;
+    check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
+    let url = format!("{}/v1/sweeps", api.base);
+    let r = api.http.post(&url).header("content-type", "application/json").body("{").send();
+    let (st, b) = json_of(r.await.expect("post")).await;
+    check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
+    let r = api.http.post(&url).header("content-type", "text/plain").body(sweep_body.to_string());
+    let (st, b) = json_of(r.send().await.expect("post")).await;
+    check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
     for q in ["", "?status=running", "?status=nope"] {
         let (st, b) = json_of(api.get(&format!("/v1/jobs{q}")).await).await;
         check("/v1/jobs", "get", st, b.as_ref(), &mut seen);
@@ -551,6 +585,17 @@ async fn the_openapi_contract_is_what_the_server_does() {
         let r = api.http.delete(format!("{}/v1/jobs/{id}", api.base)).send().await.expect("delete");
         let (st, b) = json_of(r).await;
         check("/v1/jobs/{id}", "delete", st, b.as_ref(), &mut seen);
+    }
+    // The sweep's only job was dismissed: it has ended, and so its files exist.
+    for id in [sweep.as_str(), unknown] {
+        let (st, b) = json_of(api.get(&format!("/v1/sweeps/{id}")).await).await;
+        check("/v1/sweeps/{id}", "get", st, b.as_ref(), &mut seen);
+    }
+    for (id, name) in
+        [(sweep.as_str(), "sweep.json"), (sweep.as_str(), "nope"), (unknown, "sweep.csv")]
+    {
+        let (st, b) = json_of(api.get(&format!("/v1/sweeps/{id}/artifacts/{name}")).await).await;
+        check("/v1/sweeps/{id}/artifacts/{name}", "get", st, b.as_ref(), &mut seen);
     }
     // Every status the contract declares was seen.
     let mut declared = BTreeSet::new();
@@ -603,5 +648,75 @@ async fn shutdown_with_open_streams_lets_the_running_job_finish_and_keeps_the_qu
     assert_eq!(status(&running), slurry::service::db::JobStatus::Successful);
     assert_eq!(status(&queued), slurry::service::db::JobStatus::Accepted);
     drop(db);
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+/// A sweep through the service is the command line's sweep: the same points, one job each (the
+/// invalid ones none), the same errors against the analytic Poiseuille profile, and its files
+/// once every job has ended.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sweep_through_the_service_measures_what_the_command_line_measures() {
+    use slurry::sweep::{Axis, ReferenceChoice, Sweep};
+    let dir = data_dir("sweep");
+    let s = spawn("127.0.0.1:0", config(&dir)).await.expect("start");
+    let api = Api::new(&s);
+    let body = json!({
+        "scenario": "poiseuille-channel",
+        "vary": [
+            {"key": "domain.spacing", "values": [0.0001, 0.00005, -1]},
+            {"key": "fluid.collision", "values": ["bgk", "trt"]}
+        ]
+    });
+    let r = api.post("/v1/sweeps", &body).await;
+    assert_eq!(r.status(), 201);
+    let created: Value = r.json().await.expect("json");
+    let sweep = created["sweepID"].as_str().expect("id").to_string();
+    let points = created["points"].as_array().expect("points").clone();
+    assert_eq!(points.len(), 6);
+    for p in &points[4..] {
+        assert_eq!(p["status"], "invalid", "{p}");
+        assert!(p["jobID"].is_null());
+        assert!(p["message"].as_str().expect("why").contains("/domain/spacing"), "{p}");
+    }
+    for p in &points[..4] {
+        let id = p["jobID"].as_str().expect("job");
+        assert_eq!(api.wait_done(id).await["status"], "successful");
+    }
+    let st: Value = api.get(&format!("/v1/sweeps/{sweep}")).await.json().await.expect("json");
+    assert_eq!(st["status"], "successful", "{st}");
+    assert_eq!(st["counts"]["successful"], 4);
+    let report: Value = api
+        .get(&format!("/v1/sweeps/{sweep}/artifacts/sweep.json"))
+        .await
+        .json()
+        .await
+        .expect("report");
+    let base = scenario::parse_value(scenario::bundled("poiseuille-channel").expect("bundled"))
+        .expect("json");
+    let axes = vec![
+        Axis::parse("domain.spacing=0.0001,0.00005,-1").expect("axis"),
+        Axis::parse("fluid.collision=bgk,trt").expect("axis"),
+    ];
+    let local = Sweep::plan(base, axes, ReferenceChoice::Auto, ValidationLimits::default())
+        .expect("plan")
+        .run("local", |_| {});
+    assert_eq!(report["reference"], "poiseuille");
+    for (k, p) in local.points.iter().enumerate() {
+        let remote = &report["points"][k];
+        assert_eq!(remote["status"], p.status.as_str(), "point {k}");
+        match p.error {
+            Some(e) => {
+                let r = remote["error"].as_f64().expect("error");
+                assert!((r - e).abs() <= 1e-12 * e, "point {k}: service {r} vs command line {e}");
+            }
+            None => assert!(remote["error"].is_null()),
+        }
+    }
+    let csv = api.get(&format!("/v1/sweeps/{sweep}/artifacts/sweep.csv")).await;
+    assert_eq!(csv.headers()["content-type"], "text/csv; charset=utf-8");
+    assert_eq!(csv.text().await.expect("csv").lines().count(), 7);
+    let svg = api.get(&format!("/v1/sweeps/{sweep}/artifacts/tradeoff.svg")).await;
+    assert!(svg.text().await.expect("svg").starts_with("<svg"));
+    s.shutdown().await.expect("shutdown");
     std::fs::remove_dir_all(&dir).expect("clean");
 }

@@ -147,3 +147,35 @@ fn settings_without_effect_are_skipped_and_unfit_references_refused() {
     );
     assert!(refused.is_err());
 }
+
+/// The stability map's shear layer (docs/stability.md): at τ = 0.5001 and Ma ≈ 0.18 the thin
+/// layer blows up under BGK and the monitor stops it with its diagnosis, while MRT (Lallemand &
+/// Luo 2000) stays bounded; at τ = 0.6 both are stable. The map names each outcome.
+#[test]
+fn the_shear_layer_map_separates_bgk_from_mrt_near_tau_one_half() {
+    let sweep = Sweep::plan(
+        base("shear-layer", &["fluid.initial.velocity=0.1"]),
+        axes(&["fluid.viscosity=3.3333e-8,3.3333e-5", "fluid.collision=bgk,mrt"]),
+        ReferenceChoice::Finest,
+        ValidationLimits::default(),
+    )
+    .expect("plan");
+    let mut sweep = sweep;
+    sweep.series_key = "fluid.collision".into();
+    let report = sweep.run("x", |_| {});
+    let status: Vec<&str> = report.points.iter().map(|p| p.status.as_str()).collect();
+    assert_eq!(status, ["diverged", "completed", "completed", "completed"], "{:?}", report.points);
+    let bgk = &report.points[0];
+    assert!(
+        (bgk.tau - 0.5001).abs() < 1e-6
+            && (bgk.mach - 0.1 * 3f64.sqrt() * 1.0025f64.sqrt()).abs() < 1e-4
+    );
+    let why = bgk.reason.as_deref().expect("diagnosis");
+    assert!(why.contains("at cell") && why.contains("step"), "{why}");
+    assert!(bgk.steps < 4000);
+    let (md, svg) =
+        slurry::sweep::write_map(&report, "fluid.viscosity", "fluid.collision").expect("map");
+    assert!(md.contains("diverged at") && md.contains("stable"), "{md}");
+    assert!(svg.starts_with("<svg") && svg.contains("✓"));
+    assert!(slurry::sweep::write_map(&report, "time.tau", "fluid.collision").is_err());
+}

@@ -90,7 +90,7 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 for i in 0..Q {
                     blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
                 }
-                let pre = F::SOLIDS.then_some(blk);
+                let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
                 let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
                 op.collide_block(&mut blk, fb.as_ref());
                 if let Some(pre) = &pre {
@@ -104,7 +104,7 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             }
             while k < nx {
                 let mut f: [T; Q] = std::array::from_fn(|i| row[i * nx + k]);
-                let pre = F::SOLIDS.then_some(f);
+                let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(f);
                 op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
                 if let Some(pre) = &pre {
                     force.post(base + k, pre, &mut f);
@@ -204,7 +204,7 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
             std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
         }
     }
-    let pre = F::SOLIDS.then_some(blk);
+    let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
     let fb = F::FORCED.then(|| force.block::<L>(base + k));
     op.collide_block(&mut blk, fb.as_ref());
     if let Some(pre) = &pre {
@@ -248,7 +248,7 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         Link::Cell(sx, sy) => read(idx(sx, sy, OPPOSITE[i])),
         Link::Bounce(term) | Link::AntiBounce(term) => read(idx(x, y, i)) + term,
     });
-    let pre = F::SOLIDS.then_some(f);
+    let pre = (F::SOLIDS && force.solid_row(y * edges.nx + x)).then_some(f);
     op.collide(&mut f, F::FORCED.then(|| force.at(y * edges.nx + x)));
     if let Some(pre) = &pre {
         force.post(y * edges.nx + x, pre, &mut f);

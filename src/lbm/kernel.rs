@@ -30,6 +30,13 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     /// skip the hook, and the copy of the pre-collision populations it needs, when not.
     const SOLIDS: bool = false;
 
+    /// Whether the row of `cell` may hold a covered cell (rows without any skip the hook and
+    /// its copy of the pre-collision populations).
+    #[inline(always)]
+    fn solid_row(&self, _cell: usize) -> bool {
+        Self::SOLIDS
+    }
+
     /// Replaces `post`, the fluid collision of `pre` at `cell`, where a solid covers the cell
     /// (the Noble–Torczynski update, [`crate::lbm::psm`]). Default: nothing.
     #[inline(always)]
@@ -186,7 +193,7 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         for i in 0..Q {
             blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
         }
-        let pre = F::SOLIDS.then_some(blk);
+        let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
         let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
         op.collide_block(&mut blk, fb.as_ref());
         if let Some(pre) = &pre {
@@ -200,7 +207,7 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     }
     while k < n {
         let mut f: [T; Q] = std::array::from_fn(|i| srcs[i][k]);
-        let pre = F::SOLIDS.then_some(f);
+        let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(f);
         op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
         if let Some(pre) = &pre {
             force.post(base + k, pre, &mut f);
@@ -228,7 +235,7 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let mut own = None;
     let here = force.at(y * nx + x);
     let mut f: [T; Q] = std::array::from_fn(|i| edges.pull(&get, x, y, i, here, &mut own));
-    let pre = F::SOLIDS.then_some(f);
+    let pre = (F::SOLIDS && force.solid_row(y * nx + x)).then_some(f);
     op.collide(&mut f, F::FORCED.then_some(here));
     if let Some(pre) = &pre {
         force.post(y * nx + x, pre, &mut f);

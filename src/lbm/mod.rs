@@ -549,7 +549,12 @@ mod tests {
                 if r2 < 16.0 {
                     let w = 1.0 - r2 / 16.0;
                     let spin = 1e-3 * (1.0 + step as f64);
-                    out.push(SolidCell { x, y, weight: w, velocity: [0.01 - spin * dy, spin * dx] });
+                    out.push(SolidCell {
+                        x,
+                        y,
+                        weight: w,
+                        velocity: [0.01 - spin * dy, spin * dx],
+                    });
                 }
             }
         }
@@ -565,8 +570,11 @@ mod tests {
             bottom: Boundary::Wall { velocity: [0.0, 0.0] },
             top: Boundary::Wall { velocity: [0.03, 0.0] },
         };
-        let models =
-            [CollisionModel::Bgk, CollisionModel::Trt { magic: 0.25 }, CollisionModel::Mrt(MrtRates::default())];
+        let models = [
+            CollisionModel::Bgk,
+            CollisionModel::Trt { magic: 0.25 },
+            CollisionModel::Mrt(MrtRates::default()),
+        ];
         for collision in models {
             for streaming in [Streaming::Pull, Streaming::InPlace] {
                 for field in [false, true] {
@@ -599,7 +607,11 @@ mod tests {
                         assert_eq!(e1, e2, "{collision:?} {streaming:?} step {step}");
                         assert!(e1.iter().any(|f| f[0] != 0.0));
                     }
-                    assert_eq!(fused.distributions(), plain.distributions(), "{collision:?} {streaming:?}");
+                    assert_eq!(
+                        fused.distributions(),
+                        plain.distributions(),
+                        "{collision:?} {streaming:?}"
+                    );
                     // A plain step after the solids have gone leaves no trace of them.
                     fused.step_with_solids(&[], &mut e1);
                     plain.step();

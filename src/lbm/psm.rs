@@ -122,6 +122,8 @@ pub(crate) struct SolidMap {
     exchange: Vec<[AtomicU64; 2]>,
     active: Vec<usize>,
     last: Vec<SolidCell>,
+    /// Covered cells per row.
+    rows: Vec<u32>,
 }
 
 impl SolidMap {
@@ -135,6 +137,7 @@ impl SolidMap {
             exchange: (0..n).map(|_| [AtomicU64::new(0), AtomicU64::new(0)]).collect(),
             active: Vec::new(),
             last: Vec::new(),
+            rows: vec![0; ny],
         }
     }
 
@@ -155,12 +158,14 @@ impl SolidMap {
         self.last.extend_from_slice(cells);
         for &k in &self.active {
             self.weight[k] = 0.0;
+            self.rows[k / self.nx] = 0;
         }
         self.active.clear();
         for c in cells {
             let k = c.y * self.nx + c.x;
             self.weight[k] = c.weight;
             self.velocity[k] = c.velocity;
+            self.rows[c.y] += 1;
             self.active.push(k);
         }
     }
@@ -186,6 +191,7 @@ impl Clone for SolidMap {
             exchange: self.exchange.iter().map(|[a, b]| [load(a), load(b)]).collect(),
             active: self.active.clone(),
             last: self.last.clone(),
+            rows: self.rows.clone(),
         }
     }
 }
@@ -206,6 +212,11 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
     #[inline(always)]
     fn at(&self, cell: usize) -> (T, T) {
         self.inner.at(cell)
+    }
+
+    #[inline(always)]
+    fn solid_row(&self, cell: usize) -> bool {
+        self.map.rows[cell / self.map.nx] > 0
     }
 
     #[inline(always)]

@@ -107,6 +107,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("settling-disk", include_str!("../../scenarios/settling-disk.json")),
     ("packed-bed", include_str!("../../scenarios/packed-bed.json")),
     ("channel-migration", include_str!("../../scenarios/channel-migration.json")),
+    ("shear-layer", include_str!("../../scenarios/shear-layer.json")),
 ];
 
 /// The text of a bundled scenario.

@@ -211,6 +211,26 @@ pub enum InitialSpec {
     },
     /// The developed Poiseuille profile of the body force between the two walls across it.
     Poiseuille,
+    /// The doubly periodic shear layer (Minion & Brown 1997, J. Comput. Phys. 138:734):
+    /// `u_x = U tanh((y/H − ¼)/δ)` below mid-height and `U tanh((¾ − y/H)/δ)` above,
+    /// `u_y = ε U sin(2π x/W)`; periodic sides all round.
+    ShearLayer {
+        /// Speed `U` [m/s].
+        velocity: f64,
+        /// Thickness `δ` as a fraction of the height (default 1/80, the "thin" layer).
+        #[serde(default = "default_shear_thickness")]
+        thickness: f64,
+        /// Perturbation `ε` (default 0.05).
+        #[serde(default = "default_shear_perturbation")]
+        perturbation: f64,
+    },
+}
+
+fn default_shear_thickness() -> f64 {
+    1.0 / 80.0
+}
+fn default_shear_perturbation() -> f64 {
+    0.05
 }
 
 /// Time step and duration. Give exactly one of `dt` and `tau`.

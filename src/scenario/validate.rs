@@ -455,6 +455,19 @@ pub enum InitialState {
         /// Channel width in cells.
         width: usize,
     },
+    /// Doubly periodic shear layer (Minion & Brown 1997).
+    ShearLayer {
+        /// Lattice speed `U`.
+        speed: f64,
+        /// Thickness as a fraction of the height.
+        thickness: f64,
+        /// Transverse perturbation as a fraction of `U`.
+        perturbation: f64,
+        /// Cells along x.
+        nx: usize,
+        /// Cells along y.
+        ny: usize,
+    },
 }
 
 impl InitialState {
@@ -467,6 +480,17 @@ impl InitialState {
                 let s = if axis == 0 { y } else { x } as f64 + 0.5;
                 let u = accel / (2.0 * nu) * s * (width as f64 - s);
                 if axis == 0 { (1.0, u, 0.0) } else { (1.0, 0.0, u) }
+            }
+            InitialState::ShearLayer { speed, thickness, perturbation, nx, ny } => {
+                let yy = (y as f64 + 0.5) / ny as f64;
+                let xx = (x as f64 + 0.5) / nx as f64;
+                let ux = if yy <= 0.5 {
+                    speed * ((yy - 0.25) / thickness).tanh()
+                } else {
+                    speed * ((0.75 - yy) / thickness).tanh()
+                };
+                let uy = perturbation * speed * (2.0 * std::f64::consts::PI * xx).sin();
+                (1.0, ux, uy)
             }
         }
     }
@@ -769,6 +793,46 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             } else if !open_along(axis) {
                 peak = peak.max(g.abs() * t.duration.max(0.0));
             }
+        }
+    }
+    if let InitialSpec::ShearLayer { velocity, thickness, perturbation } = fl.initial {
+        let ptr = "/fluid/initial";
+        if !velocity.is_finite() {
+            c.error(
+                &format!("{ptr}/velocity"),
+                "the shear-layer speed must be finite",
+                json!(velocity),
+                "a finite speed in m/s",
+            );
+        } else {
+            peak = peak.max(velocity.abs() * (1.0 + perturbation * perturbation).sqrt());
+        }
+        if !(thickness > 0.0 && thickness <= 0.5) {
+            c.error(
+                &format!("{ptr}/thickness"),
+                "the shear-layer thickness is a fraction of the height",
+                json!(thickness),
+                "0 < thickness ≤ 0.5",
+            );
+        }
+        if !(0.0..=1.0).contains(&perturbation) {
+            c.error(
+                &format!("{ptr}/perturbation"),
+                "the perturbation is a fraction of the speed",
+                json!(perturbation),
+                "0 to 1",
+            );
+        }
+        let all_periodic = [&b.left, &b.right, &b.bottom, &b.top]
+            .iter()
+            .all(|s| matches!(s, BoundarySpec::Periodic));
+        if !all_periodic {
+            c.error(
+                ptr,
+                "a shear layer needs periodic sides all round",
+                json!("shear_layer"),
+                "every side periodic",
+            );
         }
     }
     let given = fl.expected_peak_velocity;
@@ -1146,6 +1210,15 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                 nu: nu_l,
                 width: if axis == 0 { ny } else { nx },
             },
+            (InitialSpec::ShearLayer { velocity, thickness, perturbation }, _) => {
+                InitialState::ShearLayer {
+                    speed: units.velocity_to_lattice(*velocity),
+                    thickness: *thickness,
+                    perturbation: *perturbation,
+                    nx,
+                    ny,
+                }
+            }
             _ => InitialState::Rest,
         };
         let fluid = FluidParams { nx, ny, tau, collision, boundaries, body_force: accel };

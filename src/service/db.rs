@@ -87,6 +87,20 @@ pub struct JobRow {
     pub summary: Option<String>,
 }
 
+/// One sweep as stored: its plan and its points (which job runs each), fixed at creation;
+/// the points' states are their jobs'.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepRow {
+    /// UUIDv7.
+    pub id: String,
+    /// RFC 3339 creation time.
+    pub created: String,
+    /// The plan (base scenario, axes, reference, targets, series key), JSON.
+    pub plan: String,
+    /// The points, JSON.
+    pub points: String,
+}
+
 /// The job table.
 pub struct JobStore {
     conn: Mutex<Connection>,
@@ -136,7 +150,13 @@ impl JobStore {
                 derived TEXT NOT NULL,
                 summary TEXT
             );
-            CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status, id);",
+            CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status, id);
+            CREATE TABLE IF NOT EXISTS sweeps (
+                id TEXT PRIMARY KEY,
+                created TEXT NOT NULL,
+                plan TEXT NOT NULL,
+                points TEXT NOT NULL
+            );",
         )?;
         Ok(JobStore { conn: Mutex::new(conn) })
     }
@@ -151,25 +171,59 @@ impl JobStore {
 
     /// Inserts a new job.
     pub fn insert(&self, j: &JobRow) -> Result<(), DbError> {
+        self.insert_all(std::slice::from_ref(j))
+    }
+
+    /// Inserts several jobs in one transaction.
+    pub fn insert_all(&self, jobs: &[JobRow]) -> Result<(), DbError> {
+        self.with(|c| {
+            let tx = c.transaction()?;
+            for j in jobs {
+                tx.execute(
+                    &format!("INSERT INTO jobs ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"),
+                    params![
+                        j.id,
+                        j.status.name(),
+                        j.message,
+                        j.progress,
+                        j.created,
+                        j.started,
+                        j.finished,
+                        j.updated,
+                        j.name,
+                        j.scenario,
+                        j.derived,
+                        j.summary
+                    ],
+                )?;
+            }
+            tx.commit()
+        })
+    }
+
+    /// Stores a new sweep: its plan (JSON) and its points (JSON).
+    pub fn insert_sweep(&self, s: &SweepRow) -> Result<(), DbError> {
         self.with(|c| {
             c.execute(
-                &format!("INSERT INTO jobs ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"),
-                params![
-                    j.id,
-                    j.status.name(),
-                    j.message,
-                    j.progress,
-                    j.created,
-                    j.started,
-                    j.finished,
-                    j.updated,
-                    j.name,
-                    j.scenario,
-                    j.derived,
-                    j.summary
-                ],
+                "INSERT INTO sweeps (id, created, plan, points) VALUES (?1, ?2, ?3, ?4)",
+                params![s.id, s.created, s.plan, s.points],
             )
             .map(|_| ())
+        })
+    }
+
+    /// The sweep `id`.
+    pub fn get_sweep(&self, id: &str) -> Result<Option<SweepRow>, DbError> {
+        self.with(|c| {
+            c.query_row("SELECT id, created, plan, points FROM sweeps WHERE id = ?1", [id], |r| {
+                Ok(SweepRow {
+                    id: r.get(0)?,
+                    created: r.get(1)?,
+                    plan: r.get(2)?,
+                    points: r.get(3)?,
+                })
+            })
+            .optional()
         })
     }
 

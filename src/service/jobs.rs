@@ -186,15 +186,39 @@ impl Jobs {
 
     /// Queues a validated scenario; returns the stored row.
     pub fn submit(&self, v: &Validated, derived: Value) -> Result<JobRow, SubmitError> {
+        let mut rows = self.submit_all(&[(v, derived)])?;
+        rows.pop().ok_or(SubmitError::QueueFull { limit: self.queue_limit })
+    }
+
+    /// Queues several scenarios at once, all or none: if the queue has no room for every one,
+    /// none is queued.
+    pub fn submit_all(&self, batch: &[(&Validated, Value)]) -> Result<Vec<JobRow>, SubmitError> {
         if self.stopping.load(Ordering::SeqCst) {
             return Err(SubmitError::ShuttingDown);
         }
         let mut q = self.lock_queue();
-        if q.len() >= self.queue_limit {
+        if q.len() + batch.len() > self.queue_limit {
             return Err(SubmitError::QueueFull { limit: self.queue_limit });
         }
+        let mut rows = Vec::with_capacity(batch.len());
+        for (v, derived) in batch {
+            rows.push(self.new_row(v, derived));
+        }
+        self.db.insert_all(&rows)?;
+        for row in &rows {
+            q.push_back(row.id.clone());
+        }
+        drop(q);
+        for row in &rows {
+            self.emit(&row.id, "status", json!({"status": "accepted", "message": "queued"}));
+            self.wake.notify_one();
+        }
+        Ok(rows)
+    }
+
+    fn new_row(&self, v: &Validated, derived: &Value) -> JobRow {
         let t = now();
-        let row = JobRow {
+        JobRow {
             id: uuid::Uuid::now_v7().to_string(),
             status: JobStatus::Accepted,
             message: "queued".into(),
@@ -207,13 +231,7 @@ impl Jobs {
             scenario: v.accepted_json().to_string(),
             derived: derived.to_string(),
             summary: None,
-        };
-        self.db.insert(&row)?;
-        q.push_back(row.id.clone());
-        drop(q);
-        self.emit(&row.id, "status", json!({"status": "accepted", "message": "queued"}));
-        self.wake.notify_one();
-        Ok(row)
+        }
     }
 
     /// Publishes an event of job `id` to its subscribers and its history.
@@ -405,9 +423,13 @@ impl Jobs {
         let mut sim = v
             .build()
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        // What a sweep's reference needs, measured for every job (a sweep's points are jobs):
+        // cheap, and the Poiseuille profile only where that reference fits.
+        let poiseuille = crate::sweep::fits(crate::sweep::Reference::Poiseuille, &v).is_ok();
         let mut obs = JobObserver {
             jobs: self,
             id,
+            probe: crate::sweep::Probe::new(v.derived.steps, poiseuille),
             rec,
             cancel,
             total: v.derived.steps,
@@ -417,11 +439,14 @@ impl Jobs {
             last_db: Instant::now(),
         };
         let report = self.pool.install(|| sim.run(&mut obs));
-        let JobObserver { mut rec, .. } = obs;
+        let JobObserver { mut rec, probe, .. } = obs;
         self.emit_logged(id, rec.take_logged());
         rec.finish(&report)?;
-        let summary = serde_json::to_string_pretty(&RunSummary::new(&v, &report))
-            .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        let stored =
+            |e: serde_json::Error| crate::service::ServiceError::Stored(id.into(), e.to_string());
+        let mut summary = serde_json::to_value(RunSummary::new(&v, &report)).map_err(stored)?;
+        summary["probe"] = serde_json::to_value(&probe).map_err(stored)?;
+        let summary = serde_json::to_string_pretty(&summary).map_err(stored)?;
         let path = dir.join("summary.json");
         std::fs::write(&path, &summary).map_err(|e| crate::service::ServiceError::Io(path, e))?;
         let (status, message) = match &report.status {
@@ -451,6 +476,7 @@ impl Jobs {
 struct JobObserver<'a> {
     jobs: &'a Jobs,
     id: &'a str,
+    probe: crate::sweep::Probe,
     rec: Recorder,
     cancel: Arc<AtomicBool>,
     total: u64,
@@ -465,6 +491,7 @@ impl Observer for JobObserver<'_> {
 
     fn observe(&mut self, f: &Frame<'_>) -> Result<Control, OutputError> {
         self.rec.observe(f)?;
+        let Ok(_) = self.probe.observe(f);
         self.jobs.emit_logged(self.id, self.rec.take_logged());
         let now = Instant::now();
         let due = self.last_event.is_none_or(|t| now.duration_since(t).as_secs_f64() >= 0.25);

@@ -10,6 +10,7 @@ pub mod db;
 pub mod dto;
 pub mod jobs;
 pub mod routes;
+pub mod sweeps;
 
 use std::future::Future;
 use std::net::SocketAddr;

@@ -73,6 +73,9 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/jobs/{id}/events", get(events))
         .route("/v1/jobs/{id}/results", get(results))
         .route("/v1/jobs/{id}/artifacts/{name}", get(artifact).head(artifact))
+        .route("/v1/sweeps", post(create_sweep))
+        .route("/v1/sweeps/{id}", get(get_sweep))
+        .route("/v1/sweeps/{id}/artifacts/{name}", get(sweep_artifact))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
         .layer(cors)
@@ -198,6 +201,168 @@ fn accept(
         Problem::new(StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON", e.to_string())
     })?;
     scenario::from_value(value, s.jobs.limits()).map_err(|e| Problem::invalid(&e.issues()))
+}
+
+/// The body as JSON, or the problem that stops it (400, 413, 415).
+fn json_body(
+    s: &AppState,
+    headers: &HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Value, Problem> {
+    let json = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
+    if !json {
+        return Err(Problem::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "Unsupported media type",
+            "send the request as Content-Type: application/json",
+        ));
+    }
+    let body = body.map_err(|e| match e {
+        BytesRejection::FailedToBufferBody(_) => Problem::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "too-large",
+            "Request body too large",
+            format!("the body exceeds {} bytes", s.config.max_body_bytes),
+        ),
+        other => {
+            Problem::new(StatusCode::BAD_REQUEST, "bad-request", "Bad request", other.body_text())
+        }
+    })?;
+    let text = std::str::from_utf8(&body).map_err(|e| {
+        Problem::new(StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON", e.to_string())
+    })?;
+    scenario::parse_value(text).map_err(|e| {
+        Problem::new(StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON", e.to_string())
+    })
+}
+
+async fn create_sweep(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Response {
+    use crate::service::sweeps::{CreateError, SweepRequest, create};
+    let s2 = s.clone();
+    let made = blocking(move || {
+        let value = json_body(&s2, &headers, body)?;
+        let req: SweepRequest = serde_path_to_error::deserialize(value).map_err(|e| {
+            let pointer = e.path().to_string();
+            let pointer = if pointer == "." { String::new() } else { format!("/{}", pointer.replace('.', "/")) };
+            Problem::invalid(&[scenario::Issue {
+                pointer,
+                severity: scenario::Severity::Error,
+                message: e.into_inner().to_string(),
+                value: None,
+                allowed: Some("see SweepRequest in api/openapi.yaml".into()),
+            }])
+        })?;
+        create(&s2.jobs, req, derived_of).map_err(|e| match e {
+            CreateError::Invalid(issues) => Problem::invalid(&issues),
+            CreateError::Queue(SubmitError::QueueFull { limit }) => {
+                let mut p = Problem::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "queue-full",
+                    "Queue full",
+                    format!("the queue ({limit} jobs) has no room for every point of the sweep; nothing was queued"),
+                );
+                p.retry_after = Some(30);
+                p
+            }
+            CreateError::Queue(SubmitError::ShuttingDown) => {
+                let mut p = Problem::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "shutting-down",
+                    "Shutting down",
+                    "the service is stopping; retry later",
+                );
+                p.retry_after = Some(10);
+                p
+            }
+            CreateError::Queue(SubmitError::Db(e)) | CreateError::Db(e) => Problem::internal(&e),
+        })
+    })
+    .await;
+    match made {
+        Ok(Ok((row, status))) => {
+            let mut resp = (StatusCode::CREATED, axum::Json(status)).into_response();
+            if let Ok(loc) = HeaderValue::from_str(&format!("/v1/sweeps/{}", row.id)) {
+                resp.headers_mut().insert(header::LOCATION, loc);
+            }
+            resp
+        }
+        Ok(Err(p)) | Err(p) => p.into_response(),
+    }
+}
+
+fn no_sweep(id: &str) -> Problem {
+    Problem::new(StatusCode::NOT_FOUND, "not-found", "No such sweep", format!("no sweep {id}"))
+}
+
+async fn get_sweep(State(s): State<AppState>, Path(id): Path<String>) -> Response {
+    let jobs = Arc::clone(&s.jobs);
+    let r = blocking(move || {
+        let row = jobs.db().get_sweep(&id).map_err(|e| Problem::internal(&e))?;
+        let row = row.ok_or_else(|| no_sweep(&id))?;
+        crate::service::sweeps::status(&jobs, &row).map_err(|e| Problem::internal(&e))
+    })
+    .await;
+    match r {
+        Ok(Ok(v)) => axum::Json(v).into_response(),
+        Ok(Err(p)) | Err(p) => p.into_response(),
+    }
+}
+
+async fn sweep_artifact(
+    State(s): State<AppState>,
+    Path((id, name)): Path<(String, String)>,
+) -> Response {
+    let media = match name.as_str() {
+        "sweep.json" => "application/json",
+        "sweep.csv" => "text/csv; charset=utf-8",
+        "tradeoff.svg" => "image/svg+xml",
+        "sweep.md" => "text/markdown; charset=utf-8",
+        _ => {
+            return Problem::new(
+                StatusCode::NOT_FOUND,
+                "not-found",
+                "No such artifact",
+                format!("a sweep has sweep.json, sweep.csv, tradeoff.svg and sweep.md, not {name}"),
+            )
+            .into_response();
+        }
+    };
+    let jobs = Arc::clone(&s.jobs);
+    let threads = s.config.threads;
+    let r = blocking(move || {
+        let row = jobs.db().get_sweep(&id).map_err(|e| Problem::internal(&e))?;
+        let row = row.ok_or_else(|| no_sweep(&id))?;
+        let report = crate::service::sweeps::report(&jobs, &row, threads)
+            .map_err(|e| Problem::internal(&e))?;
+        let report = report.ok_or_else(|| {
+            Problem::new(
+                StatusCode::CONFLICT,
+                "not-finished",
+                "Sweep not finished",
+                "some of the sweep's jobs have not ended; follow GET /v1/sweeps/{id}",
+            )
+        })?;
+        Ok::<String, Problem>(match name.as_str() {
+            "sweep.json" => serde_json::to_string_pretty(&report).unwrap_or_default(),
+            "sweep.csv" => crate::sweep::write_csv(&report),
+            "tradeoff.svg" => crate::sweep::write_svg(&report),
+            _ => crate::sweep::write_markdown(&report, "tradeoff.svg"),
+        })
+    })
+    .await;
+    match r {
+        Ok(Ok(text)) => ([(header::CONTENT_TYPE, media)], text).into_response(),
+        Ok(Err(p)) | Err(p) => p.into_response(),
+    }
 }
 
 async fn validate(

@@ -24,10 +24,10 @@ pub use reference::{
     LANDING_GAP, Probe, Quantity, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
     WAN_TUREK_TERMINAL_SPEED, bed_geometry, ergun_velocity, fits,
 };
-pub use report::{write_all, write_csv, write_markdown, write_svg};
+pub use report::{write_all, write_csv, write_map, write_markdown, write_svg};
 
 use crate::coupling::RunStatus;
-use crate::scenario::{self, Severity, ValidationLimits};
+use crate::scenario::{self, Severity, Validated, ValidationLimits};
 
 /// Why a sweep could not be planned.
 #[derive(Debug, Error)]
@@ -134,6 +134,7 @@ impl Sweep {
     /// Turns a list of results (one per point, in order) into the report.
     pub fn finish(&self, command: &str, mut results: Vec<PointResult>) -> SweepReport {
         let mut reference_point = None;
+        let mut reference_note = None;
         if self.reference == Reference::Finest {
             let best = results
                 .iter()
@@ -147,12 +148,24 @@ impl Sweep {
             reference_point = best;
             if let Some(i) = best {
                 let want = results[i].quantities.clone();
+                let top = results[i].cell_updates;
+                let tied = results
+                    .iter()
+                    .filter(|r| r.status == "completed" && r.cell_updates == top)
+                    .count();
+                if tied > 1 {
+                    reference_note = Some(format!(
+                        "{tied} completed runs share the most cell updates; the slowest of them \
+                         (run {i}) is the reference, and runs of other settings are judged \
+                         against it"
+                    ));
+                }
                 for r in results.iter_mut().filter(|r| r.status == "completed") {
-                    r.error = reference::finest_error(&r.quantity_list(), &want_list(&want));
+                    r.error = finest_error(&r.quantities, &want);
                 }
             }
         }
-        mark_pareto(&mut results);
+        mark_pareto(&mut results, reference_point);
         let recommendations = self
             .targets
             .iter()
@@ -173,6 +186,7 @@ impl Sweep {
             reference: self.reference.name().into(),
             reference_description: self.reference.description().into(),
             reference_point,
+            reference_note,
             axes: self
                 .axes
                 .iter()
@@ -189,16 +203,77 @@ impl Sweep {
     /// whose scene is the same as an earlier one's in `seen` (a setting with no effect, such as
     /// `coupling.markers` with IMB) is skipped and says which run it repeats.
     pub fn run_point(&self, p: &Point, seen: &mut Vec<(Value, usize)>) -> PointResult {
+        let (mut v, mut out) = match self.prepare(p, seen) {
+            Ok(ready) => ready,
+            Err(done) => return done,
+        };
+        // The disk's landing needs every step; a frame costs the probe nothing else.
+        if v.particles.is_some() {
+            v.observe_every = 1;
+        }
+        let mut sim = match v.build() {
+            Ok(s) => s,
+            Err(e) => {
+                out.status = "invalid".into();
+                out.reason = Some(e.to_string());
+                return out;
+            }
+        };
+        let mut probe = self.probe_for(&v);
+        let report = sim.run(&mut probe);
+        // After the run: buffers made on first use (the solid map) count too.
+        out.memory_bytes = sim.fluid().memory_bytes() as u64;
+        let u = &v.units;
+        let s = &report.final_stats;
+        let facts = RunFacts {
+            status: report.status.name().into(),
+            reason: report.status.reason(),
+            completed: report.status == RunStatus::Completed,
+            steps: report.steps,
+            wall_time: report.wall_time,
+            mlups: report.mlups,
+            stage_times: report
+                .timings
+                .seconds()
+                .into_iter()
+                .map(|(k, t)| (k.to_string(), t))
+                .collect(),
+            ibm_iterations_mean: report
+                .particles
+                .as_ref()
+                .and_then(|p| p.ibm.map(|b| b.iterations_mean)),
+            mean_velocity: [
+                u.velocity_to_si(s.mean_velocity[0]),
+                u.velocity_to_si(s.mean_velocity[1]),
+            ],
+            max_speed: u.velocity_to_si(s.max_speed),
+        };
+        self.complete(out, &v, &facts, &probe)
+    }
+
+    /// The probe a run of `v` needs for this sweep's reference.
+    pub fn probe_for(&self, v: &Validated) -> Probe {
+        Probe::new(v.derived.steps, self.reference == Reference::Poiseuille)
+    }
+
+    /// Applies a point's settings and validates them: the scene to run with its result so far
+    /// (lattice, τ, Mach, warnings), or the final result of a point that will not run
+    /// (`invalid`, or `skipped` when its scene repeats one in `seen`).
+    pub fn prepare(
+        &self,
+        p: &Point,
+        seen: &mut Vec<(Value, usize)>,
+    ) -> Result<(Validated, PointResult), PointResult> {
         let mut out = PointResult::new(p, &self.series_key);
         let mut doc = self.base.clone();
         for a in p.assignments() {
             if let Err(e) = scenario::apply_override(&mut doc, &a) {
                 out.status = "invalid".into();
                 out.reason = Some(e.to_string());
-                return out;
+                return Err(out);
             }
         }
-        let mut v = match scenario::from_value(doc, &self.limits) {
+        let v = match scenario::from_value(doc, &self.limits) {
             Ok(v) => v,
             Err(e) => {
                 out.status = "invalid".into();
@@ -210,20 +285,20 @@ impl Sweep {
                         .collect::<Vec<_>>()
                         .join("; "),
                 );
-                return out;
+                return Err(out);
             }
         };
         let scene = effective_scene(&v);
         if let Some((_, k)) = seen.iter().find(|(s, _)| *s == scene) {
             out.status = "skipped".into();
             out.reason = Some(format!("the same scene as run {k}: these settings have no effect"));
-            return out;
+            return Err(out);
         }
         seen.push((scene, p.index));
         if let Err(e) = fits(self.reference, &v) {
             out.status = "invalid".into();
             out.reason = Some(e.to_string());
-            return out;
+            return Err(out);
         }
         out.series = match self.series_key.as_str() {
             "coupling.method" => {
@@ -232,56 +307,75 @@ impl Sweep {
             }
             k => p.get(k).unwrap_or("").trim_matches('"').to_string(),
         };
-        // The disk's landing needs every step; a frame costs the probe nothing else.
-        if v.particles.is_some() {
-            v.observe_every = 1;
-        }
         out.nx = v.derived.nx;
         out.ny = v.derived.ny;
         out.tau = v.derived.tau;
+        out.mach = v.derived.mach_max;
+        out.cell_reynolds = v.derived.cell_reynolds;
         out.dt = v.derived.dt;
+        out.memory_bytes = v.derived.lattice_bytes;
         out.warnings = v
             .warnings
             .iter()
             .filter(|w| w.severity == Severity::Warning)
             .map(|w| w.to_string())
             .collect();
-        let mut sim = match v.build() {
-            Ok(s) => s,
-            Err(e) => {
-                out.status = "invalid".into();
-                out.reason = Some(e.to_string());
-                return out;
-            }
-        };
-        out.memory_bytes = sim.fluid().memory_bytes() as u64;
-        let mut probe = Probe::new(v.derived.steps, self.reference == Reference::Poiseuille);
-        let report = sim.run(&mut probe);
-        out.status = report.status.name().into();
-        out.reason = report.status.reason();
-        out.steps = report.steps;
-        out.cell_updates = report.steps * (out.nx * out.ny) as u64;
-        out.wall_time = report.wall_time;
-        out.mlups = report.mlups;
-        out.stage_times =
-            report.timings.seconds().into_iter().map(|(k, t)| (k.to_string(), t)).collect();
-        out.ibm_iterations_mean =
-            report.particles.as_ref().and_then(|p| p.ibm.map(|b| b.iterations_mean));
-        let u = &v.units;
-        let s = &report.final_stats;
-        let mean = [u.velocity_to_si(s.mean_velocity[0]), u.velocity_to_si(s.mean_velocity[1])];
+        Ok((v, out))
+    }
+
+    /// Completes a prepared point's result with what its run reported and measured.
+    pub fn complete(
+        &self,
+        mut out: PointResult,
+        v: &Validated,
+        facts: &RunFacts,
+        probe: &Probe,
+    ) -> PointResult {
+        out.status = facts.status.clone();
+        out.reason = facts.reason.clone();
+        out.steps = facts.steps;
+        out.cell_updates = facts.steps * (out.nx * out.ny) as u64;
+        out.wall_time = facts.wall_time;
+        out.mlups = facts.mlups;
+        out.stage_times = facts.stage_times.clone();
+        out.ibm_iterations_mean = facts.ibm_iterations_mean;
         let (qs, err) =
-            reference::assess(self.reference, &v, &probe, mean, u.velocity_to_si(s.max_speed));
+            reference::assess(self.reference, v, probe, facts.mean_velocity, facts.max_speed);
         out.quantities = qs.into_iter().map(QuantityReport::from).collect();
-        out.error = if report.status == RunStatus::Completed { err } else { None };
+        out.error = if facts.completed { err } else { None };
         out
     }
+}
+
+/// What a finished run reported, as a sweep needs it (from a run report or a stored summary).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunFacts {
+    /// `completed`, `stopped`, `diverged` or `failed`.
+    pub status: String,
+    /// Why it did not complete.
+    pub reason: Option<String>,
+    /// Whether all steps ran.
+    pub completed: bool,
+    /// Steps completed.
+    pub steps: u64,
+    /// Wall time [s].
+    pub wall_time: f64,
+    /// Million lattice updates per second.
+    pub mlups: f64,
+    /// Wall time per stage [s].
+    pub stage_times: Vec<(String, f64)>,
+    /// Mean IBM sweeps per step.
+    pub ibm_iterations_mean: Option<f64>,
+    /// Volume-mean fluid velocity at the end [m/s].
+    pub mean_velocity: [f64; 2],
+    /// Largest fluid speed at the end [m/s].
+    pub max_speed: f64,
 }
 
 /// The accepted scenario without the keys the chosen coupling ignores (IBM settings under IMB,
 /// the IMB weighting under IBM, all coupling settings without particles), so that runs differing
 /// only in those compare equal.
-fn effective_scene(v: &crate::scenario::Validated) -> Value {
+fn effective_scene(v: &Validated) -> Value {
     let mut doc = v.accepted_json();
     if let Some(o) = doc.as_object_mut() {
         o.remove("output");
@@ -312,16 +406,46 @@ fn effective_scene(v: &crate::scenario::Validated) -> Value {
     doc
 }
 
-fn want_list(q: &[QuantityReport]) -> Vec<Quantity> {
-    q.iter().map(QuantityReport::to_quantity).collect()
+/// Error of the quantities `qs` against the reference run's `want`, matched by name: the largest
+/// difference, each scaled by the largest reference magnitude among the quantities sharing its
+/// unit (so a velocity component near zero is judged against the run's speed scale). `None`
+/// when a quantity is missing on either side.
+fn finest_error(qs: &[QuantityReport], want: &[QuantityReport]) -> Option<f64> {
+    if qs.len() != want.len() {
+        return None;
+    }
+    let mut worst: f64 = 0.0;
+    for b in want {
+        let a = qs.iter().find(|q| q.name == b.name && q.unit == b.unit)?;
+        let scale = want
+            .iter()
+            .filter(|r| r.unit == b.unit)
+            .filter_map(|r| r.value.map(f64::abs))
+            .fold(0.0, f64::max);
+        match (a.value, b.value) {
+            (Some(x), Some(y)) if x.is_finite() && scale > 0.0 => {
+                worst = worst.max((x - y).abs() / scale)
+            }
+            _ => return None,
+        }
+    }
+    Some(worst)
 }
 
 /// Marks the completed runs with an error that no other run beats on both wall time and error.
-fn mark_pareto(results: &mut [PointResult]) {
-    let scored: Vec<(usize, f64, f64)> =
-        results.iter().filter_map(|r| r.error.map(|e| (r.index, r.wall_time, e))).collect();
+/// The reference run itself (error 0 by definition) neither joins nor dominates the front.
+fn mark_pareto(results: &mut [PointResult], reference: Option<usize>) {
+    let scored: Vec<(usize, f64, f64)> = results
+        .iter()
+        .filter(|r| Some(r.index) != reference)
+        .filter_map(|r| r.error.map(|e| (r.index, r.wall_time, e)))
+        .collect();
     for r in results.iter_mut() {
+        r.pareto = false;
         let Some(e) = r.error else { continue };
+        if Some(r.index) == reference {
+            continue;
+        }
         r.pareto = !scored.iter().any(|&(i, t, f)| {
             i != r.index && t <= r.wall_time && f <= e && (t < r.wall_time || f < e)
         });
@@ -352,25 +476,6 @@ impl From<Quantity> for QuantityReport {
     }
 }
 
-impl QuantityReport {
-    fn to_quantity(&self) -> Quantity {
-        Quantity {
-            name: "",
-            unit: unit_static(&self.unit),
-            value: self.value,
-            expected: self.expected,
-        }
-    }
-}
-
-fn unit_static(u: &str) -> &'static str {
-    match u {
-        "m/s" => "m/s",
-        "s" => "s",
-        _ => "1",
-    }
-}
-
 /// One run of a sweep: its settings, cost, quantities and error.
 #[derive(Clone, Debug, Serialize)]
 pub struct PointResult {
@@ -380,7 +485,8 @@ pub struct PointResult {
     pub settings: Vec<(String, String)>,
     /// The plot series the run belongs to.
     pub series: String,
-    /// `completed`, `stopped`, `diverged`, `failed` or `invalid`.
+    /// `completed`, `stopped`, `diverged`, `failed`, `invalid` (refused at validation) or
+    /// `skipped` (the same scene as an earlier run).
     pub status: String,
     /// Why it did not complete.
     pub reason: Option<String>,
@@ -394,6 +500,10 @@ pub struct PointResult {
     pub tau: f64,
     /// Time step [s].
     pub dt: f64,
+    /// Mach number of the expected peak speed.
+    pub mach: f64,
+    /// Cell Reynolds number of the expected peak speed.
+    pub cell_reynolds: f64,
     /// Steps completed.
     pub steps: u64,
     /// Cells × steps.
@@ -429,6 +539,8 @@ impl PointResult {
             ny: 0,
             tau: 0.0,
             dt: 0.0,
+            mach: 0.0,
+            cell_reynolds: 0.0,
             steps: 0,
             cell_updates: 0,
             wall_time: 0.0,
@@ -440,10 +552,6 @@ impl PointResult {
             error: None,
             pareto: false,
         }
-    }
-
-    fn quantity_list(&self) -> Vec<Quantity> {
-        want_list(&self.quantities)
     }
 
     /// `k=v k=v`.
@@ -483,6 +591,8 @@ pub struct SweepReport {
     pub reference_description: String,
     /// For the `finest` reference, the run used.
     pub reference_point: Option<usize>,
+    /// How the finest run was chosen, when that was not clear-cut.
+    pub reference_note: Option<String>,
     /// What varied.
     pub axes: Vec<AxisReport>,
     /// The key that names the plot's series.
@@ -544,8 +654,28 @@ mod tests {
             result(3, 4.0, Some(0.01)),
             result(4, 0.5, None), // failed runs are never on it
         ];
-        mark_pareto(&mut rs);
+        mark_pareto(&mut rs, None);
         let front: Vec<bool> = rs.iter().map(|r| r.pareto).collect();
         assert_eq!(front, vec![true, true, false, true, false]);
+        // The reference (here run 3) neither joins the front nor pushes others off it.
+        rs[3].error = Some(0.0);
+        rs.push(result(5, 5.0, Some(0.005)));
+        mark_pareto(&mut rs, Some(3));
+        assert!(!rs[3].pareto && rs[5].pareto);
+    }
+
+    #[test]
+    fn finest_errors_match_quantities_by_name_and_scale_by_the_speed() {
+        let q = |name: &str, v| QuantityReport {
+            name: name.into(),
+            unit: "m/s".into(),
+            value: Some(v),
+            expected: None,
+        };
+        let want = [q("a", 1.0), q("b", 0.0)];
+        let run = [q("b", 0.02), q("a", 0.99)];
+        assert!((finest_error(&run, &want).expect("error") - 0.02).abs() < 1e-12);
+        assert_eq!(finest_error(&[q("c", 1.0), q("b", 0.0)], &want), None);
+        assert_eq!(finest_error(&[q("a", 1.0)], &want), None);
     }
 }

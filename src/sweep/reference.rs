@@ -169,8 +169,13 @@ pub fn fits(r: Reference, v: &Validated) -> Result<(), SweepError> {
             let Some(p) = &v.particles else { return why("the scene has no particles") };
             let [d] = p.disks.as_slice() else { return why("needs exactly one disk") };
             let closed = [&b.left, &b.right, &b.bottom, &b.top].into_iter().all(wall);
+            let at_rest = d.velocity.norm() == 0.0 && d.omega == 0.0;
             let ok = closed
                 && !d.fixed
+                && at_rest
+                && close(d.position.x, 0.01)
+                && close(d.position.y, 0.04)
+                && g == [0.0, 0.0]
                 && close(f.domain.width, 0.02)
                 && close(f.domain.height, 0.06)
                 && close(d.radius, 0.00125)
@@ -179,7 +184,11 @@ pub fn fits(r: Reference, v: &Validated) -> Result<(), SweepError> {
                 && close(f.fluid.viscosity, 1e-5)
                 && close(p.gravity.y, -9.81)
                 && p.gravity.x == 0.0;
-            if ok { Ok(()) } else { why("not Wan & Turek's box, disk and fluid") }
+            if ok {
+                Ok(())
+            } else {
+                why("not Wan & Turek's box, disk (at rest at (1, 4) cm) and fluid")
+            }
         }
     }
 }
@@ -229,7 +238,7 @@ pub fn relative(a: Option<f64>, b: Option<f64>) -> Option<f64> {
 /// Watches a run for the quantities its reference needs: the first moving disk's peak
 /// downward speed and landing time, its final state, and the fluid's x-averaged u_x profile
 /// at the last step.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Probe {
     total: u64,
     profile_wanted: bool,
@@ -319,10 +328,10 @@ pub fn assess(
             let g = v.file.fluid.body_force[0];
             let mu = v.file.fluid.density * v.file.fluid.viscosity;
             let umax = g * v.file.domain.height.powi(2) / (8.0 * mu);
-            let measured = probe
-                .profile
-                .as_ref()
-                .map(|p| v.units.velocity_to_si(p.iter().cloned().fold(f64::MIN, f64::max)));
+            let measured = probe.profile.as_ref().map(|p| {
+                let peak = p.iter().fold(0.0f64, |m, &u| if u.abs() > m.abs() { u } else { m });
+                v.units.velocity_to_si(peak)
+            });
             (
                 vec![
                     q("peak_velocity", "m/s", measured, Some(umax)),
@@ -374,27 +383,6 @@ pub fn assess(
     }
 }
 
-/// Error of `qs` against the reference run's `reference` quantities: the largest relative
-/// difference, scaled by the largest reference magnitude of the quantities sharing a unit (so a
-/// velocity component near zero is judged against the run's speed scale).
-pub fn finest_error(qs: &[Quantity], reference: &[Quantity]) -> Option<f64> {
-    let mut worst: f64 = 0.0;
-    for (a, b) in qs.iter().zip(reference) {
-        let scale = reference
-            .iter()
-            .filter(|r| r.unit == b.unit)
-            .filter_map(|r| r.value.map(f64::abs))
-            .fold(0.0, f64::max);
-        match (a.value, b.value) {
-            (Some(x), Some(y)) if x.is_finite() && scale > 0.0 => {
-                worst = worst.max((x - y).abs() / scale)
-            }
-            _ => return None,
-        }
-    }
-    Some(worst)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -411,14 +399,9 @@ mod tests {
     }
 
     #[test]
-    fn finest_error_scales_components_by_the_speed() {
-        let q = |name, v| Quantity { name, unit: "m/s", value: Some(v), expected: None };
-        let reference = [q("a", 1.0), q("b", 0.0)];
-        let run = [q("a", 0.99), q("b", 0.02)];
-        assert!((finest_error(&run, &reference).expect("test value") - 0.02).abs() < 1e-12);
-        let missing = [Quantity { value: None, ..q("a", 0.0) }, q("b", 0.0)];
-        assert_eq!(finest_error(&missing, &reference), None);
+    fn relative_differences_need_finite_values() {
         assert_eq!(relative(Some(1.1), Some(1.0)).map(|e| (e * 1e9).round()), Some(1e8));
         assert_eq!(relative(Some(f64::NAN), Some(1.0)), None);
+        assert_eq!(relative(Some(1.0), Some(0.0)), None);
     }
 }

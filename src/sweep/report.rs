@@ -28,7 +28,11 @@ pub fn write_all(report: &SweepReport, dir: &Path) -> Result<(), SweepError> {
 }
 
 fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.into() }
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.into()
+    }
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -53,6 +57,8 @@ pub fn write_csv(r: &SweepReport) -> String {
             "ny",
             "tau",
             "dt [s]",
+            "mach",
+            "cell_reynolds",
             "steps",
             "wall_time [s]",
             "mlups",
@@ -74,6 +80,8 @@ pub fn write_csv(r: &SweepReport) -> String {
             p.ny.to_string(),
             format!("{}", p.tau),
             format!("{:e}", p.dt),
+            format!("{:.4}", p.mach),
+            format!("{:.2}", p.cell_reynolds),
             p.steps.to_string(),
             format!("{:.4}", p.wall_time),
             format!("{:.1}", p.mlups),
@@ -94,7 +102,9 @@ pub fn write_csv(r: &SweepReport) -> String {
 
 const COLOURS: [&str; 6] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
 
+/// Text safe in SVG (XML 1.0): markup escaped, control characters dropped.
 fn esc(s: &str) -> String {
+    let s: String = s.chars().filter(|c| !c.is_control() || *c == '\n' || *c == '\t').collect();
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
@@ -280,6 +290,17 @@ pub fn write_svg(r: &SweepReport) -> String {
     svg
 }
 
+/// τ with the digits that matter near ½ (0.50001, not 0.5).
+fn fmt_tau(t: f64) -> String {
+    let s = format!("{t:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// Text safe in a Markdown table cell.
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|").replace('\n', " ")
+}
+
 fn sig(v: f64) -> String {
     if v == 0.0 {
         "0".into()
@@ -296,6 +317,9 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
     let _ = writeln!(md, "## {}\n", r.scenario);
     let _ = writeln!(md, "```sh\n{}\n```\n", r.command);
     let _ = writeln!(md, "Reference ({}): {}.\n", r.reference, r.reference_description);
+    if let Some(n) = &r.reference_note {
+        let _ = writeln!(md, "Note: {n}.\n");
+    }
     let qn: Vec<String> = r
         .points
         .iter()
@@ -309,20 +333,24 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
     );
     head.extend(qn.iter().cloned());
     head.extend(["error", "Pareto"].map(String::from));
-    let _ = writeln!(md, "| {} |", head.join(" | "));
+    let _ = writeln!(md, "| {} |", head.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
     let _ = writeln!(md, "|{}", "---|".repeat(head.len()));
     for p in &r.points {
         let mut row = vec![p.index.to_string()];
         row.extend(p.settings.iter().map(|(_, v)| v.clone()));
         row.push(if p.nx > 0 {
-            format!("{}×{}, τ {}", p.nx, p.ny, sig(p.tau))
+            format!("{}×{}, τ {}, Ma {:.3}", p.nx, p.ny, sig(p.tau), p.mach)
         } else {
             String::new()
         });
         row.push(p.status.clone());
-        row.push(format!("{:.2}", p.wall_time));
-        row.push(format!("{:.0}", p.mlups));
-        row.push(format!("{:.1}", p.memory_bytes as f64 / 1048576.0));
+        if p.steps > 0 {
+            row.push(format!("{:.2}", p.wall_time));
+            row.push(format!("{:.0}", p.mlups));
+            row.push(format!("{:.1}", p.memory_bytes as f64 / 1048576.0));
+        } else {
+            row.extend(["–", "–", "–"].map(String::from));
+        }
         row.push(p.ibm_iterations_mean.map_or("–".into(), |x| format!("{x:.1}")));
         for k in 0..qn.len() {
             row.push(p.quantities.get(k).and_then(|q| q.value).map_or("–".into(), sig));
@@ -333,7 +361,8 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
             None => "–".into(),
         });
         row.push(if p.pareto { "●".into() } else { String::new() });
-        let _ = writeln!(md, "| {} |", row.join(" | "));
+        let _ =
+            writeln!(md, "| {} |", row.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
     }
     if let Some(p) = r.points.iter().find(|p| p.quantities.iter().any(|q| q.expected.is_some())) {
         let ex: Vec<String> = p
@@ -363,4 +392,215 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
     }
     let _ = writeln!(md, "\nWall times on {} solver threads.", r.threads);
     md
+}
+
+/// The quantity that stopped a run, from its reason (`diverged at step N: mach at cell …`).
+fn cause(p: &PointResult) -> String {
+    let r = p.reason.as_deref().unwrap_or("");
+    if r.contains("ran away") {
+        return "runaway".into();
+    }
+    let after = r.split_once(": ").map_or(r, |(_, b)| b);
+    after.split_whitespace().next().unwrap_or("").trim_end_matches(':').to_string()
+}
+
+/// A stability map: for each series value (a panel), the outcome of every (x, y) pair of the
+/// keys `x_key`, `y_key`: "stable" (completed, bounded) or the step at which the monitor stopped
+/// the run. Columns and rows are labelled with the derived τ and Mach of their first run.
+/// Returns `(markdown, svg)`.
+pub fn write_map(
+    r: &SweepReport,
+    x_key: &str,
+    y_key: &str,
+) -> Result<(String, String), SweepError> {
+    let axis = |k: &str| {
+        r.axes.iter().find(|a| a.key == k).cloned().ok_or_else(|| SweepError::Axis {
+            spec: k.into(),
+            why: "--map names a key that is not varied".into(),
+        })
+    };
+    let (ax, ay) = (axis(x_key)?, axis(y_key)?);
+    // One panel per series value, unless the series is one of the map's own axes.
+    let split = r.series_key != x_key && r.series_key != y_key;
+    let mut panels: Vec<&str> = Vec::new();
+    for p in &r.points {
+        let name = if split { p.series.as_str() } else { "" };
+        if !panels.contains(&name) {
+            panels.push(name);
+        }
+    }
+    let has = |p: &PointResult, key: &str, val: &str| {
+        p.settings.iter().any(|(k, v)| k == key && v == val)
+    };
+    let find = |panel: &str, xv: &str, yv: &str| {
+        r.points
+            .iter()
+            .find(|p| (!split || p.series == panel) && has(p, x_key, xv) && has(p, y_key, yv))
+    };
+    let outcome = |p: Option<&PointResult>| match p {
+        None => ("", "#ffffff"),
+        Some(p) if p.status == "completed" => ("stable", "#b7e4b0"),
+        Some(p) if p.status == "invalid" => ("refused", "#dddddd"),
+        Some(p) if p.status == "skipped" => ("same", "#ffffff"),
+        Some(p) if p.status == "diverged" => ("diverged", "#f4a6a6"),
+        Some(p) if p.status == "stopped" => ("stopped", "#eeeeaa"),
+        Some(_) => ("failed", "#f4a6a6"),
+    };
+    // A column (row) is labelled with τ (Mach) when all its runs share it; otherwise each cell
+    // says its own.
+    let shared = |key: &str, val: &str, f: &dyn Fn(&PointResult) -> f64| {
+        let vals: Vec<f64> =
+            r.points.iter().filter(|p| p.nx > 0 && has(p, key, val)).map(f).collect();
+        let first = *vals.first()?;
+        vals.iter().all(|v| (v - first).abs() <= 1e-3 * first.abs()).then_some(first)
+    };
+    let col_label = |xv: &str| match shared(x_key, xv, &|p| p.tau) {
+        Some(t) => format!("τ {}", fmt_tau(t)),
+        None => xv.to_string(),
+    };
+    let row_label = |yv: &str| match shared(y_key, yv, &|p| p.mach) {
+        Some(m) => format!("Ma {m:.3}"),
+        None => yv.to_string(),
+    };
+    let cell_note = |p: &PointResult, xv: &str, yv: &str| {
+        let mut n = Vec::new();
+        if shared(x_key, xv, &|p| p.tau).is_none() {
+            n.push(format!("τ {}", fmt_tau(p.tau)));
+        }
+        if shared(y_key, yv, &|p| p.mach).is_none() {
+            n.push(format!("Ma {:.3}", p.mach));
+        }
+        n.join(", ")
+    };
+    let mut md = String::new();
+    let _ = writeln!(md, "## Stability map: {}\n", r.scenario);
+    let _ = writeln!(md, "```sh\n{}\n```\n", r.command);
+    let _ = writeln!(
+        md,
+        "Columns `{x_key}`, rows `{y_key}`, labelled with the derived τ and the Mach number of \
+         the expected peak speed. \"stable\": every step ran and the monitor's checks passed; \
+         \"diverged at N (quantity)\": stopped by the fluid monitor at step N; \"failed at N \
+         (runaway, overlap)\": stopped by the particle checks; \"refused\": rejected at \
+         validation. Where a column's runs differ in τ, or a row's in Mach, each cell says its \
+         own.\n"
+    );
+    for panel in &panels {
+        if split {
+            let name = if panel.is_empty() { "(base)" } else { panel };
+            let _ = writeln!(md, "**{} = {}**\n", r.series_key, md_cell(name));
+        }
+        let mut head = vec![format!("{y_key} \\ {x_key}")];
+        head.extend(ax.values.iter().map(|xv| format!("{xv} ({})", col_label(xv))));
+        let _ =
+            writeln!(md, "| {} |", head.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(md, "|{}", "---|".repeat(head.len()));
+        for yv in &ay.values {
+            let mut row = vec![format!("{yv} ({})", row_label(yv))];
+            for xv in &ax.values {
+                let p = find(panel, xv, yv);
+                let (word, _) = outcome(p);
+                let mut text = match p {
+                    Some(p) if word == "diverged" || word == "failed" => {
+                        format!("{word} at {} ({})", p.steps, cause(p))
+                    }
+                    _ => word.to_string(),
+                };
+                if let Some(p) = p.filter(|p| p.nx > 0) {
+                    let note = cell_note(p, xv, yv);
+                    if !note.is_empty() {
+                        text = format!("{text}; {note}");
+                    }
+                }
+                row.push(text);
+            }
+            let _ = writeln!(
+                md,
+                "| {} |",
+                row.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | ")
+            );
+        }
+        md.push('\n');
+    }
+    let (cw, ch, left, top) = (74.0, 26.0, 130.0, 60.0);
+    let pw = cw * ax.values.len() as f64;
+    let ph = ch * ay.values.len() as f64;
+    let w = left + (pw + 30.0) * panels.len() as f64 + 20.0;
+    let h = top + ph + 50.0;
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="11">"#
+    );
+    let _ = writeln!(svg, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = writeln!(
+        svg,
+        r#"<text x="10" y="20" font-size="14">{}: stability (green stable, red diverged at the step shown, grey refused)</text>"#,
+        esc(&r.scenario)
+    );
+    for (k, panel) in panels.iter().enumerate() {
+        let x0 = left + k as f64 * (pw + 30.0);
+        let name = if panel.is_empty() { "(base)" } else { panel };
+        let _ = writeln!(
+            svg,
+            r#"<text x="{}" y="{}" text-anchor="middle" font-weight="bold">{}</text>"#,
+            x0 + pw / 2.0,
+            top - 24.0,
+            esc(name)
+        );
+        for (i, xv) in ax.values.iter().enumerate() {
+            let _ = writeln!(
+                svg,
+                r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+                x0 + (i as f64 + 0.5) * cw,
+                top - 6.0,
+                esc(&col_label(xv))
+            );
+        }
+        for (j, yv) in ay.values.iter().enumerate() {
+            let y = top + j as f64 * ch;
+            if k == 0 {
+                let _ = writeln!(
+                    svg,
+                    r#"<text x="{}" y="{}" text-anchor="end">{}</text>"#,
+                    left - 8.0,
+                    y + ch / 2.0 + 4.0,
+                    esc(&row_label(yv))
+                );
+            }
+            for (i, xv) in ax.values.iter().enumerate() {
+                let p = find(panel, xv, yv);
+                let (word, colour) = outcome(p);
+                let x = x0 + i as f64 * cw;
+                let title = p.map_or(String::new(), |p| {
+                    format!("run {}: {} {}", p.index, p.status, p.reason.as_deref().unwrap_or(""))
+                });
+                let _ = writeln!(
+                    svg,
+                    r##"<rect x="{x}" y="{y}" width="{cw}" height="{ch}" fill="{colour}" stroke="#888"><title>{}</title></rect>"##,
+                    esc(&title)
+                );
+                let text = match p {
+                    Some(p) if word == "diverged" || word == "failed" => p.steps.to_string(),
+                    _ if word == "stable" => "✓".into(),
+                    _ => word.to_string(),
+                };
+                let _ = writeln!(
+                    svg,
+                    r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+                    x + cw / 2.0,
+                    y + ch / 2.0 + 4.0,
+                    esc(&text)
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        svg,
+        r#"<text x="10" y="{}">columns: {}; rows: {}</text>"#,
+        h - 16.0,
+        esc(x_key),
+        esc(y_key)
+    );
+    svg.push_str("</svg>\n");
+    Ok((md, svg))
 }
