@@ -21,6 +21,8 @@ $S sweep channel-migration --set time.duration=0.001 --vary time.tau=0.50001,0.5
   --vary 'fluid.body_force=[375,0],[1500,0],[6000,0]' --vary fluid.collision=bgk,trt,mrt \
   --series fluid.collision --reference finest --map time.tau,fluid.body_force \
   --out docs/stability/channel-migration
+# The maps' error columns mean nothing (no reference applies): keep their tables and data only.
+rm -f docs/stability/*/sweep.md docs/stability/*/tradeoff.svg
 {
   cat docs/tradeoff/intro.md
   for n in settling-disk packed-bed channel-migration; do

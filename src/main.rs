@@ -132,6 +132,15 @@ enum Command {
         #[arg(long, default_value_t = 4096)]
         max_memory_mib: u64,
     },
+    /// Rewrite a sweep's sweep.csv, tradeoff.svg and sweep.md (and with --map its stability
+    /// map) from its sweep.json, without running anything.
+    SweepRender {
+        /// The sweep's directory (holding sweep.json).
+        dir: PathBuf,
+        /// Also write map.md and map.svg of two varied keys.
+        #[arg(long, value_name = "X_KEY,Y_KEY")]
+        map: Option<String>,
+    },
     /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
     Schema,
     /// Run the HTTP job service (api/openapi.yaml).
@@ -265,6 +274,19 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
                 SweepArgs { vary, reference, out, target, series, map, set, quiet, max_memory_mib };
             sweep_cmd(&scenario, &args)
         }
+        Command::SweepRender { dir, map } => {
+            let path = dir.join("sweep.json");
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let report: slurry::sweep::SweepReport = serde_json::from_str(&text)
+                .with_context(|| format!("{} is not a sweep report", path.display()))?;
+            slurry::sweep::write_all(&report, &dir)?;
+            if let Some(m) = &map {
+                write_map_files(&report, &dir, m)?;
+            }
+            println!("rewrote {} from sweep.json", dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&scenario::json_schema())?);
             Ok(ExitCode::SUCCESS)
@@ -373,6 +395,15 @@ fn command_line() -> String {
     words.join(" ")
 }
 
+fn write_map_files(report: &slurry::sweep::SweepReport, dir: &Path, keys: &str) -> Result<()> {
+    let (x, y) = keys.split_once(',').context("--map takes X_KEY,Y_KEY")?;
+    let (md, svg) = slurry::sweep::write_map(report, x.trim(), y.trim())?;
+    std::fs::write(dir.join("map.md"), md).context("writing map.md")?;
+    std::fs::write(dir.join("map.svg"), svg).context("writing map.svg")?;
+    println!("wrote {}/{{map.md,map.svg}}", dir.display());
+    Ok(())
+}
+
 fn sweep_cmd(path: &Path, a: &SweepArgs) -> Result<ExitCode> {
     use slurry::sweep::{Axis, ReferenceChoice, Sweep};
     let base = match load_value(path, &a.set)? {
@@ -427,11 +458,7 @@ fn sweep_cmd(path: &Path, a: &SweepArgs) -> Result<ExitCode> {
     });
     slurry::sweep::write_all(&report, &a.out)?;
     if let Some(m) = &a.map {
-        let (x, y) = m.split_once(',').context("--map takes X_KEY,Y_KEY")?;
-        let (md, svg) = slurry::sweep::write_map(&report, x.trim(), y.trim())?;
-        std::fs::write(a.out.join("map.md"), md).context("writing map.md")?;
-        std::fs::write(a.out.join("map.svg"), svg).context("writing map.svg")?;
-        println!("wrote {}/{{map.md,map.svg}}", a.out.display());
+        write_map_files(&report, &a.out, m)?;
     }
     for line in report.recommendation_lines() {
         println!("{line}");

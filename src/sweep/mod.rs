@@ -15,7 +15,7 @@ mod plan;
 mod reference;
 mod report;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use thiserror::Error;
 
@@ -453,7 +453,7 @@ fn mark_pareto(results: &mut [PointResult], reference: Option<usize>) {
 }
 
 /// One quantity in the report.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct QuantityReport {
     /// Name.
     pub name: String,
@@ -477,7 +477,7 @@ impl From<Quantity> for QuantityReport {
 }
 
 /// One run of a sweep: its settings, cost, quantities and error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PointResult {
     /// Position in the plan.
     pub index: usize,
@@ -561,7 +561,7 @@ impl PointResult {
 }
 
 /// The cheapest run within a target error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Recommendation {
     /// Target relative error.
     pub target: f64,
@@ -570,7 +570,7 @@ pub struct Recommendation {
 }
 
 /// An axis as reported.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AxisReport {
     /// Dotted key.
     pub key: String,
@@ -579,7 +579,7 @@ pub struct AxisReport {
 }
 
 /// Everything a sweep found (`sweep.json`).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SweepReport {
     /// Scenario name.
     pub scenario: String,

@@ -339,7 +339,7 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
         let mut row = vec![p.index.to_string()];
         row.extend(p.settings.iter().map(|(_, v)| v.clone()));
         row.push(if p.nx > 0 {
-            format!("{}×{}, τ {}, Ma {:.3}", p.nx, p.ny, sig(p.tau), p.mach)
+            format!("{}×{}, τ {}, Ma {:.3}", p.nx, p.ny, fmt_tau(p.tau), p.mach)
         } else {
             String::new()
         });
@@ -490,12 +490,13 @@ pub fn write_map(
             let _ = writeln!(md, "**{} = {}**\n", r.series_key, md_cell(name));
         }
         let mut head = vec![format!("{y_key} \\ {x_key}")];
-        head.extend(ax.values.iter().map(|xv| format!("{xv} ({})", col_label(xv))));
+        let label = |v: &str, l: String| if l == v { l } else { format!("{v} ({l})") };
+        head.extend(ax.values.iter().map(|xv| label(xv, col_label(xv))));
         let _ =
             writeln!(md, "| {} |", head.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
         let _ = writeln!(md, "|{}", "---|".repeat(head.len()));
         for yv in &ay.values {
-            let mut row = vec![format!("{yv} ({})", row_label(yv))];
+            let mut row = vec![label(yv, row_label(yv))];
             for xv in &ax.values {
                 let p = find(panel, xv, yv);
                 let (word, _) = outcome(p);
