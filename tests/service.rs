@@ -667,6 +667,12 @@ async fn a_sweep_through_the_service_measures_what_the_command_line_measures() {
             {"key": "fluid.collision", "values": ["bgk", "trt"]}
         ]
     });
+    // A mistyped field is named by its JSON pointer.
+    let bad = json!({"scenario": "poiseuille-channel", "vary": [{"key": 1, "values": [1]}]});
+    let r = api.post("/v1/sweeps", &bad).await;
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.expect("problem");
+    assert_eq!(p["errors"][0]["pointer"], "/vary/0/key", "{p}");
     let r = api.post("/v1/sweeps", &body).await;
     assert_eq!(r.status(), 201);
     let created: Value = r.json().await.expect("json");

@@ -51,8 +51,11 @@ fn a_poiseuille_sweep_measures_second_order_bgk_and_exact_trt_and_recommends_the
     assert!(e[1] < 2e-4 && e[3] < 2e-4, "TRT errors {} {}", e[1], e[3]);
     let order = (e[0] / e[2]).log2();
     assert!((1.7..2.3).contains(&order), "BGK order {order} from errors {} {}", e[0], e[2]);
-    // Pareto: a finer BGK run is beaten by the coarse TRT run on both counts.
-    assert!(!report.points[2].pareto || report.points[2].wall_time < report.points[1].wall_time);
+    // Pareto: the finer BGK run (16 × the cell updates of the coarse runs) is beaten on both
+    // counts by the coarse TRT run, which no run beats on both.
+    assert!(report.points[2].cell_updates >= 16 * report.points[1].cell_updates);
+    assert!(report.points[2].wall_time > report.points[1].wall_time);
+    assert!(!report.points[2].pareto && report.points[1].pareto);
     // Within 10 % the cheapest of all runs qualifies; within 0.1 % only TRT does.
     let mut s2 = sweep.clone();
     s2.targets = vec![0.1, 0.001];
@@ -148,7 +151,7 @@ fn settings_without_effect_are_skipped_and_unfit_references_refused() {
     assert!(refused.is_err());
 }
 
-/// The stability map's shear layer (docs/stability.md): at τ = 0.5001 and Ma ≈ 0.18 the thin
+/// The stability map's shear layer (docs/stability.md): at τ = 0.5001 and Ma ≈ 0.17 the thin
 /// layer blows up under BGK and the monitor stops it with its diagnosis, while MRT (Lallemand &
 /// Luo 2000) stays bounded; at τ = 0.6 both are stable. The map names each outcome.
 #[test]

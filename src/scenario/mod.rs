@@ -56,8 +56,8 @@ impl ScenarioError {
     }
 }
 
-/// Converts a serde path (`a.b[2].c`) to a JSON pointer (`/a/b/2/c`).
-fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
+/// Converts a serde path (`a.b[2].c`) to a JSON pointer (`/a/b/2/c`, `~` and `/` escaped).
+pub fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
     use serde_path_to_error::Segment;
     let mut out = String::new();
     for seg in path.iter() {

@@ -171,11 +171,11 @@ impl JobStore {
 
     /// Inserts a new job.
     pub fn insert(&self, j: &JobRow) -> Result<(), DbError> {
-        self.insert_all(std::slice::from_ref(j))
+        self.insert_all(std::slice::from_ref(j), None)
     }
 
-    /// Inserts several jobs in one transaction.
-    pub fn insert_all(&self, jobs: &[JobRow]) -> Result<(), DbError> {
+    /// Inserts several jobs, and the sweep that runs them if any, in one transaction.
+    pub fn insert_all(&self, jobs: &[JobRow], sweep: Option<&SweepRow>) -> Result<(), DbError> {
         self.with(|c| {
             let tx = c.transaction()?;
             for j in jobs {
@@ -197,18 +197,13 @@ impl JobStore {
                     ],
                 )?;
             }
+            if let Some(s) = sweep {
+                tx.execute(
+                    "INSERT INTO sweeps (id, created, plan, points) VALUES (?1, ?2, ?3, ?4)",
+                    params![s.id, s.created, s.plan, s.points],
+                )?;
+            }
             tx.commit()
-        })
-    }
-
-    /// Stores a new sweep: its plan (JSON) and its points (JSON).
-    pub fn insert_sweep(&self, s: &SweepRow) -> Result<(), DbError> {
-        self.with(|c| {
-            c.execute(
-                "INSERT INTO sweeps (id, created, plan, points) VALUES (?1, ?2, ?3, ?4)",
-                params![s.id, s.created, s.plan, s.points],
-            )
-            .map(|_| ())
         })
     }
 

@@ -193,6 +193,22 @@ impl Jobs {
     /// Queues several scenarios at once, all or none: if the queue has no room for every one,
     /// none is queued.
     pub fn submit_all(&self, batch: &[(&Validated, Value)]) -> Result<Vec<JobRow>, SubmitError> {
+        self.submit_batch(batch, |_| None)
+    }
+
+    /// Most jobs that may wait.
+    pub fn queue_limit(&self) -> usize {
+        self.queue_limit
+    }
+
+    /// As [`Jobs::submit_all`], storing the sweep row `sweep` makes from the new jobs in the
+    /// same transaction as the jobs, before any of them is queued: a crash or a failed write
+    /// leaves neither.
+    pub fn submit_batch(
+        &self,
+        batch: &[(&Validated, Value)],
+        sweep: impl FnOnce(&[JobRow]) -> Option<crate::service::db::SweepRow>,
+    ) -> Result<Vec<JobRow>, SubmitError> {
         if self.stopping.load(Ordering::SeqCst) {
             return Err(SubmitError::ShuttingDown);
         }
@@ -204,7 +220,8 @@ impl Jobs {
         for (v, derived) in batch {
             rows.push(self.new_row(v, derived));
         }
-        self.db.insert_all(&rows)?;
+        let sweep_row = sweep(&rows);
+        self.db.insert_all(&rows, sweep_row.as_ref())?;
         for row in &rows {
             q.push_back(row.id.clone());
         }
@@ -413,8 +430,13 @@ impl Jobs {
         let row = self.db.get(id)?.ok_or(crate::service::ServiceError::Lost(id.into()))?;
         let value: Value = serde_json::from_str(&row.scenario)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
-        let v = scenario::from_value(value, &self.limits)
+        let mut v = scenario::from_value(value, &self.limits)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
+        // The probe sees every step, as on the command line; the recorder keeps to its own
+        // `output.every`.
+        if v.particles.is_some() {
+            v.observe_every = 1;
+        }
         let dir = self.job_dir(id);
         std::fs::create_dir_all(&dir)
             .map_err(|e| crate::service::ServiceError::Io(dir.clone(), e))?;

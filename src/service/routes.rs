@@ -251,8 +251,7 @@ async fn create_sweep(
     let made = blocking(move || {
         let value = json_body(&s2, &headers, body)?;
         let req: SweepRequest = serde_path_to_error::deserialize(value).map_err(|e| {
-            let pointer = e.path().to_string();
-            let pointer = if pointer == "." { String::new() } else { format!("/{}", pointer.replace('.', "/")) };
+            let pointer = scenario::path_to_pointer(e.path());
             Problem::invalid(&[scenario::Issue {
                 pointer,
                 severity: scenario::Severity::Error,
@@ -348,7 +347,7 @@ async fn sweep_artifact(
                 StatusCode::CONFLICT,
                 "not-finished",
                 "Sweep not finished",
-                "some of the sweep's jobs have not ended; follow GET /v1/sweeps/{id}",
+                format!("some of the sweep's jobs have not ended; follow GET /v1/sweeps/{id}"),
             )
         })?;
         Ok::<String, Problem>(match name.as_str() {

@@ -99,7 +99,7 @@ fn plan_of(jobs: &Jobs, p: &Plan) -> Result<Sweep, SweepError> {
         .map(|(key, values)| Axis { key: key.clone(), values: values.clone() })
         .collect();
     let choice = ReferenceChoice::parse(&p.reference)?;
-    let mut sweep = Sweep::plan(p.base.clone(), axes, choice, jobs.limits().clone())?;
+    let mut sweep = Sweep::plan(p.base.clone(), axes, choice, *jobs.limits())?;
     sweep.series_key = p.series.clone();
     sweep.targets = p.targets.clone();
     Ok(sweep)
@@ -137,8 +137,8 @@ pub fn create(
         axes.push(axis);
     }
     let choice = ReferenceChoice::parse(&req.reference).map_err(|e| invalid("/reference", &e))?;
-    let mut sweep = Sweep::plan(base.clone(), axes.clone(), choice, jobs.limits().clone())
-        .map_err(|e| match e {
+    let mut sweep =
+        Sweep::plan(base.clone(), axes.clone(), choice, *jobs.limits()).map_err(|e| match e {
             SweepError::Reference(_) => invalid("/reference", &e),
             _ => invalid("/vary", &e),
         })?;
@@ -186,12 +186,22 @@ pub fn create(
         }
         points.push(stored);
     }
+    if batch.len() > jobs.queue_limit() {
+        return Err(CreateError::Invalid(vec![issue(
+            "/vary",
+            format!(
+                "the sweep has {} runnable points, more than the service's queue holds",
+                batch.len()
+            ),
+            json!(batch.len()),
+            &format!(
+                "at most {} runnable points (the service's --queue-limit)",
+                jobs.queue_limit()
+            ),
+        )]));
+    }
     let with_derived: Vec<(&Validated, Value)> =
         batch.iter().map(|(_, v)| (v, derived(v))).collect();
-    let rows = jobs.submit_all(&with_derived).map_err(CreateError::Queue)?;
-    for ((k, _), row) in batch.iter().zip(&rows) {
-        points[*k].job = Some(row.id.clone());
-    }
     let plan = Plan {
         base,
         axes: axes.iter().map(|a| (a.key.clone(), a.values.clone())).collect(),
@@ -199,13 +209,23 @@ pub fn create(
         targets: sweep.targets.clone(),
         series: sweep.series_key.clone(),
     };
-    let row = SweepRow {
-        id: uuid::Uuid::now_v7().to_string(),
-        created: now(),
-        plan: serde_json::to_string(&plan).unwrap_or_default(),
-        points: serde_json::to_string(&points).unwrap_or_default(),
-    };
-    jobs.db().insert_sweep(&row).map_err(CreateError::Db)?;
+    let mut made = None;
+    // The sweep row is written with its jobs, in one transaction, before any job is queued.
+    jobs.submit_batch(&with_derived, |rows| {
+        for ((k, _), row) in batch.iter().zip(rows) {
+            points[*k].job = Some(row.id.clone());
+        }
+        let row = SweepRow {
+            id: uuid::Uuid::now_v7().to_string(),
+            created: now(),
+            plan: serde_json::to_string(&plan).unwrap_or_default(),
+            points: serde_json::to_string(&points).unwrap_or_default(),
+        };
+        made = Some(row.clone());
+        Some(row)
+    })
+    .map_err(CreateError::Queue)?;
+    let row = made.ok_or(CreateError::Queue(SubmitError::ShuttingDown))?;
     let status = status(jobs, &row).map_err(CreateError::Db)?;
     Ok((row, status))
 }
@@ -249,7 +269,11 @@ pub fn status(jobs: &Jobs, row: &SweepRow) -> Result<Value, DbError> {
                     }
                     (j.status.name().to_string(), j.message)
                 }
-                None => ("dismissed".to_string(), "the job was deleted".to_string()),
+                None => {
+                    ran += 1;
+                    dismissed += 1;
+                    ("dismissed".to_string(), "the job was deleted".to_string())
+                }
             },
             None => (
                 p.status.clone().unwrap_or_else(|| "invalid".into()),
@@ -316,15 +340,33 @@ fn facts_of(summary: &Value) -> (RunFacts, Option<Probe>) {
     (facts, serde_json::from_value(summary["probe"].clone()).ok())
 }
 
-/// The sweep's report, once every job has ended (`None` before).
-pub fn report(jobs: &Jobs, row: &SweepRow, threads: usize) -> Result<Option<SweepReport>, DbError> {
-    let Ok(plan) = serde_json::from_str::<Plan>(&row.plan) else { return Ok(None) };
-    let Ok(sweep) = plan_of(jobs, &plan) else { return Ok(None) };
+/// Why a sweep's report could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The database failed.
+    #[error(transparent)]
+    Db(#[from] DbError),
+    /// The stored plan no longer plans (a changed limit, or a corrupt row).
+    #[error("sweep {0}: its stored plan no longer plans: {1}")]
+    Plan(String, String),
+}
+
+/// The sweep's report, once every job has ended (`None` before). The points are prepared
+/// again from the stored plan under the service's current limits.
+pub fn report(
+    jobs: &Jobs,
+    row: &SweepRow,
+    threads: usize,
+) -> Result<Option<SweepReport>, ReportError> {
+    let plan = serde_json::from_str::<Plan>(&row.plan)
+        .map_err(|e| ReportError::Plan(row.id.clone(), e.to_string()))?;
+    let sweep =
+        plan_of(jobs, &plan).map_err(|e| ReportError::Plan(row.id.clone(), e.to_string()))?;
     let mut seen = Vec::new();
     let mut results = Vec::new();
     for (sp, p) in stored_points(row).iter().zip(&sweep.points) {
         let r = match (sweep.prepare(p, &mut seen), &sp.job) {
-            (Err(done), _) => done,
+            (Err(done), _) => *done,
             (Ok((_, mut out)), None) => {
                 out.status = sp.status.clone().unwrap_or_else(|| "invalid".into());
                 out.reason = sp.reason.clone();
@@ -345,7 +387,13 @@ pub fn report(jobs: &Jobs, row: &SweepRow, threads: usize) -> Result<Option<Swee
                 match summary.map(|s| facts_of(&s)) {
                     Some((facts, Some(probe))) => sweep.complete(out, &v, &facts, &probe),
                     _ => {
-                        out.status = j.status.name().into();
+                        // No stored run summary (dismissed before it ran, or an internal
+                        // failure): the run's own vocabulary, and the job's message.
+                        out.status = match j.status {
+                            JobStatus::Dismissed => "stopped",
+                            _ => "failed",
+                        }
+                        .into();
                         out.reason = Some(j.message.clone());
                         out
                     }

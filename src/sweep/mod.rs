@@ -205,7 +205,7 @@ impl Sweep {
     pub fn run_point(&self, p: &Point, seen: &mut Vec<(Value, usize)>) -> PointResult {
         let (mut v, mut out) = match self.prepare(p, seen) {
             Ok(ready) => ready,
-            Err(done) => return done,
+            Err(done) => return *done,
         };
         // The disk's landing needs every step; a frame costs the probe nothing else.
         if v.particles.is_some() {
@@ -263,14 +263,14 @@ impl Sweep {
         &self,
         p: &Point,
         seen: &mut Vec<(Value, usize)>,
-    ) -> Result<(Validated, PointResult), PointResult> {
+    ) -> Result<(Validated, PointResult), Box<PointResult>> {
         let mut out = PointResult::new(p, &self.series_key);
         let mut doc = self.base.clone();
         for a in p.assignments() {
             if let Err(e) = scenario::apply_override(&mut doc, &a) {
                 out.status = "invalid".into();
                 out.reason = Some(e.to_string());
-                return Err(out);
+                return Err(Box::new(out));
             }
         }
         let v = match scenario::from_value(doc, &self.limits) {
@@ -285,20 +285,20 @@ impl Sweep {
                         .collect::<Vec<_>>()
                         .join("; "),
                 );
-                return Err(out);
+                return Err(Box::new(out));
             }
         };
         let scene = effective_scene(&v);
         if let Some((_, k)) = seen.iter().find(|(s, _)| *s == scene) {
             out.status = "skipped".into();
             out.reason = Some(format!("the same scene as run {k}: these settings have no effect"));
-            return Err(out);
+            return Err(Box::new(out));
         }
         seen.push((scene, p.index));
         if let Err(e) = fits(self.reference, &v) {
             out.status = "invalid".into();
             out.reason = Some(e.to_string());
-            return Err(out);
+            return Err(Box::new(out));
         }
         out.series = match self.series_key.as_str() {
             "coupling.method" => {
