@@ -133,7 +133,7 @@ enum Command {
         max_memory_mib: u64,
     },
     /// Rewrite a sweep's sweep.csv, tradeoff.svg and sweep.md (and with --map its stability
-    /// map) from its sweep.json, without running anything.
+    /// map) from its sweep.json, without running anything (sweep.json is left as it is).
     SweepRender {
         /// The sweep's directory (holding sweep.json).
         dir: PathBuf,
@@ -280,7 +280,7 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
                 .with_context(|| format!("reading {}", path.display()))?;
             let report: slurry::sweep::SweepReport = serde_json::from_str(&text)
                 .with_context(|| format!("{} is not a sweep report", path.display()))?;
-            slurry::sweep::write_all(&report, &dir)?;
+            slurry::sweep::write_views(&report, &dir)?;
             if let Some(m) = &map {
                 write_map_files(&report, &dir, m)?;
             }

@@ -162,19 +162,7 @@ async fn accept_async(
     headers: &HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<scenario::Validated, Problem> {
-    let json = headers
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.split(';').next())
-        .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
-    if !json {
-        return Err(Problem::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "unsupported-media-type",
-            "Unsupported media type",
-            "send the scenario as Content-Type: application/json",
-        ));
-    }
+    require_json(headers)?;
     let s2 = s.clone();
     blocking(move || accept(&s2, body)).await?
 }
@@ -183,45 +171,30 @@ fn accept(
     s: &AppState,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<scenario::Validated, Problem> {
-    let body = body.map_err(|e| match e {
-        BytesRejection::FailedToBufferBody(_) => Problem::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "too-large",
-            "Request body too large",
-            format!("the body exceeds {} bytes", s.config.max_body_bytes),
-        ),
-        other => {
-            Problem::new(StatusCode::BAD_REQUEST, "bad-request", "Bad request", other.body_text())
-        }
-    })?;
-    let text = std::str::from_utf8(&body).map_err(|e| {
-        Problem::new(StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON", e.to_string())
-    })?;
-    let value = scenario::parse_value(text).map_err(|e| {
-        Problem::new(StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON", e.to_string())
-    })?;
+    let value = parse_body(s, body)?;
     scenario::from_value(value, s.jobs.limits()).map_err(|e| Problem::invalid(&e.issues()))
 }
 
-/// The body as JSON, or the problem that stops it (400, 413, 415).
-fn json_body(
-    s: &AppState,
-    headers: &HeaderMap,
-    body: Result<Bytes, BytesRejection>,
-) -> Result<Value, Problem> {
+/// 415 unless the request says `Content-Type: application/json`.
+fn require_json(headers: &HeaderMap) -> Result<(), Problem> {
     let json = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.split(';').next())
         .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
-    if !json {
-        return Err(Problem::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "unsupported-media-type",
-            "Unsupported media type",
-            "send the request as Content-Type: application/json",
-        ));
+    if json {
+        return Ok(());
     }
+    Err(Problem::new(
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        "unsupported-media-type",
+        "Unsupported media type",
+        "send the request as Content-Type: application/json",
+    ))
+}
+
+/// The body as JSON, or the problem that stops it (400, 413).
+fn parse_body(s: &AppState, body: Result<Bytes, BytesRejection>) -> Result<Value, Problem> {
     let body = body.map_err(|e| match e {
         BytesRejection::FailedToBufferBody(_) => Problem::new(
             StatusCode::PAYLOAD_TOO_LARGE,
@@ -249,7 +222,8 @@ async fn create_sweep(
     use crate::service::sweeps::{CreateError, SweepRequest, create};
     let s2 = s.clone();
     let made = blocking(move || {
-        let value = json_body(&s2, &headers, body)?;
+        require_json(&headers)?;
+        let value = parse_body(&s2, body)?;
         let req: SweepRequest = serde_path_to_error::deserialize(value).map_err(|e| {
             let pointer = scenario::path_to_pointer(e.path());
             Problem::invalid(&[scenario::Issue {

@@ -24,7 +24,7 @@ pub use reference::{
     LANDING_GAP, Probe, Quantity, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
     WAN_TUREK_TERMINAL_SPEED, bed_geometry, ergun_velocity, fits,
 };
-pub use report::{write_all, write_csv, write_map, write_markdown, write_svg};
+pub use report::{write_all, write_csv, write_map, write_markdown, write_svg, write_views};
 
 use crate::coupling::RunStatus;
 use crate::scenario::{self, Severity, Validated, ValidationLimits};

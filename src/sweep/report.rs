@@ -14,17 +14,22 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SweepError + '_ {
 /// Writes the four files into `dir` (created if missing).
 pub fn write_all(report: &SweepReport, dir: &Path) -> Result<(), SweepError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let json =
+        serde_json::to_string_pretty(report).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"));
+    let p = dir.join("sweep.json");
+    std::fs::write(&p, json + "\n").map_err(io(&p))?;
+    write_views(report, dir)
+}
+
+/// Writes `sweep.csv`, `tradeoff.svg` and `sweep.md` into `dir` (its `sweep.json` untouched).
+pub fn write_views(report: &SweepReport, dir: &Path) -> Result<(), SweepError> {
     let put = |name: &str, text: String| {
         let p = dir.join(name);
         std::fs::write(&p, text).map_err(io(&p))
     };
     put("sweep.csv", write_csv(report))?;
-    let json =
-        serde_json::to_string_pretty(report).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"));
-    put("sweep.json", json + "\n")?;
     put("tradeoff.svg", write_svg(report))?;
-    put("sweep.md", write_markdown(report, "tradeoff.svg"))?;
-    Ok(())
+    put("sweep.md", write_markdown(report, "tradeoff.svg"))
 }
 
 fn csv_field(s: &str) -> String {
@@ -102,6 +107,14 @@ pub fn write_csv(r: &SweepReport) -> String {
 
 const COLOURS: [&str; 6] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
 
+/// An SVG document's opening on a white page of `w × h` px.
+fn svg_open(w: f64, h: f64, font_size: u32) -> String {
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" \
+         font-family=\"sans-serif\" font-size=\"{font_size}\">\n<rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>\n"
+    )
+}
+
 /// Text safe in SVG (XML 1.0): markup escaped, control characters dropped.
 fn esc(s: &str) -> String {
     let s: String = s.chars().filter(|c| !c.is_control() || *c == '\n' || *c == '\t').collect();
@@ -123,12 +136,7 @@ pub fn write_svg(r: &SweepReport) -> String {
     let (l, rt, t, b) = (80.0, 190.0, 40.0, 60.0);
     let pts: Vec<&PointResult> =
         r.points.iter().filter(|p| p.error.is_some_and(|e| e > 0.0) && p.wall_time > 0.0).collect();
-    let mut svg = String::new();
-    let _ = writeln!(
-        svg,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(svg, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let mut svg = svg_open(w, h, 12);
     let _ = writeln!(
         svg,
         r#"<text x="{}" y="22" text-anchor="middle" font-size="14">{}: error against wall time ({} reference)</text>"#,
@@ -527,12 +535,7 @@ pub fn write_map(
     let ph = ch * ay.values.len() as f64;
     let w = left + (pw + 30.0) * panels.len() as f64 + 20.0;
     let h = top + ph + 50.0;
-    let mut svg = String::new();
-    let _ = writeln!(
-        svg,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="11">"#
-    );
-    let _ = writeln!(svg, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let mut svg = svg_open(w, h, 11);
     let _ = writeln!(
         svg,
         r#"<text x="10" y="20" font-size="14">{}: stability (green stable, red diverged at the step shown, grey refused)</text>"#,
