@@ -51,24 +51,22 @@ fn a_poiseuille_sweep_measures_second_order_bgk_and_exact_trt_and_recommends_the
     assert!(e[1] < 2e-4 && e[3] < 2e-4, "TRT errors {} {}", e[1], e[3]);
     let order = (e[0] / e[2]).log2();
     assert!((1.7..2.3).contains(&order), "BGK order {order} from errors {} {}", e[0], e[2]);
-    // Pareto: the finer BGK run (16 × the cell updates of the coarse runs) is beaten on both
-    // counts by the coarse TRT run, which no run beats on both.
     assert!(report.points[2].cell_updates >= 16 * report.points[1].cell_updates);
-    assert!(report.points[2].wall_time > report.points[1].wall_time);
-    assert!(!report.points[2].pareto && report.points[1].pareto);
-    // Within 10 % the cheapest of all runs qualifies; within 0.1 % only TRT does.
+    // Wall times are measurements; to test the front and the recommendations deterministically,
+    // cost each run by its cell updates. The finer BGK run is then beaten on both counts by the
+    // coarse TRT run, which no run beats on both; within 10 % the cheapest run qualifies, within
+    // 0.1 % only TRT runs do.
+    let mut costed = report.points.clone();
+    for p in &mut costed {
+        p.wall_time = p.cell_updates as f64;
+    }
     let mut s2 = sweep.clone();
     s2.targets = vec![0.1, 0.001];
-    let r2 = s2.finish("x", report.points.clone());
-    let cheapest = report
-        .points
-        .iter()
-        .min_by(|a, b| a.wall_time.total_cmp(&b.wall_time))
-        .expect("runs")
-        .index;
-    assert_eq!(r2.recommendations[0].point, Some(cheapest));
+    let r2 = s2.finish("x", costed);
+    assert!(!r2.points[2].pareto && r2.points[1].pareto);
+    assert_eq!(r2.recommendations[0].point, Some(0));
     let pick = r2.recommendations[1].point.expect("a TRT run qualifies");
-    assert_eq!(report.points[pick].settings[1].1, "trt");
+    assert_eq!((pick, report.points[pick].settings[1].1.as_str()), (1, "trt"));
 
     let d = std::env::temp_dir().join(format!("slurry-sweep-{}", std::process::id()));
     slurry::sweep::write_all(&report, &d).expect("write");

@@ -194,6 +194,18 @@ impl Problem {
         p
     }
 
+    /// 503 with `Retry-After` (seconds).
+    pub fn unavailable(
+        slug: &str,
+        title: &str,
+        detail: impl Into<String>,
+        retry_after: u32,
+    ) -> Self {
+        let mut p = Problem::new(StatusCode::SERVICE_UNAVAILABLE, slug, title, detail);
+        p.retry_after = Some(retry_after);
+        p
+    }
+
     /// 500 with nothing internal in it (the cause goes to the log).
     pub fn internal(cause: &dyn std::fmt::Display) -> Self {
         tracing::error!(error = %cause, "internal error");

@@ -237,24 +237,10 @@ async fn create_sweep(
         create(&s2.jobs, req, derived_of).map_err(|e| match e {
             CreateError::Invalid(issues) => Problem::invalid(&issues),
             CreateError::Queue(SubmitError::QueueFull { limit }) => {
-                let mut p = Problem::new(
-                    StatusCode::SERVICE_UNAVAILABLE,
-                    "queue-full",
-                    "Queue full",
-                    format!("the queue ({limit} jobs) has no room for every point of the sweep; nothing was queued"),
-                );
-                p.retry_after = Some(30);
-                p
+                Problem::unavailable("queue-full", "Queue full", format!("the queue ({limit} jobs) has no room for every point of the sweep; nothing was queued"), 30)
             }
             CreateError::Queue(SubmitError::ShuttingDown) => {
-                let mut p = Problem::new(
-                    StatusCode::SERVICE_UNAVAILABLE,
-                    "shutting-down",
-                    "Shutting down",
-                    "the service is stopping; retry later",
-                );
-                p.retry_after = Some(10);
-                p
+                Problem::unavailable("shutting-down", "Shutting down", "the service is stopping; retry later", 10)
             }
             CreateError::Queue(SubmitError::Db(e)) | CreateError::Db(e) => Problem::internal(&e),
         })
@@ -374,26 +360,20 @@ async fn submit(
             }
             resp
         }
-        Ok(Err(SubmitError::QueueFull { limit })) => {
-            let mut p = Problem::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "queue-full",
-                "Queue full",
-                format!("{limit} jobs are waiting; retry later"),
-            );
-            p.retry_after = Some(30);
-            p.into_response()
-        }
-        Ok(Err(SubmitError::ShuttingDown)) => {
-            let mut p = Problem::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "shutting-down",
-                "Shutting down",
-                "the service is stopping; retry later",
-            );
-            p.retry_after = Some(10);
-            p.into_response()
-        }
+        Ok(Err(SubmitError::QueueFull { limit })) => Problem::unavailable(
+            "queue-full",
+            "Queue full",
+            format!("{limit} jobs are waiting; retry later"),
+            30,
+        )
+        .into_response(),
+        Ok(Err(SubmitError::ShuttingDown)) => Problem::unavailable(
+            "shutting-down",
+            "Shutting down",
+            "the service is stopping; retry later",
+            10,
+        )
+        .into_response(),
         Ok(Err(SubmitError::Db(e))) => Problem::internal(&e).into_response(),
         Err(e) => Problem::internal(&e).into_response(),
     }
