@@ -72,27 +72,45 @@ fn collide_psm_lanes<T: Real, const L: usize>(
     weight: &[f64; L],
     us: &[[f64; L]; 2],
 ) -> [[f64; L]; 2] {
-    let fd: [[f64; L]; Q] = std::array::from_fn(|i| std::array::from_fn(|l| pre[i][l].to_f64()));
+    // Plain loops over fixed-size arrays (closures in `array::from_fn` here were left as calls).
+    let mut fd = [[0.0f64; L]; Q];
+    for i in 0..Q {
+        for l in 0..L {
+            fd[i][l] = pre[i][l].to_f64();
+        }
+    }
     let mut rho = [0.0; L];
     let mut ux = [0.0; L];
     let mut uy = [0.0; L];
     let mut u2 = [0.0; L];
     let mut s2 = [0.0; L];
     for l in 0..L {
-        let f: [f64; Q] = std::array::from_fn(|i| fd[i][l]);
-        let (r, jx, jy) = moments(&f);
+        // The sums of `moments`, term by term in its order.
+        let r = fd[0][l]
+            + fd[1][l]
+            + fd[2][l]
+            + fd[3][l]
+            + fd[4][l]
+            + fd[5][l]
+            + fd[6][l]
+            + fd[7][l]
+            + fd[8][l];
+        let jx = fd[1][l] - fd[3][l] + fd[5][l] - fd[6][l] - fd[7][l] + fd[8][l];
+        let jy = fd[2][l] - fd[4][l] + fd[5][l] + fd[6][l] - fd[7][l] - fd[8][l];
         rho[l] = r;
         ux[l] = (jx + 0.5 * force[0][l]) / r;
         uy[l] = (jy + 0.5 * force[1][l]) / r;
         u2[l] = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);
         s2[l] = 1.5 * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
     }
-    let feq_u: [[f64; L]; Q] = std::array::from_fn(|i| {
-        std::array::from_fn(|l| feq_i(i, rho[l], dot_c(i, ux[l], uy[l]), u2[l]))
-    });
-    let feq_s: [[f64; L]; Q] = std::array::from_fn(|i| {
-        std::array::from_fn(|l| feq_i(i, rho[l], dot_c(i, us[0][l], us[1][l]), s2[l]))
-    });
+    let mut feq_u = [[0.0f64; L]; Q];
+    let mut feq_s = [[0.0f64; L]; Q];
+    for i in 0..Q {
+        for l in 0..L {
+            feq_u[i][l] = feq_i(i, rho[l], dot_c(i, ux[l], uy[l]), u2[l]);
+            feq_s[i][l] = feq_i(i, rho[l], dot_c(i, us[0][l], us[1][l]), s2[l]);
+        }
+    }
     let mut m = [[0.0; L]; 2];
     for i in 0..Q {
         let o = OPPOSITE[i];
@@ -107,7 +125,11 @@ fn collide_psm_lanes<T: Real, const L: usize>(
             m[1][l] += b * omega_s * cy;
         }
     }
-    [std::array::from_fn(|l| -m[0][l]), std::array::from_fn(|l| -m[1][l])]
+    for l in 0..L {
+        m[0][l] = -m[0][l];
+        m[1][l] = -m[1][l];
+    }
+    m
 }
 
 /// The solid cells of a step as per-cell arrays the fused kernels read: weight, solid velocity,
@@ -252,15 +274,22 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         if weight.iter().all(|&b| b == 0.0) {
             return;
         }
-        let force: [[f64; L]; 2] = if F::FORCED {
+        let mut force = [[0.0f64; L]; 2];
+        if F::FORCED {
             let f = self.inner.block::<L>(cell);
-            [std::array::from_fn(|l| f[0][l].to_f64()), std::array::from_fn(|l| f[1][l].to_f64())]
-        } else {
-            [[0.0; L]; 2]
-        };
+            for l in 0..L {
+                force[0][l] = f[0][l].to_f64();
+                force[1][l] = f[1][l].to_f64();
+            }
+        }
         let v = &self.map.velocity[cell..cell + L];
-        let us = [std::array::from_fn(|l| v[l][0]), std::array::from_fn(|l| v[l][1])];
-        let w: [f64; L] = std::array::from_fn(|l| weight[l]);
+        let mut us = [[0.0f64; L]; 2];
+        let mut w = [0.0f64; L];
+        for l in 0..L {
+            us[0][l] = v[l][0];
+            us[1][l] = v[l][1];
+            w[l] = weight[l];
+        }
         let exchange = collide_psm_lanes(pre, post, &force, &w, &us);
         for l in 0..L {
             if w[l] != 0.0 {
