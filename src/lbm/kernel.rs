@@ -25,7 +25,6 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     /// Force density on the cell with linear index `y·nx + x`.
     fn at(&self, cell: usize) -> (T, T);
 
-    /// Force densities of the `L` cells starting at linear index `cell`, as `[fx, fy]`.
     /// Whether [`ForceSource::post`] may change a cell (partially saturated cells); kernels
     /// skip the hook, and the copy of the pre-collision populations it needs, when not.
     const SOLIDS: bool = false;
@@ -55,6 +54,7 @@ pub(crate) trait ForceSource<T: Real>: Sync {
         }
     }
 
+    /// Force densities of the `L` cells starting at linear index `cell`, as `[fx, fy]`.
     #[inline(always)]
     fn block<const L: usize>(&self, cell: usize) -> [[T; L]; 2] {
         let mut out = [[T::ZERO; L]; 2];

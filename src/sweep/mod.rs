@@ -21,7 +21,7 @@ use thiserror::Error;
 
 pub use plan::{Axis, MAX_POINTS, Point, product};
 pub use reference::{
-    LANDING_GAP, Probe, Quantity, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
+    LANDING_GAP, Probe, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
     WAN_TUREK_TERMINAL_SPEED, bed_geometry, ergun_velocity, fits,
 };
 pub use report::{write_all, write_csv, write_map, write_markdown, write_svg, write_views};
@@ -341,7 +341,7 @@ impl Sweep {
         out.ibm_iterations_mean = facts.ibm_iterations_mean;
         let (qs, err) =
             reference::assess(self.reference, v, probe, facts.mean_velocity, facts.max_speed);
-        out.quantities = qs.into_iter().map(QuantityReport::from).collect();
+        out.quantities = qs;
         out.error = if facts.completed { err } else { None };
         out
     }
@@ -452,7 +452,7 @@ fn mark_pareto(results: &mut [PointResult], reference: Option<usize>) {
     }
 }
 
-/// One quantity in the report.
+/// One measured quantity of a run and, where the reference gives one, its expected value.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct QuantityReport {
     /// Name.
@@ -463,17 +463,6 @@ pub struct QuantityReport {
     pub value: Option<f64>,
     /// Expected value (analytic and published references).
     pub expected: Option<f64>,
-}
-
-impl From<Quantity> for QuantityReport {
-    fn from(q: Quantity) -> Self {
-        QuantityReport {
-            name: q.name.into(),
-            unit: q.unit.into(),
-            value: q.value.filter(|v| v.is_finite()),
-            expected: q.expected,
-        }
-    }
 }
 
 /// One run of a sweep: its settings, cost, quantities and error.

@@ -13,7 +13,7 @@ use crate::coupling::{Control, Frame, Observer};
 use crate::lbm::Boundary;
 use crate::scenario::Validated;
 
-use super::SweepError;
+use super::{QuantityReport, SweepError};
 
 /// Wan & Turek's terminal settling speed [m/s] (physics references §1.3: 5.45–5.50 cm/s).
 pub const WAN_TUREK_TERMINAL_SPEED: f64 = 0.05475;
@@ -212,19 +212,6 @@ pub fn bed_geometry(v: &Validated) -> (f64, f64) {
     (n, d)
 }
 
-/// One measured quantity of a run and, where the reference gives one, its expected value.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Quantity {
-    /// Name (`terminal_speed`, …).
-    pub name: &'static str,
-    /// Unit (`m/s`, `s`, `1`).
-    pub unit: &'static str,
-    /// Measured value, if the run produced it.
-    pub value: Option<f64>,
-    /// Expected value, for analytic and published references.
-    pub expected: Option<f64>,
-}
-
 /// Relative difference `|a/b − 1|`, `None` unless both are finite and `b ≠ 0`.
 pub fn relative(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     match (a, b) {
@@ -306,8 +293,13 @@ pub fn assess(
     probe: &Probe,
     mean_velocity: [f64; 2],
     max_speed: f64,
-) -> (Vec<Quantity>, Option<f64>) {
-    let q = |name, unit, value, expected| Quantity { name, unit, value, expected };
+) -> (Vec<QuantityReport>, Option<f64>) {
+    let q = |name: &str, unit: &str, value: Option<f64>, expected| QuantityReport {
+        name: name.into(),
+        unit: unit.into(),
+        value: value.filter(|v| v.is_finite()),
+        expected,
+    };
     match r {
         Reference::Poiseuille => {
             let d = &v.derived;
