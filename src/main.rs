@@ -92,6 +92,9 @@ enum Command {
         /// Repetitions (the best and the median are reported).
         #[arg(long, default_value_t = 5)]
         repeat: usize,
+        /// Storage float of the populations (f32 is stored shifted, as in scenarios).
+        #[arg(long, value_enum, default_value_t = BenchPrecision::F64)]
+        precision: BenchPrecision,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -219,6 +222,12 @@ enum BenchStreaming {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum BenchPrecision {
+    F64,
+    F32,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum BenchCollision {
     Bgk,
     Trt,
@@ -251,12 +260,26 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             let opts = RunOpts { out, no_record, summary, quiet, trace, mem: max_memory_mib };
             run_cmd(&scenario, &set, &opts)
         }
-        Command::Bench { nx, ny, steps, collision, threads, streaming, repeat, json } => {
+        Command::Bench {
+            nx,
+            ny,
+            steps,
+            collision,
+            threads,
+            streaming,
+            repeat,
+            precision,
+            json,
+        } => {
             let streaming = match streaming {
                 BenchStreaming::Pull => Streaming::Pull,
                 BenchStreaming::InPlace => Streaming::InPlace,
             };
-            bench_cmd(&BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json })
+            let args = BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json };
+            match precision {
+                BenchPrecision::F64 => bench_cmd::<f64>(&args),
+                BenchPrecision::F32 => bench_cmd::<f32>(&args),
+            }
         }
         Command::Sweep {
             scenario,
@@ -493,7 +516,7 @@ fn validate_cmd(path: &Path, json: bool, set: &[String], mem: u64) -> Result<Exi
                     d.cell_reynolds,
                     d.domain_reynolds
                 );
-                println!("  collision    {}", d.collision);
+                println!("  collision    {}, {} storage", d.collision, d.precision);
                 println!("  memory       {:.1} MiB of lattice", d.lattice_bytes as f64 / 1048576.0);
                 for w in &v.warnings {
                     println!("{w}");
@@ -782,7 +805,7 @@ struct BenchArgs {
     json: bool,
 }
 
-fn bench_cmd(a: &BenchArgs) -> Result<ExitCode> {
+fn bench_cmd<T: slurry::math::Real>(a: &BenchArgs) -> Result<ExitCode> {
     let BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json } = *a;
     let threads =
         threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -800,7 +823,7 @@ fn bench_cmd(a: &BenchArgs) -> Result<ExitCode> {
         boundaries: Boundaries::periodic(),
         body_force: [0.0, 0.0],
     };
-    let mut solver = LbmSolver::<f64>::with_streaming(params, streaming, |x, y| {
+    let mut solver = LbmSolver::<T>::with_streaming(params, streaming, |x, y| {
         let kx = 2.0 * std::f64::consts::PI / nx as f64;
         let ky = 2.0 * std::f64::consts::PI / ny as f64;
         (1.0, 0.01 * (ky * y as f64).sin(), 0.01 * (kx * x as f64).sin())
@@ -823,8 +846,8 @@ fn bench_cmd(a: &BenchArgs) -> Result<ExitCode> {
     rates.sort_by(|a, b| a.total_cmp(b));
     let best = rates[rates.len() - 1];
     let median = rates[rates.len() / 2];
-    // Each update reads and writes nine f64 populations.
-    let bytes_per_update = 2.0 * 9.0 * 8.0;
+    // Each update reads and writes nine populations.
+    let bytes_per_update = 2.0 * 9.0 * T::BYTES as f64;
     let name = match collision {
         BenchCollision::Bgk => "bgk",
         BenchCollision::Trt => "trt",
@@ -833,15 +856,16 @@ fn bench_cmd(a: &BenchArgs) -> Result<ExitCode> {
     if json {
         let out = serde_json::json!({
             "nx": nx, "ny": ny, "steps": steps, "repeat": repeat, "collision": name,
-            "threads": threads, "precision": "f64", "streaming": streaming.name(),
+            "threads": threads, "precision": T::NAME, "streaming": streaming.name(),
             "mlups_best": best, "mlups_median": median,
             "bandwidth_gbs_best": best * 1e6 * bytes_per_update / 1e9,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
-            "{nx}×{ny} {name} f64 {}, {threads} threads: {best:.1} MLUPS best, {median:.1} median \
+            "{nx}×{ny} {name} {} {}, {threads} threads: {best:.1} MLUPS best, {median:.1} median \
              ({:.1} GB/s of populations)",
+            T::NAME,
             streaming.name(),
             best * 1e6 * bytes_per_update / 1e9
         );

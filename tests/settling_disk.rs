@@ -45,17 +45,34 @@ fn peak_and_landing(track: &Track) -> (f64, f64) {
 
 #[test]
 fn settling_disk_matches_wan_and_turek_at_half_resolution() {
-    let (valid, sim, _, track) = run_settling(&["coupling.method=\"imb\""]);
-    assert_eq!(valid.derived.nx, 100);
-    let (peak, landing) = peak_and_landing(&track);
-    assert!((peak / 0.055 - 1.0).abs() < 0.03, "peak settling speed {peak} m/s");
-    assert!((0.76..=0.83).contains(&landing), "landing at {landing} s");
-    // It stays on the floor, at rest, without crossing it.
-    let last = track.last().expect("frames");
-    assert!(last.1 >= 0.00125 * 0.9 && last.2.abs() < 1e-3, "final {last:?}");
-    // Symmetry: released on the centre line, it stays there.
-    let x = sim.particles().expect("particles").state(0).position.x;
-    assert!((x - 0.01).abs() < 1e-9, "drifted to x = {x}");
+    // In both storage precisions; 32-bit (shifted) storage must also follow the 64-bit run:
+    // peak speed within 0.1 %, landing within 2 ms (measured: 1e-6 apart, the same step).
+    let mut runs = Vec::new();
+    for precision in ["f64", "f32"] {
+        let set = format!("fluid.precision=\"{precision}\"");
+        let (valid, sim, report, track) = run_settling(&["coupling.method=\"imb\"", &set]);
+        assert_eq!(valid.derived.nx, 100);
+        assert_eq!(valid.derived.precision, precision);
+        let (peak, landing) = peak_and_landing(&track);
+        assert!((peak / 0.055 - 1.0).abs() < 0.03, "{precision}: peak settling speed {peak} m/s");
+        assert!((0.76..=0.83).contains(&landing), "{precision}: landing at {landing} s");
+        // It stays on the floor, at rest, without crossing it.
+        let last = track.last().expect("frames");
+        assert!(last.1 >= 0.00125 * 0.9 && last.2.abs() < 1e-3, "{precision}: final {last:?}");
+        // Symmetry: released on the centre line, it stays there.
+        let x = sim.particles().expect("particles").state(0).position.x;
+        // (Rounding in 32 bits is not mirror-symmetric: allowed 1 µm, 0.04 % of D.)
+        let tol = if precision == "f64" { 1e-9 } else { 1e-6 };
+        assert!((x - 0.01).abs() < tol, "{precision}: drifted to x = {x}");
+        runs.push((peak, landing, sim.fluid().memory_bytes(), report.mass_drift));
+    }
+    let ((p64, l64, m64, d64), (p32, l32, m32, d32)) = (runs[0], runs[1]);
+    eprintln!(
+        "f64 {p64} m/s {l64} s {m64} B drift {d64:e}; f32 {p32} m/s {l32} s {m32} B drift {d32:e}"
+    );
+    assert!((p32 / p64 - 1.0).abs() < 1e-3, "f32 peak {p32} vs f64 {p64}");
+    assert!((l32 - l64).abs() <= 2e-3, "f32 landing {l32} vs f64 {l64}");
+    assert!(m32 < m64, "f32 storage holds less: {m32} vs {m64} bytes");
 }
 
 #[test]
@@ -100,7 +117,10 @@ fn coupled_runs_are_bit_identical_on_one_and_two_threads() {
                 let report = sim.run(&mut slurry::coupling::NullObserver);
                 assert_eq!(report.status, RunStatus::Completed);
                 let s = sim.particles().expect("particles").state(0);
-                (s, sim.fluid().distributions())
+                let slurry::lbm::Fluid::F64(fluid) = sim.fluid() else {
+                    panic!("f64 storage by default")
+                };
+                (s, fluid.distributions())
             })
         };
         let (s1, f1) = run(1);

@@ -12,7 +12,7 @@
 use crate::dem::ParticleSet;
 use crate::ibm::{BodyConvergence, ForcingConfig, Grid, MarkerState, Markers, solve};
 use crate::imb::for_each_covered_cell;
-use crate::lbm::LbmSolver;
+use crate::lbm::Fluid;
 use crate::math::Vec2;
 
 /// How the fluid inside a particle enters its hydrodynamic force.
@@ -125,7 +125,7 @@ impl IbmCoupling {
     }
 
     /// Stages 1–2: markers, forcing iteration, and the force field for the coming fluid step.
-    pub(crate) fn force(&mut self, p: &ParticleSet, fluid: &mut LbmSolver<f64>, h: f64, dt: f64) {
+    pub(crate) fn force(&mut self, p: &ParticleSet, fluid: &mut Fluid, h: f64, dt: f64) {
         if self.previous.is_none() {
             self.previous = Some(self.internal_integrals(p, fluid, h, dt));
         }
@@ -136,14 +136,13 @@ impl IbmCoupling {
             (rho, Vec2::new((jx + 0.5 * bx) / rho, (jy + 0.5 * by) / rho))
         };
         let result = solve(&self.grid, &self.cfg, &markers, &centres, &moments);
-        let field = fluid.force_field_mut();
         for &(x, y) in &self.forced {
-            let (fx, fy) = field.get(x, y);
-            field.add(x, y, -fx, -fy);
+            let (fx, fy) = fluid.field_force(x, y);
+            fluid.add_field_force(x, y, -fx, -fy);
         }
         self.forced.clear();
         for &((x, y), f) in &result.node_force {
-            field.add(x, y, f.x, f.y);
+            fluid.add_field_force(x, y, f.x, f.y);
             self.forced.push((x, y));
         }
         self.marker_force = result.body_force;
@@ -183,7 +182,7 @@ impl IbmCoupling {
     fn internal_integrals(
         &mut self,
         p: &ParticleSet,
-        fluid: &LbmSolver<f64>,
+        fluid: &Fluid,
         h: f64,
         dt: f64,
     ) -> Vec<(Vec2, f64)> {
@@ -236,7 +235,7 @@ impl IbmCoupling {
     pub(crate) fn hydro(
         &mut self,
         p: &ParticleSet,
-        fluid: &LbmSolver<f64>,
+        fluid: &Fluid,
         h: f64,
         dt: f64,
         force: &mut [Vec2],

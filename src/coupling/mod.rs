@@ -14,7 +14,7 @@ use crate::dem::{DemError, DemSolver};
 pub use ibm_phase::{IbmCoupling, InternalMass};
 
 use crate::imb::{DiskGeometry, ImbCoupling};
-use crate::lbm::{FieldStats, LbmError, LbmSolver, MonitorLimits};
+use crate::lbm::{FieldStats, Fluid, LbmError, MonitorLimits};
 use crate::math::Vec2;
 use crate::units::UnitSystem;
 
@@ -368,7 +368,7 @@ impl ParticlePhase {
 
 /// A runnable simulation: the fluid, its scales and its schedule.
 pub struct Simulation {
-    fluid: LbmSolver<f64>,
+    fluid: Fluid,
     particles: Option<ParticlePhase>,
     units: UnitSystem,
     total_steps: u64,
@@ -382,7 +382,7 @@ pub struct Simulation {
 impl Simulation {
     /// A simulation of `total_steps` steps of `fluid`, observed every `observe_every` steps.
     pub fn new(
-        fluid: LbmSolver<f64>,
+        fluid: Fluid,
         units: UnitSystem,
         total_steps: u64,
         monitor: MonitorConfig,
@@ -414,7 +414,7 @@ impl Simulation {
     }
 
     /// The fluid solver.
-    pub fn fluid(&self) -> &LbmSolver<f64> {
+    pub fn fluid(&self) -> &Fluid {
         &self.fluid
     }
 

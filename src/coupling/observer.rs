@@ -2,7 +2,7 @@
 //! continue / stop / error semantics of ripgrep's `Sink`).
 
 use crate::coupling::stage::StageTimings;
-use crate::lbm::{FieldStats, LbmSolver};
+use crate::lbm::{FieldStats, Fluid};
 use crate::units::UnitSystem;
 
 /// What the observer wants the run to do next.
@@ -25,7 +25,7 @@ pub struct Frame<'a> {
     /// Unit scales.
     pub units: &'a UnitSystem,
     /// The fluid, for observers that read fields.
-    pub fluid: &'a LbmSolver<f64>,
+    pub fluid: &'a Fluid,
     /// The particles and their hydrodynamic forces, when the scene has any.
     pub particles: Option<&'a crate::coupling::ParticlePhase>,
     /// Field statistics, present on monitor steps.

@@ -10,11 +10,13 @@
 //!   profile as `u_w`;
 //! - a pressure outlet uses anti-bounce-back,
 //!   `f_i = −f*_ī + 2 w_i ρ_w [1 + (c_i·u_w)²/(2c_s⁴) − u_w²/(2c_s²)]` (Ginzburg et al. 2008;
-//!   Krüger et al. 2017, eq. 5.53), with `u_w` the cell's own velocity.
+//!   Krüger et al. 2017, eq. 5.53), with `u_w` the cell's own velocity (the shifted form
+//!   stores `f − w`, so its `1` becomes `1 − ρ_b/ρ_w`).
 //!
 //! Where a diagonal source crosses two sides (a corner), a wall wins over an open side and an
 //! open side over a periodic one.
 
+use crate::lbm::Representation;
 use crate::lbm::lattice::{C, OPPOSITE, W};
 use crate::math::Real;
 
@@ -122,7 +124,8 @@ pub(crate) enum EdgeRule<T> {
     /// Bounce-back with `2 w_i ρ₀ c_i·u / c_s²` precomputed per node along the side and per
     /// direction.
     Bounce(Vec<[T; 9]>),
-    AntiBounce(T),
+    /// Anti-bounce-back at density `ρ_w`, with `ρ_w − ρ_b` precomputed in `f64`.
+    AntiBounce(T, T),
 }
 
 /// The boundary rules of the four sides, ready for the streaming kernel.
@@ -136,6 +139,8 @@ pub(crate) struct Edges<T> {
     top: EdgeRule<T>,
     /// Corner priority of left, right, bottom, top ([`Boundary`]'s wall > open > periodic).
     priority: [u8; 4],
+    /// Rest density `ρ_b` of the stored populations ([`crate::lbm::Representation`]).
+    base: T,
 }
 
 fn bounce_terms<T: Real>(u: [f64; 2]) -> [T; 9] {
@@ -147,14 +152,16 @@ fn bounce_terms<T: Real>(u: [f64; 2]) -> [T; 9] {
     t
 }
 
-fn rule<T: Real>(b: &Boundary, len: usize) -> EdgeRule<T> {
+fn rule<T: Real>(b: &Boundary, len: usize, base: f64) -> EdgeRule<T> {
     match b {
         Boundary::Periodic => EdgeRule::Periodic,
         Boundary::Wall { velocity } => EdgeRule::Bounce(vec![bounce_terms(*velocity); len]),
         Boundary::VelocityInlet { profile } => {
             EdgeRule::Bounce(profile.iter().map(|u| bounce_terms(*u)).collect())
         }
-        Boundary::PressureOutlet { density } => EdgeRule::AntiBounce(T::from_f64(*density)),
+        Boundary::PressureOutlet { density } => {
+            EdgeRule::AntiBounce(T::from_f64(*density), T::from_f64(*density - base))
+        }
     }
 }
 
@@ -172,14 +179,18 @@ fn wrap(i: i64, n: usize) -> usize {
 }
 
 impl<T: Real> Edges<T> {
-    pub fn new(nx: usize, ny: usize, b: &Boundaries) -> Self {
+    /// The rules of `b` for populations stored in `repr`. Bounce-back is the same in both
+    /// forms (`w_ī = w_i`); anti-bounce-back subtracts `2 w_i ρ_b` from its equilibrium term.
+    pub fn new(nx: usize, ny: usize, b: &Boundaries, repr: Representation) -> Self {
+        let base = repr.base::<f64>();
         Edges {
             nx,
             ny,
-            left: rule(&b.left, ny),
-            right: rule(&b.right, ny),
-            bottom: rule(&b.bottom, nx),
-            top: rule(&b.top, nx),
+            left: rule(&b.left, ny, base),
+            right: rule(&b.right, ny, base),
+            bottom: rule(&b.bottom, nx, base),
+            top: rule(&b.top, nx, base),
+            base: T::from_f64(base),
             priority: [
                 b.left.priority(),
                 b.right.priority(),
@@ -231,7 +242,7 @@ impl<T: Real> Edges<T> {
             Some((rule, _, along)) => match rule {
                 EdgeRule::Periodic => Link::Cell(wrap(sx, self.nx), wrap(sy, self.ny)),
                 EdgeRule::Bounce(terms) => Link::Bounce(terms[along][i]),
-                EdgeRule::AntiBounce(rho_w) => Link::AntiBounce(*rho_w),
+                EdgeRule::AntiBounce(rho_w, excess) => Link::AntiBounce(*rho_w, *excess),
             },
         }
     }
@@ -241,7 +252,7 @@ impl<T: Real> Edges<T> {
     pub fn has_anti_bounce(&self) -> bool {
         [&self.left, &self.right, &self.bottom, &self.top]
             .iter()
-            .any(|r| matches!(r, EdgeRule::AntiBounce(_)))
+            .any(|r| matches!(r, EdgeRule::AntiBounce(..)))
     }
 
     /// Resolves `f_i(x, y, t+1)` for one direction `i` given a reader of post-collision values
@@ -261,9 +272,9 @@ impl<T: Real> Edges<T> {
         match self.link(x, y, i) {
             Link::Cell(sx, sy) => get(sx, sy, i),
             Link::Bounce(term) => get(x, y, OPPOSITE[i]) + term,
-            Link::AntiBounce(rho_w) => {
+            Link::AntiBounce(rho_w, excess) => {
                 let (ux, uy) = *own_velocity.get_or_insert_with(|| {
-                    let mut rho = T::ZERO;
+                    let mut rho = self.base;
                     let mut jx = T::ZERO;
                     let mut jy = T::ZERO;
                     for k in 0..9 {
@@ -279,7 +290,7 @@ impl<T: Real> Edges<T> {
                 let usq = ux * ux + uy * uy;
                 let w = T::from_f64(2.0 * W[i]);
                 -get(x, y, OPPOSITE[i])
-                    + w * rho_w * (T::ONE + T::from_f64(4.5) * cu * cu - T::from_f64(1.5) * usq)
+                    + w * (excess + rho_w * (T::from_f64(4.5) * cu * cu - T::from_f64(1.5) * usq))
             }
         }
     }
@@ -292,6 +303,6 @@ pub(crate) enum Link<T> {
     Cell(usize, usize),
     /// Bounced back at a wall or inlet: the cell's own opposite population plus this term.
     Bounce(T),
-    /// Anti-bounce-back at a pressure outlet of this lattice density.
-    AntiBounce(T),
+    /// Anti-bounce-back at a pressure outlet of this lattice density `ρ_w` (and `ρ_w − ρ_b`).
+    AntiBounce(T, T),
 }

@@ -6,6 +6,7 @@
 //! forcing term is `S_i = w_i [(c_i − u)/c_s² + (c_i·u) c_i/c_s⁴]·F` (their eq. 19), weighted
 //! by `(1 − ω/2)` for each relaxed part.
 
+use crate::lbm::Representation;
 use crate::lbm::lattice::W;
 use crate::math::Real;
 
@@ -110,11 +111,15 @@ pub fn moments<T: Real>(f: &[T; 9]) -> (T, T, T) {
     (rho, jx, jy)
 }
 
-/// One equilibrium population `w_i ρ [1 + 3 c·u + 9/2 (c·u)² − 3/2 u²]`, given `c·u` and
-/// `3/2 u²` (Qian et al. 1992; Krüger et al. 2017, eq. 3.54).
+/// One equilibrium population as stored, `f_i^eq − w_i ρ_b = w_i [s + ρ (3 c·u + 9/2 (c·u)² −
+/// 3/2 u²)]` (Qian et al. 1992; Krüger et al. 2017, eq. 3.54), given the stored density sum
+/// `s = ρ − ρ_b`, the density `ρ`, `c·u` and `3/2 u²`. With the raw representation (`ρ_b =
+/// 0`, `s = ρ`) this is the equilibrium itself; with the shifted one (`ρ_b = 1`) it is the
+/// deviation from the rest state, whose digits a short float keeps (see
+/// [`crate::lbm::Representation`]).
 #[inline(always)]
-pub(crate) fn feq_i<T: Real>(i: usize, rho: T, cu: T, usq15: T) -> T {
-    T::from_f64(W[i]) * rho * (T::ONE + T::from_f64(3.0) * cu + T::from_f64(4.5) * cu * cu - usq15)
+pub(crate) fn feq_i<T: Real>(i: usize, s: T, rho: T, cu: T, usq15: T) -> T {
+    T::from_f64(W[i]) * (s + rho * (T::from_f64(3.0) * cu + T::from_f64(4.5) * cu * cu - usq15))
 }
 
 /// One Guo source term `w_i [3 (c_i·F − u·F) + 9 (c_i·u)(c_i·F)]`, given `c·u`, `c·F`, `u·F`.
@@ -126,8 +131,15 @@ fn guo_i<T: Real>(i: usize, cu: T, cf: T, uf: T) -> T {
 /// Second-order equilibrium `f_i^eq(ρ, u)` of one cell.
 #[inline(always)]
 pub fn equilibrium<T: Real>(rho: T, ux: T, uy: T) -> [T; 9] {
+    equilibrium_stored(rho, rho, ux, uy)
+}
+
+/// The equilibrium as stored with rest density `ρ_b`: `f_i^eq(ρ, u) − w_i ρ_b`, given
+/// `s = ρ − ρ_b` (computed by the caller where it is exact) and `ρ`.
+#[inline(always)]
+pub fn equilibrium_stored<T: Real>(s: T, rho: T, ux: T, uy: T) -> [T; 9] {
     let usq15 = T::from_f64(1.5) * (ux * ux + uy * uy);
-    std::array::from_fn(|i| feq_i(i, rho, dot_c(i, ux, uy), usq15))
+    std::array::from_fn(|i| feq_i(i, s, rho, dot_c(i, ux, uy), usq15))
 }
 
 /// Guo's forcing term without its relaxation weight:
@@ -138,20 +150,25 @@ pub fn guo_source<T: Real>(ux: T, uy: T, fx: T, fy: T) -> [T; 9] {
     std::array::from_fn(|i| guo_i(i, dot_c(i, ux, uy), dot_c(i, fx, fy), uf))
 }
 
-/// Block moments: `ρ`, and `u = (j + F/2)/ρ` (Guo et al. 2002, eq. 20).
+/// Block moments: the stored density sum `s`, `ρ = ρ_b + s`, and `u = (j + F/2)/ρ` (Guo et
+/// al. 2002, eq. 20), for rest density `base` (`ρ_b`).
 #[inline(always)]
 fn block_velocity<T: Real, const L: usize>(
     f: &[[T; L]; 9],
     force: Option<&[[T; L]; 2]>,
-) -> ([T; L], [T; L], [T; L]) {
+    base: T,
+) -> ([T; L], [T; L], [T; L], [T; L]) {
+    let mut sum = [T::ZERO; L];
     let mut rho = [T::ZERO; L];
     let mut ux = [T::ZERO; L];
     let mut uy = [T::ZERO; L];
     let half = T::from_f64(0.5);
     for l in 0..L {
         let cell: [T; 9] = std::array::from_fn(|i| f[i][l]);
-        let (r, jx, jy) = moments(&cell);
+        let (s, jx, jy) = moments(&cell);
+        let r = base + s;
         let inv = T::ONE / r;
+        sum[l] = s;
         rho[l] = r;
         match force {
             Some(fc) => {
@@ -164,7 +181,7 @@ fn block_velocity<T: Real, const L: usize>(
             }
         }
     }
-    (rho, ux, uy)
+    (sum, rho, ux, uy)
 }
 
 /// Block `3/2 u²` and `u·F` (zero without force).
@@ -190,26 +207,36 @@ fn block_usq_uf<T: Real, const L: usize>(
 pub struct Bgk<T> {
     omega: T,
     force_weight: T,
+    base: T,
 }
 
 impl<T: Real> Bgk<T> {
     /// BGK with relaxation time `τ` (> ½).
     pub fn new(tau: f64) -> Self {
         let omega = 1.0 / tau;
-        Bgk { omega: T::from_f64(omega), force_weight: T::from_f64(1.0 - 0.5 * omega) }
+        Bgk {
+            omega: T::from_f64(omega),
+            force_weight: T::from_f64(1.0 - 0.5 * omega),
+            base: T::ZERO,
+        }
+    }
+
+    /// The same operator on populations stored in `repr`.
+    pub fn stored(self, repr: Representation) -> Self {
+        Bgk { base: repr.base(), ..self }
     }
 }
 
 impl<T: Real> Collide<T> for Bgk<T> {
     #[inline(always)]
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
-        let (rho, ux, uy) = block_velocity(f, force);
+        let (s, rho, ux, uy) = block_velocity(f, force, self.base);
         let (usq15, uf) = block_usq_uf(&ux, &uy, force);
         macro_rules! relax {
             ($i:literal) => {
                 for l in 0..L {
                     let cu = dot_c($i, ux[l], uy[l]);
-                    let feq = feq_i($i, rho[l], cu, usq15[l]);
+                    let feq = feq_i($i, s[l], rho[l], cu, usq15[l]);
                     let relaxed = f[$i][l] + self.omega * (feq - f[$i][l]);
                     f[$i][l] = match force {
                         Some(fc) => {
@@ -242,6 +269,7 @@ pub struct Trt<T> {
     omega_m: T,
     weight_p: T,
     weight_m: T,
+    base: T,
 }
 
 impl<T: Real> Trt<T> {
@@ -254,18 +282,24 @@ impl<T: Real> Trt<T> {
             omega_m: T::from_f64(om),
             weight_p: T::from_f64(1.0 - 0.5 * op),
             weight_m: T::from_f64(1.0 - 0.5 * om),
+            base: T::ZERO,
         }
+    }
+
+    /// The same operator on populations stored in `repr`.
+    pub fn stored(self, repr: Representation) -> Self {
+        Trt { base: repr.base(), ..self }
     }
 }
 
 impl<T: Real> Collide<T> for Trt<T> {
     #[inline(always)]
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
-        let (rho, ux, uy) = block_velocity(f, force);
+        let (s, rho, ux, uy) = block_velocity(f, force, self.base);
         let half = T::from_f64(0.5);
         let (usq15, uf) = block_usq_uf(&ux, &uy, force);
         for l in 0..L {
-            let feq0 = feq_i(0, rho[l], T::ZERO, usq15[l]);
+            let feq0 = feq_i(0, s[l], rho[l], T::ZERO, usq15[l]);
             let mut v = f[0][l] - self.omega_p * (f[0][l] - feq0);
             if force.is_some() {
                 v += self.weight_p * guo_i(0, T::ZERO, T::ZERO, uf[l]);
@@ -276,11 +310,14 @@ impl<T: Real> Collide<T> for Trt<T> {
             ($i:literal, $o:literal) => {
                 for l in 0..L {
                     let cu = dot_c($i, ux[l], uy[l]);
-                    let e_i = feq_i($i, rho[l], cu, usq15[l]);
-                    let e_o = feq_i($o, rho[l], -cu, usq15[l]);
+                    // The even and odd parts of feq_i (w_ī = w_i): w [s + ρ (9/2 (c·u)² −
+                    // 3/2 u²)] and w ρ 3 c·u.
+                    let w = T::from_f64(W[$i]);
+                    let e_p = w * (s[l] + rho[l] * (T::from_f64(4.5) * cu * cu - usq15[l]));
+                    let e_m = w * (rho[l] * (T::from_f64(3.0) * cu));
                     let (fi, fo) = (f[$i][l], f[$o][l]);
-                    let dp = self.omega_p * (half * (fi + fo) - half * (e_i + e_o));
-                    let dm = self.omega_m * (half * (fi - fo) - half * (e_i - e_o));
+                    let dp = self.omega_p * (half * (fi + fo) - e_p);
+                    let dm = self.omega_m * (half * (fi - fo) - e_m);
                     let (mut ai, mut ao) = (fi - dp - dm, fo - dp + dm);
                     if let Some(fc) = force {
                         let cf = dot_c($i, fc[0][l], fc[1][l]);
@@ -313,6 +350,7 @@ pub struct Mrt<T> {
     s_eps: T,
     s_q: T,
     s_nu: T,
+    base: T,
 }
 
 impl<T: Real> Mrt<T> {
@@ -323,7 +361,13 @@ impl<T: Real> Mrt<T> {
             s_eps: T::from_f64(rates.s_eps),
             s_q: T::from_f64(rates.s_q),
             s_nu: T::from_f64(1.0 / tau),
+            base: T::ZERO,
         }
+    }
+
+    /// The same operator on populations stored in `repr`.
+    pub fn stored(self, repr: Representation) -> Self {
+        Mrt { base: repr.base(), ..self }
     }
 }
 
@@ -337,7 +381,10 @@ impl<T: Real> Collide<T> for Mrt<T> {
         for l in 0..L {
             let axis = f[1][l] + f[2][l] + f[3][l] + f[4][l];
             let diag = f[5][l] + f[6][l] + f[7][l] + f[8][l];
-            let rho = f[0][l] + axis + diag;
+            // Moments of the stored populations; those of the rest state `w_i ρ_b` are
+            // `(ρ_b, −2ρ_b, ρ_b, 0, …)`, so only `e` and `ε` of the equilibrium change.
+            let sum = f[0][l] + axis + diag;
+            let rho = self.base + sum;
             let e = -four * f[0][l] - axis + two * diag;
             let eps = four * f[0][l] - two * axis + diag;
             let dx = f[5][l] - f[6][l] - f[7][l] + f[8][l];
@@ -355,8 +402,8 @@ impl<T: Real> Collide<T> for Mrt<T> {
                 None => (jx * inv, jy * inv),
             };
             let u2 = ux * ux + uy * uy;
-            let e_eq = rho * (three * u2 - two);
-            let eps_eq = rho * (T::ONE - three * u2);
+            let e_eq = three * rho * u2 - two * sum;
+            let eps_eq = sum - three * rho * u2;
             let qx_eq = -rho * ux;
             let qy_eq = -rho * uy;
             let pxx_eq = rho * (ux * ux - uy * uy);

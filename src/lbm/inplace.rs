@@ -67,7 +67,7 @@ pub(crate) fn post_collision<T: Real>(
         } else {
             match edges.link(x, y, OPPOSITE[k]) {
                 Link::Cell(dx, dy) => a.get(dx, dy, k),
-                Link::Bounce(term) | Link::AntiBounce(term) => a.get(x, y, OPPOSITE[k]) - term,
+                Link::Bounce(term) | Link::AntiBounce(term, _) => a.get(x, y, OPPOSITE[k]) - term,
             }
         }
     })
@@ -246,7 +246,7 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     };
     let mut f: [T; Q] = std::array::from_fn(|i| match edges.link(x, y, i) {
         Link::Cell(sx, sy) => read(idx(sx, sy, OPPOSITE[i])),
-        Link::Bounce(term) | Link::AntiBounce(term) => read(idx(x, y, i)) + term,
+        Link::Bounce(term) | Link::AntiBounce(term, _) => read(idx(x, y, i)) + term,
     });
     let pre = (F::SOLIDS && force.solid_row(y * edges.nx + x)).then_some(f);
     op.collide(&mut f, F::FORCED.then(|| force.at(y * edges.nx + x)));
@@ -256,7 +256,7 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     for i in 0..Q {
         match edges.link(x, y, OPPOSITE[i]) {
             Link::Cell(dx, dy) => write(idx(dx, dy, i), f[i]),
-            Link::Bounce(term) | Link::AntiBounce(term) => {
+            Link::Bounce(term) | Link::AntiBounce(term, _) => {
                 write(idx(x, y, OPPOSITE[i]), f[i] + term)
             }
         }
@@ -266,13 +266,14 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lbm::Representation;
     use crate::lbm::boundary::{Boundaries, Boundary};
     use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt};
     use crate::lbm::distributions::noisy_lattice;
     use crate::lbm::kernel::{FieldForce, stream_collide};
 
     fn compare<Op: Collide<f64>>(b: &Boundaries, op: &Op, nx: usize, ny: usize) {
-        let edges = Edges::<f64>::new(nx, ny, b);
+        let edges = Edges::<f64>::new(nx, ny, b, Representation::Raw);
         let start = noisy_lattice(nx, ny, 99);
         let fx: Vec<f64> = (0..nx * ny).map(|k| 1e-5 * (k % 7) as f64).collect();
         let fy: Vec<f64> = (0..nx * ny).map(|k| -1e-5 * (k % 5) as f64).collect();

@@ -248,13 +248,14 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lbm::Representation;
     use crate::lbm::boundary::{Boundaries, Boundary};
     use crate::lbm::collision::{Bgk, Mrt, MrtRates, Trt, equilibrium};
     use crate::lbm::distributions::noisy_lattice;
 
     fn compare<Op: Collide<f64>>(b: &Boundaries, op: &Op) {
         let (nx, ny) = (37, 11);
-        let edges = Edges::<f64>::new(nx, ny, b);
+        let edges = Edges::<f64>::new(nx, ny, b, Representation::Raw);
         let src = noisy_lattice(nx, ny, 12345);
         let fx: Vec<f64> = (0..nx * ny).map(|k| 1e-5 * (k % 7) as f64).collect();
         let fy: Vec<f64> = (0..nx * ny).map(|k| -1e-5 * (k % 5) as f64).collect();
@@ -294,7 +295,7 @@ mod tests {
     fn uniform_periodic_state_is_steady() {
         // A uniform equilibrium in a periodic box is a fixed point of stream + collide.
         let (nx, ny) = (13, 4);
-        let edges = Edges::<f64>::new(nx, ny, &Boundaries::periodic());
+        let edges = Edges::<f64>::new(nx, ny, &Boundaries::periodic(), Representation::Raw);
         let mut src = Distributions::zeros(nx, ny);
         let feq = equilibrium(1.0, 0.05, -0.02);
         for y in 0..ny {

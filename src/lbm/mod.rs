@@ -12,6 +12,7 @@
 pub mod boundary;
 pub mod collision;
 pub mod distributions;
+mod fluid;
 mod inplace;
 mod kernel;
 pub mod lattice;
@@ -23,6 +24,7 @@ use thiserror::Error;
 pub use boundary::{Boundaries, Boundary, Side};
 pub use collision::{CollisionModel, MrtRates};
 pub use distributions::Distributions;
+pub use fluid::{Fluid, Precision};
 pub use monitor::{FieldStats, MonitorLimits, Quantity, Violation};
 pub use psm::SolidCell;
 
@@ -30,7 +32,7 @@ use crate::math::Real;
 use boundary::Edges;
 #[cfg(test)]
 use collision::Collide;
-use collision::{Bgk, Mrt, Trt, equilibrium};
+use collision::{Bgk, Mrt, Trt, equilibrium_stored};
 use kernel::{FieldForce, NoForce, UniformForce, stream_collide};
 use lattice::Q;
 
@@ -75,6 +77,39 @@ pub enum LbmError {
         /// What would help.
         hint: String,
     },
+}
+
+/// How the populations are held in memory.
+///
+/// The shifted form stores `f_i − w_i` (the rest state `ρ = 1, u = 0` subtracted): the stored
+/// values are the small deviations that carry the flow, so a 32-bit float keeps about seven
+/// significant digits of them instead of seven digits of numbers near `w_i`, where the flow
+/// of a low-Mach run lives in the last two or three (Skordos 1993, Phys. Rev. E 48:4823;
+/// Lehmann et al. 2022, Phys. Rev. E 106:015308, §II.C). Collision, boundary rules and the
+/// partially saturated update are written in terms of the stored sum `s = ρ − ρ_b`, so both
+/// forms run through the same kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Representation {
+    /// `f_i` themselves (`ρ_b = 0`).
+    Raw,
+    /// `f_i − w_i` (`ρ_b = 1`).
+    Shifted,
+}
+
+impl Representation {
+    /// The rest density `ρ_b` subtracted from the stored populations (0 or 1).
+    #[inline(always)]
+    pub fn base<T: Real>(self) -> T {
+        match self {
+            Representation::Raw => T::ZERO,
+            Representation::Shifted => T::ONE,
+        }
+    }
+
+    /// The default for a storage float: shifted for floats shorter than 64 bits.
+    pub fn default_for<T: Real>() -> Self {
+        if T::BYTES < 8 { Representation::Shifted } else { Representation::Raw }
+    }
 }
 
 /// How populations move between cells.
@@ -151,6 +186,7 @@ pub struct LbmSolver<T: Real = f64> {
     solids: Option<psm::SolidMap>,
     steps: u64,
     streaming: Streaming,
+    repr: Representation,
 }
 
 impl<T: Real> LbmSolver<T> {
@@ -173,11 +209,22 @@ impl<T: Real> LbmSolver<T> {
         Self::with_streaming(params, streaming, initial)
     }
 
-    /// As [`LbmSolver::new`] with a chosen streaming pattern ([`Streaming::InPlace`] is the
-    /// default where the boundaries allow it).
+    /// As [`LbmSolver::with_representation`] with the storage float's default form
+    /// ([`Representation::default_for`]: shifted for `f32`, raw for `f64`).
     pub fn with_streaming(
         params: FluidParams,
         streaming: Streaming,
+        initial: impl Fn(usize, usize) -> (f64, f64, f64),
+    ) -> Result<Self, LbmError> {
+        Self::with_representation(params, streaming, Representation::default_for::<T>(), initial)
+    }
+
+    /// As [`LbmSolver::new`] with a chosen streaming pattern ([`Streaming::InPlace`] is the
+    /// default where the boundaries allow it) and storage form.
+    pub fn with_representation(
+        params: FluidParams,
+        streaming: Streaming,
+        repr: Representation,
         initial: impl Fn(usize, usize) -> (f64, f64, f64),
     ) -> Result<Self, LbmError> {
         let (nx, ny) = (params.nx, params.ny);
@@ -196,22 +243,27 @@ impl<T: Real> LbmSolver<T> {
             return Err(LbmError::InvalidParams("periodic sides must come in pairs".into()));
         }
         let op = match params.collision {
-            CollisionModel::Bgk => Operator::Bgk(Bgk::new(params.tau)),
-            CollisionModel::Trt { magic } => Operator::Trt(Trt::new(params.tau, magic)),
-            CollisionModel::Mrt(rates) => Operator::Mrt(Mrt::new(params.tau, rates)),
+            CollisionModel::Bgk => Operator::Bgk(Bgk::new(params.tau).stored(repr)),
+            CollisionModel::Trt { magic } => {
+                Operator::Trt(Trt::new(params.tau, magic).stored(repr))
+            }
+            CollisionModel::Mrt(rates) => Operator::Mrt(Mrt::new(params.tau, rates).stored(repr)),
         };
+        let base = repr.base::<f64>();
         let mut f = Distributions::zeros(nx, ny);
         for y in 0..ny {
             for x in 0..nx {
                 let (rho, ux, uy) = initial(x, y);
                 let [bx, by] = params.body_force;
-                let feq = equilibrium(rho, ux - 0.5 * bx / rho, uy - 0.5 * by / rho);
+                // `ρ − ρ_b` in f64 before rounding to the storage float.
+                let feq =
+                    equilibrium_stored(rho - base, rho, ux - 0.5 * bx / rho, uy - 0.5 * by / rho);
                 for (i, v) in feq.iter().enumerate() {
                     f.set(x, y, i, T::from_f64(*v));
                 }
             }
         }
-        let edges = Edges::new(nx, ny, &params.boundaries);
+        let edges = Edges::new(nx, ny, &params.boundaries, repr);
         let (f, scratch) = match streaming {
             Streaming::Pull => (f, Distributions::zeros(nx, ny)),
             Streaming::InPlace => {
@@ -233,7 +285,13 @@ impl<T: Real> LbmSolver<T> {
             solids: None,
             steps: 0,
             streaming,
+            repr,
         })
+    }
+
+    /// How the populations are stored.
+    pub fn representation(&self) -> Representation {
+        self.repr
     }
 
     /// The parameters the solver was built with.
@@ -246,7 +304,8 @@ impl<T: Real> LbmSolver<T> {
         self.steps
     }
 
-    /// The post-collision populations at the current step, in the row-blocked layout.
+    /// The post-collision populations at the current step as stored (see
+    /// [`LbmSolver::representation`]), in the row-blocked layout.
     pub fn distributions(&self) -> Distributions<T> {
         match self.streaming {
             Streaming::Pull => self.f.clone(),
@@ -294,6 +353,7 @@ impl<T: Real> LbmSolver<T> {
         let body = (T::from_f64(bx), T::from_f64(by));
         let uniform = bx != 0.0 || by != 0.0;
         let even = self.steps.is_multiple_of(2);
+        let base = self.repr.base::<f64>();
         macro_rules! sweep {
             ($op:expr, $force:expr) => {
                 match self.streaming {
@@ -309,7 +369,7 @@ impl<T: Real> LbmSolver<T> {
         macro_rules! with_solids {
             ($op:expr, $force:expr) => {
                 match solids {
-                    Some(map) => sweep!($op, &psm::Psm { inner: $force, map }),
+                    Some(map) => sweep!($op, &psm::Psm { inner: $force, map, base }),
                     None => sweep!($op, $force),
                 }
             };
@@ -368,7 +428,7 @@ impl<T: Real> LbmSolver<T> {
                     Operator::Trt(op) => op.collide(&mut fluid, forced.then_some(tf)),
                     Operator::Mrt(op) => op.collide(&mut fluid, forced.then_some(tf)),
                 }
-                psm::collide_psm(f, &fluid, force, cell)
+                psm::collide_psm(f, &fluid, force, cell, self.repr.base())
             })
             .collect();
         exchange.clear();
@@ -385,8 +445,8 @@ impl<T: Real> LbmSolver<T> {
     /// velocity the collision will use is `(j + F/2)/ρ` with the force `F` on the cell then.
     pub fn streamed_moments(&self, x: usize, y: usize) -> (f64, f64, f64) {
         let f = self.pre_collision(x, y);
-        let (rho, jx, jy) = collision::moments(&f);
-        (rho.to_f64(), jx.to_f64(), jy.to_f64())
+        let (sum, jx, jy) = collision::moments(&f);
+        (self.repr.base::<f64>() + sum.to_f64(), jx.to_f64(), jy.to_f64())
     }
 
     /// Pre-collision populations `f_i(x, y)` of the coming step (streamed, boundary rules
@@ -403,7 +463,7 @@ impl<T: Real> LbmSolver<T> {
             Streaming::InPlace if self.steps.is_multiple_of(2) => self.f.cell(x, y),
             Streaming::InPlace => std::array::from_fn(|i| match self.edges.link(x, y, i) {
                 boundary::Link::Cell(sx, sy) => self.f.get(sx, sy, lattice::OPPOSITE[i]),
-                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t) => {
+                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t, _) => {
                     self.f.get(x, y, i) + t
                 }
             }),
@@ -420,7 +480,7 @@ impl<T: Real> LbmSolver<T> {
             Streaming::InPlace if even => self.f.set(x, y, o, v),
             Streaming::InPlace => match self.edges.link(x, y, o) {
                 boundary::Link::Cell(dx, dy) => self.f.set(dx, dy, i, v),
-                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t) => {
+                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t, _) => {
                     self.f.set(x, y, o, v + t)
                 }
             },
@@ -461,8 +521,8 @@ impl<T: Real> LbmSolver<T> {
     /// Density and velocity `(ρ, u_x, u_y)` of cell `(x, y)` at the current step.
     pub fn macroscopic(&self, x: usize, y: usize) -> (f64, f64, f64) {
         let f = self.post_collision(x, y);
-        let (rho, jx, jy) = collision::moments(&f);
-        let (rho, jx, jy) = (rho.to_f64(), jx.to_f64(), jy.to_f64());
+        let (sum, jx, jy) = collision::moments(&f);
+        let (rho, jx, jy) = (self.repr.base::<f64>() + sum.to_f64(), jx.to_f64(), jy.to_f64());
         let (fx, fy) = self.force_at(x, y);
         (rho, (jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
     }
@@ -475,7 +535,7 @@ impl<T: Real> LbmSolver<T> {
             ((jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
         };
         let cell = |x: usize, y: usize| self.post_collision(x, y);
-        monitor::scan(&cell, nx, self.params.ny, &velocity, limits)
+        monitor::scan(&cell, self.repr.base(), nx, self.params.ny, &velocity, limits)
     }
 
     /// Field statistics, or [`LbmError::Diverged`] with a hint if a cell is outside `limits`.
@@ -559,6 +619,94 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn the_shifted_form_is_the_raw_one_up_to_rounding() {
+        // Storing f − w changes only where the rest state is added back: every model, both
+        // streaming patterns, bounce-back, a velocity inlet, a pressure outlet, a force field
+        // and partially saturated cells must give the same flow to rounding.
+        let (nx, ny) = (23, 9);
+        let channel = Boundaries {
+            left: Boundary::Periodic,
+            right: Boundary::Periodic,
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.03, 0.0] },
+        };
+        let open = Boundaries {
+            left: Boundary::VelocityInlet { profile: vec![[0.02, 0.0]; ny] },
+            right: Boundary::PressureOutlet { density: 1.001 },
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.0, 0.0] },
+        };
+        let cases = [
+            (channel.clone(), Streaming::InPlace),
+            (channel, Streaming::Pull),
+            (open, Streaming::Pull),
+        ];
+        let models = [
+            CollisionModel::Bgk,
+            CollisionModel::Trt { magic: 0.25 },
+            CollisionModel::Mrt(MrtRates::default()),
+        ];
+        for collision in models {
+            for (boundaries, streaming) in &cases {
+                let params = FluidParams {
+                    nx,
+                    ny,
+                    tau: 0.7,
+                    collision,
+                    boundaries: boundaries.clone(),
+                    body_force: [1e-6, 0.0],
+                };
+                let init = |x: usize, y: usize| {
+                    (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 9.0), -0.002)
+                };
+                let make = |repr| {
+                    let mut s = LbmSolver::<f64>::with_representation(
+                        params.clone(),
+                        *streaming,
+                        repr,
+                        init,
+                    )
+                    .expect("solver");
+                    for y in 0..ny {
+                        for x in 0..nx {
+                            s.force_field_mut().add(x, y, 1e-5 * (x % 3) as f64, -1e-5);
+                        }
+                    }
+                    s
+                };
+                let mut raw = make(Representation::Raw);
+                let mut shifted = make(Representation::Shifted);
+                let (mut e1, mut e2) = (Vec::new(), Vec::new());
+                for step in 0..20 {
+                    let cells = solid_cells(nx, ny, step);
+                    raw.step_with_solids(&cells, &mut e1);
+                    shifted.step_with_solids(&cells, &mut e2);
+                    for (a, b) in e1.iter().zip(&e2) {
+                        assert!((a[0] - b[0]).abs() < 1e-14 && (a[1] - b[1]).abs() < 1e-14);
+                    }
+                }
+                let what = format!("{collision:?} {streaming:?} {:?}", boundaries.right);
+                let mut moved = 0.0f64;
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let (r1, ux1, uy1) = raw.macroscopic(x, y);
+                        let (r2, ux2, uy2) = shifted.macroscopic(x, y);
+                        assert!((r1 - r2).abs() < 1e-13, "{what}: ρ at ({x}, {y})");
+                        assert!((ux1 - ux2).abs() < 1e-13 && (uy1 - uy2).abs() < 1e-13, "{what}");
+                        moved = moved.max(ux1.abs());
+                        let (f, g) = (raw.post_collision(x, y), shifted.post_collision(x, y));
+                        for i in 0..Q {
+                            assert!((f[i] - lattice::W[i] - g[i]).abs() < 1e-14, "{what}");
+                        }
+                    }
+                }
+                assert!(moved > 1e-3, "{what}: the flow moved");
+                assert_eq!(shifted.representation(), Representation::Shifted);
+            }
+        }
     }
 
     #[test]

@@ -103,9 +103,11 @@ struct Partial {
 
 /// Scans a lattice given a reader of each cell's post-collision populations and a velocity
 /// correction
-/// `(ρ, j) → u` that removes the half force. Returns the stats, and the first violation if any.
+/// `(ρ, j) → u` that removes the half force; `base` is the rest density `ρ_b` of the stored
+/// form ([`crate::lbm::Representation`]). Returns the stats, and the first violation if any.
 pub(crate) fn scan<T: Real>(
     cell: &(impl Fn(usize, usize) -> [T; Q] + Sync),
+    base: f64,
     nx: usize,
     ny: usize,
     velocity: &(impl Fn(usize, f64, f64, f64) -> (f64, f64) + Sync),
@@ -126,16 +128,17 @@ pub(crate) fn scan<T: Real>(
             };
             let mut first = None;
             for x in 0..nx {
-                let mut rho = 0.0;
+                let mut sum = 0.0;
                 let mut jx = 0.0;
                 let mut jy = 0.0;
                 let f = cell(x, y);
                 for i in 0..Q {
                     let v = f[i].to_f64();
-                    rho += v;
+                    sum += v;
                     jx += C[i][0] as f64 * v;
                     jy += C[i][1] as f64 * v;
                 }
+                let rho = base + sum;
                 let (ux, uy) = velocity(y * nx + x, rho, jx, jy);
                 let u2 = ux * ux + uy * uy;
                 p.mass += rho;

@@ -13,7 +13,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use crate::lbm::collision::{dot_c, equilibrium, feq_i, moments};
+use crate::lbm::collision::{dot_c, equilibrium_stored, feq_i, moments};
 use crate::lbm::kernel::ForceSource;
 use crate::lbm::lattice::{C, OPPOSITE, Q};
 use crate::math::Real;
@@ -32,21 +32,25 @@ pub struct SolidCell {
 }
 
 /// The partially saturated update of one cell: `f` pre-collision, `fluid` the fluid
-/// collision's result for the same `f`, `force` the force density on the cell. Returns the
-/// post-collision populations and the force on the solid.
+/// collision's result for the same `f`, `force` the force density on the cell, `base` the rest
+/// density `ρ_b` of the stored form ([`crate::lbm::Representation`]; `Ω^S` and `Δ` are
+/// differences, the same in both forms). Returns the post-collision populations and the force
+/// on the solid.
 #[inline(always)]
 pub fn collide_psm<T: Real>(
     f: &[T; Q],
     fluid: &[T; Q],
     force: (f64, f64),
     cell: &SolidCell,
+    base: f64,
 ) -> ([T; Q], [f64; 2]) {
     let fd: [f64; Q] = std::array::from_fn(|i| f[i].to_f64());
-    let (rho, jx, jy) = moments(&fd);
+    let (sum, jx, jy) = moments(&fd);
+    let rho = base + sum;
     let ux = (jx + 0.5 * force.0) / rho;
     let uy = (jy + 0.5 * force.1) / rho;
-    let feq_u = equilibrium(rho, ux, uy);
-    let feq_s = equilibrium(rho, cell.velocity[0], cell.velocity[1]);
+    let feq_u = equilibrium_stored(sum, rho, ux, uy);
+    let feq_s = equilibrium_stored(sum, rho, cell.velocity[0], cell.velocity[1]);
     let b = cell.weight;
     let mut out = [T::ZERO; Q];
     let mut momentum = [0.0; 2];
@@ -71,6 +75,7 @@ fn collide_psm_lanes<T: Real, const L: usize>(
     force: &[[f64; L]; 2],
     weight: &[f64; L],
     us: &[[f64; L]; 2],
+    base: f64,
 ) -> [[f64; L]; 2] {
     // Plain loops over fixed-size arrays (closures in `array::from_fn` here were left as calls).
     let mut fd = [[0.0f64; L]; Q];
@@ -79,6 +84,7 @@ fn collide_psm_lanes<T: Real, const L: usize>(
             fd[i][l] = pre[i][l].to_f64();
         }
     }
+    let mut sum = [0.0; L];
     let mut rho = [0.0; L];
     let mut ux = [0.0; L];
     let mut uy = [0.0; L];
@@ -97,9 +103,11 @@ fn collide_psm_lanes<T: Real, const L: usize>(
             + fd[8][l];
         let jx = fd[1][l] - fd[3][l] + fd[5][l] - fd[6][l] - fd[7][l] + fd[8][l];
         let jy = fd[2][l] - fd[4][l] + fd[5][l] + fd[6][l] - fd[7][l] - fd[8][l];
-        rho[l] = r;
-        ux[l] = (jx + 0.5 * force[0][l]) / r;
-        uy[l] = (jy + 0.5 * force[1][l]) / r;
+        let r_full = base + r;
+        sum[l] = r;
+        rho[l] = r_full;
+        ux[l] = (jx + 0.5 * force[0][l]) / r_full;
+        uy[l] = (jy + 0.5 * force[1][l]) / r_full;
         u2[l] = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);
         s2[l] = 1.5 * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
     }
@@ -107,8 +115,8 @@ fn collide_psm_lanes<T: Real, const L: usize>(
     let mut feq_s = [[0.0f64; L]; Q];
     for i in 0..Q {
         for l in 0..L {
-            feq_u[i][l] = feq_i(i, rho[l], dot_c(i, ux[l], uy[l]), u2[l]);
-            feq_s[i][l] = feq_i(i, rho[l], dot_c(i, us[0][l], us[1][l]), s2[l]);
+            feq_u[i][l] = feq_i(i, sum[l], rho[l], dot_c(i, ux[l], uy[l]), u2[l]);
+            feq_s[i][l] = feq_i(i, sum[l], rho[l], dot_c(i, us[0][l], us[1][l]), s2[l]);
         }
     }
     let mut m = [[0.0; L]; 2];
@@ -225,6 +233,8 @@ pub(crate) struct Psm<'a, F> {
     pub inner: &'a F,
     /// The covered cells.
     pub map: &'a SolidMap,
+    /// Rest density `ρ_b` of the stored populations.
+    pub base: f64,
 }
 
 impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
@@ -259,7 +269,7 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
             (0.0, 0.0)
         };
         let solid = SolidCell { x: 0, y: 0, weight: b, velocity: self.map.velocity[cell] };
-        let (out, fs) = collide_psm(pre, post, force, &solid);
+        let (out, fs) = collide_psm(pre, post, force, &solid, self.base);
         *post = out;
         let [a, c] = &self.map.exchange[cell];
         a.store(fs[0].to_bits(), Ordering::Relaxed);
@@ -290,7 +300,7 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
             us[1][l] = v[l][1];
             w[l] = weight[l];
         }
-        let exchange = collide_psm_lanes(pre, post, &force, &w, &us);
+        let exchange = collide_psm_lanes(pre, post, &force, &w, &us, self.base);
         for l in 0..L {
             if w[l] != 0.0 {
                 let [a, c] = &self.map.exchange[cell + l];
@@ -304,6 +314,7 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lbm::collision::equilibrium;
 
     #[test]
     fn a_fully_solid_cell_takes_the_solid_velocity() {
@@ -312,7 +323,7 @@ mod tests {
         let cell = SolidCell { x: 0, y: 0, weight: 1.0, velocity: [0.02, -0.01] };
         let mut f = equilibrium(1.0, -0.03, 0.0);
         for _ in 0..3 {
-            let (out, _) = collide_psm::<f64>(&f, &f, (0.0, 0.0), &cell);
+            let (out, _) = collide_psm::<f64>(&f, &f, (0.0, 0.0), &cell, 0.0);
             f = out;
         }
         let (rho, jx, jy) = moments(&f);
@@ -326,12 +337,12 @@ mod tests {
         let f = equilibrium(1.01, 0.02, 0.01);
         let fluid: [f64; Q] = std::array::from_fn(|i| f[i] * (1.0 + 1e-3 * i as f64));
         let free = SolidCell { x: 0, y: 0, weight: 0.0, velocity: [0.0, 0.0] };
-        let (out, force) = collide_psm::<f64>(&f, &fluid, (0.0, 0.0), &free);
+        let (out, force) = collide_psm::<f64>(&f, &fluid, (0.0, 0.0), &free, 0.0);
         assert_eq!(out, fluid);
         assert_eq!(force, [0.0, 0.0]);
         // A half-covered cell: the fluid gains exactly what the solid loses.
         let half = SolidCell { weight: 0.4, velocity: [0.05, 0.0], ..free };
-        let (out, force) = collide_psm::<f64>(&f, &f, (0.0, 0.0), &half);
+        let (out, force) = collide_psm::<f64>(&f, &f, (0.0, 0.0), &half, 0.0);
         let (_, jx0, jy0) = moments(&f);
         let (_, jx1, jy1) = moments(&out);
         assert!((jx1 - jx0 + force[0]).abs() < 1e-15 && (jy1 - jy0 + force[1]).abs() < 1e-15);

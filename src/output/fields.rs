@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 
 use crate::imb::for_each_covered_cell;
-use crate::lbm::LbmSolver;
+use crate::lbm::Fluid;
 use crate::scenario::FieldKind;
 use crate::units::UnitSystem;
 
@@ -21,7 +21,7 @@ pub struct DiskShapes<'a> {
 /// Samples `fields` of `fluid` on every `stride`-th cell; returns the packed little-endian
 /// float32 bytes and the grid's `(columns, rows)`.
 pub fn sample(
-    fluid: &LbmSolver<f64>,
+    fluid: &Fluid,
     units: &UnitSystem,
     fields: &[FieldKind],
     stride: usize,
@@ -111,9 +111,9 @@ fn solid_fraction(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lbm::{Boundaries, CollisionModel, FluidParams};
+    use crate::lbm::{Boundaries, CollisionModel, FluidParams, Precision};
 
-    fn shear(nx: usize, ny: usize, k: f64) -> LbmSolver<f64> {
+    fn shear(nx: usize, ny: usize, k: f64) -> Fluid {
         let params = FluidParams {
             nx,
             ny,
@@ -123,7 +123,7 @@ mod tests {
             body_force: [0.0, 0.0],
         };
         // u_x = k·y, u_y = 0: vorticity −k everywhere away from the wrap.
-        LbmSolver::new(params, |_, y| (1.0, k * y as f64, 0.0)).expect("solver")
+        Fluid::new(params, Precision::F64, |_, y| (1.0, k * y as f64, 0.0)).expect("solver")
     }
 
     fn floats(b: &[u8]) -> Vec<f32> {

@@ -597,6 +597,7 @@ fn scenario_metadata(v: &Validated, info: &RecorderInfo) -> mcap::records::Metad
     put("dt_s", format!("{:e}", d.dt));
     put("tau", d.tau.to_string());
     put("collision", d.collision.clone());
+    put("precision", d.precision.clone());
     put("steps", d.steps.to_string());
     let (coupling, count) = match &v.particles {
         None => ("none", 0),

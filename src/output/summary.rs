@@ -22,6 +22,8 @@ pub struct LatticeSummary {
     pub mach_max: f64,
     /// Collision model.
     pub collision: String,
+    /// Storage float of the populations (`f64`, `f32`).
+    pub precision: String,
 }
 
 /// Fluid state at the end of the run (SI units).
@@ -148,6 +150,7 @@ impl RunSummary {
                 tau: v.derived.tau,
                 mach_max: s.max_mach(),
                 collision: v.derived.collision.clone(),
+                precision: v.derived.precision.clone(),
             },
             fluid: FluidSummary {
                 mean_velocity: [

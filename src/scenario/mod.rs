@@ -22,7 +22,7 @@ pub use validate::{
 use crate::coupling::{IbmCoupling, Method, ParticlePhase, Simulation};
 use crate::dem::{DemParams, DemSolver, ParticleSet, WallSet};
 use crate::imb::ImbCoupling;
-use crate::lbm::{LbmError, LbmSolver};
+use crate::lbm::{Fluid, LbmError};
 
 /// Why a scenario was not accepted.
 #[derive(Debug, Error)]
@@ -125,7 +125,7 @@ impl Validated {
     /// Builds the simulation the scenario describes.
     pub fn build(&self) -> Result<Simulation, LbmError> {
         let initial = self.initial.clone();
-        let fluid = LbmSolver::<f64>::new(self.fluid.clone(), |x, y| initial.at(x, y))?;
+        let fluid = Fluid::new(self.fluid.clone(), self.precision, |x, y| initial.at(x, y))?;
         let sim = Simulation::new(
             fluid,
             self.units,

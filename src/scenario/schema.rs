@@ -137,6 +137,10 @@ pub struct FluidSpec {
     /// Collision model (default `trt`).
     #[serde(default)]
     pub collision: CollisionSpec,
+    /// Storage float of the populations (default `f64`; `f32` halves the lattice's memory
+    /// and traffic, stored as deviations from the rest state).
+    #[serde(default)]
+    pub precision: PrecisionSpec,
     /// TRT magic parameter Λ (default 3/16: viscosity-independent wall position).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trt_magic: Option<f64>,
@@ -170,6 +174,17 @@ pub enum CollisionSpec {
     Trt,
     /// Multiple relaxation times (Lallemand & Luo), rates `mrt_rates`.
     Mrt,
+}
+
+/// Storage float of the populations.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PrecisionSpec {
+    /// 64-bit floats.
+    #[default]
+    F64,
+    /// 32-bit floats, equilibrium-shifted (`f_i − w_i` stored).
+    F32,
 }
 
 /// MRT relaxation rates (dimensionless, each in (0, 2)).

@@ -6,8 +6,8 @@ use serde_json::{Value, json};
 
 use super::schema::{
     BoundarySpec, CollisionSpec, CouplingMethodSpec, FieldSpec, InitialSpec, InternalMassSpec,
-    KernelSpec, OutputSpec, ParticleSpec, ProfileSpec, RelaxationSpec, ScenarioFile, VERSION,
-    WeightingSpec,
+    KernelSpec, OutputSpec, ParticleSpec, PrecisionSpec, ProfileSpec, RelaxationSpec, ScenarioFile,
+    VERSION, WeightingSpec,
 };
 use crate::coupling::InternalMass;
 use crate::coupling::MonitorConfig;
@@ -16,7 +16,7 @@ use crate::ibm::{DeltaKernel, ForcingConfig, Relaxation};
 use crate::imb::Weighting;
 use crate::lbm::{
     Boundaries, Boundary, CollisionModel, FluidParams, MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT,
-    MonitorLimits, MrtRates, Side,
+    MonitorLimits, MrtRates, Precision, Side,
 };
 use crate::math::Vec2;
 use crate::units::{UnitSystem, cell_reynolds};
@@ -118,6 +118,8 @@ pub struct Derived {
     pub steps: u64,
     /// Collision model name.
     pub collision: String,
+    /// Storage float of the populations (`f64`, `f32`).
+    pub precision: String,
     /// Body force in lattice units.
     pub body_force_lattice: [f64; 2],
     /// Lattice memory [bytes] (two population buffers).
@@ -133,6 +135,8 @@ pub struct Validated {
     pub units: UnitSystem,
     /// Fluid parameters (lattice units).
     pub fluid: FluidParams,
+    /// Storage float of the populations (default f64).
+    pub precision: Precision,
     /// Initial velocity field rule (lattice units).
     pub initial: InitialState,
     /// Monitor settings.
@@ -1135,7 +1139,8 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                 json!(mach),
             );
         }
-        let lattice_bytes = (nx as u64) * (ny as u64) * 9 * 8 * 2;
+        let lattice_bytes =
+            (nx as u64) * (ny as u64) * 9 * precision_of(fl.precision).bytes() as u64 * 2;
         if lattice_bytes > limits.max_lattice_bytes {
             c.error(
                 "/domain/spacing",
@@ -1168,6 +1173,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             domain_reynolds: peak_velocity * d.width.min(d.height) / fl.viscosity,
             steps,
             collision: collision.name().into(),
+            precision: precision_of(fl.precision).name().into(),
             body_force_lattice: accel,
             lattice_bytes,
         };
@@ -1238,6 +1244,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     }
     match result {
         Some((units, fluid, initial, monitor, derived)) => Ok(Validated {
+            precision: precision_of(file.fluid.precision),
             observe_every: output.every,
             output,
             file,
@@ -1250,5 +1257,13 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
             particles,
         }),
         None => Err(c.issues),
+    }
+}
+
+/// The solver's precision for the wire form's.
+fn precision_of(p: PrecisionSpec) -> Precision {
+    match p {
+        PrecisionSpec::F64 => Precision::F64,
+        PrecisionSpec::F32 => Precision::F32,
     }
 }
