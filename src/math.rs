@@ -5,8 +5,8 @@ use std::fmt::Debug;
 use std::iter::Sum;
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
-/// A floating-point type the lattice can be stored in (`f64` today; `f32` is accepted by the
-/// kernels so that reduced-precision storage needs no kernel rewrite).
+/// A floating-point type the lattice can be stored in (`f64`, or `f32` in the shifted form:
+/// [`crate::lbm::Precision`]).
 ///
 /// The arithmetic is IEEE-754 without contraction, so results are reproducible bit for bit
 /// whatever the vector width or thread count.

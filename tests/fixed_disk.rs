@@ -44,3 +44,47 @@ fn a_fixed_disk_is_dragged_downstream_and_balances_the_driving_force() {
         assert!((fx / want - 1.0).abs() < 1e-6, "{method}: drag {fx:e} N/m vs G·A = {want:e}");
     }
 }
+
+#[test]
+fn a_fixed_bed_sums_its_forces_only_on_observed_steps_and_they_are_the_same() {
+    // A fixed bed's hydrodynamic force is read by observers only, so it is reduced on the steps
+    // they see; on those steps it must equal, bit for bit, the force of a run observed every
+    // step (and the flow must not notice either way).
+    use slurry::coupling::{Control, FnObserver, Frame};
+    let run = |every: u64| {
+        let mut v =
+            scenario::parse_value(scenario::bundled("packed-bed").expect("bundled")).expect("json");
+        for s in [
+            "domain.width=0.004",
+            "domain.height=0.004",
+            "time.duration=0.01",
+            "time.tau=1.5",
+            "fluid.viscosity=1e-4",
+            "monitor.every=1000000",
+            &format!("output.every={every}"),
+            "particles=[{\"type\":\"disk\",\"position\":[0.001,0.002],\"radius\":0.0006,\"density\":3000,\"fixed\":true},{\"type\":\"disk\",\"position\":[0.003,0.001],\"radius\":0.0005,\"density\":3000,\"fixed\":true}]",
+        ] {
+            scenario::apply_override(&mut v, s).expect("override");
+        }
+        let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+        let mut sim = valid.build().expect("build");
+        let mut seen = Vec::new();
+        let mut obs = FnObserver(|f: &Frame<'_>| -> Result<Control, std::convert::Infallible> {
+            let pp = f.particles.expect("particles");
+            seen.push((f.step, pp.hydro_force().to_vec()));
+            Ok(Control::Continue)
+        });
+        let report = sim.run(&mut obs);
+        assert_eq!(report.status, RunStatus::Completed);
+        (seen, sim.fluid().velocity_field())
+    };
+    let (every, u1) = run(1);
+    let (sparse, u7) = run(7);
+    assert!(sparse.len() > 10 && every.len() > 7 * (sparse.len() - 2));
+    for (step, f) in sparse.iter().filter(|(s, _)| *s > 0) {
+        let (_, g) = every.iter().find(|(s, _)| s == step).expect("the same step");
+        assert_eq!(f, g, "step {step}");
+        assert!(f.iter().all(|v| v.x > 0.0), "dragged downstream at step {step}");
+    }
+    assert_eq!(u1, u7);
+}

@@ -14,7 +14,7 @@ use crate::dem::{DemError, DemSolver};
 pub use ibm_phase::{IbmCoupling, InternalMass};
 
 use crate::imb::{DiskGeometry, ImbCoupling};
-use crate::lbm::{FieldStats, Fluid, LbmError, MonitorLimits};
+use crate::lbm::{FieldStats, Fluid, LbmError, MonitorLimits, Solids};
 use crate::math::Vec2;
 use crate::units::UnitSystem;
 
@@ -26,6 +26,8 @@ pub struct ParticlePhase {
     substeps: u32,
     all_fixed: bool,
     mapped: bool,
+    /// Whether the fluid holds the current solid cells (IMB).
+    on_lattice: bool,
     exchange: Vec<[f64; 2]>,
     force_lattice: Vec<Vec2>,
     torque_lattice: Vec<f64>,
@@ -55,6 +57,7 @@ impl ParticlePhase {
             substeps: substeps.max(1),
             all_fixed,
             mapped: false,
+            on_lattice: false,
             exchange: Vec::new(),
             force_lattice: vec![Vec2::ZERO; n],
             torque_lattice: vec![0.0; n],
@@ -473,7 +476,13 @@ impl Simulation {
             }
         }
         while self.fluid.steps() < self.total_steps {
-            if let Err(e) = self.coupled_step() {
+            // Whether an observer will see the coming step (then fixed particles need their
+            // hydrodynamic force; otherwise nothing reads it).
+            let next = self.fluid.steps() + 1;
+            let seen = next.is_multiple_of(self.observe_every)
+                || next.is_multiple_of(self.monitor.every)
+                || next == self.total_steps;
+            if let Err(e) = self.coupled_step(seen) {
                 return RunStatus::ParticlesFailed(e);
             }
             let t1 = Instant::now();
@@ -516,8 +525,9 @@ impl Simulation {
         RunStatus::Completed
     }
 
-    /// One step of the stages that move the physics (1–4 of [`stage`]).
-    fn coupled_step(&mut self) -> Result<(), ParticleError> {
+    /// One step of the stages that move the physics (1–4 of [`stage`]); `seen`: whether an
+    /// observer will see its result.
+    fn coupled_step(&mut self, seen: bool) -> Result<(), ParticleError> {
         let Some(pp) = self.particles.as_mut() else {
             let t0 = Instant::now();
             self.fluid.step();
@@ -553,8 +563,19 @@ impl Simulation {
         }
         let t1 = Instant::now();
         self.timings.add(Stage::MapSolids, t1 - t0);
+        // A fixed bed's force is read only by observers: the exchange is summed on the
+        // steps they see, and its cells are handed over once.
+        let forces = !pp.all_fixed || seen;
         match &pp.method {
-            Method::Imb(imb) => self.fluid.step_with_solids(imb.cells(), &mut pp.exchange),
+            Method::Imb(imb) => {
+                let solids = if pp.all_fixed && pp.on_lattice {
+                    Solids::Unchanged
+                } else {
+                    Solids::Cells(imb.cells())
+                };
+                self.fluid.step_solids(solids, forces.then_some(&mut pp.exchange));
+                pp.on_lattice = true;
+            }
             Method::Ibm(_) => self.fluid.step(),
         }
         let t2 = Instant::now();
@@ -569,7 +590,9 @@ impl Simulation {
                 &mut pp.torque_lattice,
             );
         }
-        pp.reduce(&self.units);
+        if forces {
+            pp.reduce(&self.units);
+        }
         let t3 = Instant::now();
         self.timings.add(Stage::HydroForces, t3 - t2);
         if !pp.all_fixed {

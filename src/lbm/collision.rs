@@ -102,7 +102,8 @@ pub fn dot_c<T: Real>(i: usize, vx: T, vy: T) -> T {
     }
 }
 
-/// Density and momentum `(ρ, j_x, j_y)` of a cell, summed in a fixed order.
+/// Zeroth and first moments `(Σ f_i, j_x, j_y)` of a cell, summed in a fixed order: the density
+/// and momentum of raw populations; of shifted ones, `ρ − 1` and the momentum.
 #[inline(always)]
 pub fn moments<T: Real>(f: &[T; 9]) -> (T, T, T) {
     let rho = f[0] + f[1] + f[2] + f[3] + f[4] + f[5] + f[6] + f[7] + f[8];

@@ -7,7 +7,8 @@
 use crate::lbm::lattice::Q;
 use crate::math::Real;
 
-/// Populations `f_i(x, y)` of a `nx × ny` D2Q9 lattice (lattice units).
+/// Populations `f_i(x, y)` of a `nx × ny` D2Q9 lattice as stored (lattice units; `f_i` or
+/// `f_i − w_i`, see [`crate::lbm::Representation`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Distributions<T> {
     nx: usize,

@@ -2,10 +2,11 @@
 //!
 //! The kernels are generic over the storage float; the coupling, the observers and the
 //! recorder are not, and read the fluid only through `f64` values. `Fluid` is the closed set of
-//! monomorphised solvers with the methods they use, dispatched once per call (never per cell).
+//! monomorphised solvers with the methods they use: a step or a field dispatches once, a
+//! per-cell read-out once per cell (a predictable branch beside the nine loads it makes).
 
 use crate::lbm::{
-    FieldStats, FluidParams, LbmError, LbmSolver, MonitorLimits, Representation, SolidCell,
+    FieldStats, FluidParams, LbmError, LbmSolver, MonitorLimits, Representation, SolidCell, Solids,
     Streaming, Violation,
 };
 
@@ -16,8 +17,9 @@ pub enum Precision {
     #[default]
     F64,
     /// 32-bit IEEE floats in the shifted form ([`Representation::Shifted`]): half the memory
-    /// and memory traffic; collisions and boundary rules in 32-bit arithmetic, the
-    /// partially saturated update and every read-out in 64-bit.
+    /// and memory traffic of the populations; collisions and boundary rules in 32-bit
+    /// arithmetic, the partially saturated update and the read-outs (density, velocity) in
+    /// 64-bit from the widened populations.
     F32,
 }
 
@@ -111,6 +113,11 @@ impl Fluid {
     /// [`LbmSolver::step_with_solids`].
     pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
         each!(self, s => s.step_with_solids(solids, exchange))
+    }
+
+    /// [`LbmSolver::step_solids`].
+    pub fn step_solids(&mut self, solids: Solids<'_>, exchange: Option<&mut Vec<[f64; 2]>>) {
+        each!(self, s => s.step_solids(solids, exchange))
     }
 
     /// [`LbmSolver::streamed_moments`].

@@ -67,7 +67,10 @@ pub(crate) fn post_collision<T: Real>(
         } else {
             match edges.link(x, y, OPPOSITE[k]) {
                 Link::Cell(dx, dy) => a.get(dx, dy, k),
-                Link::Bounce(term) | Link::AntiBounce(term, _) => a.get(x, y, OPPOSITE[k]) - term,
+                Link::Bounce(term) => a.get(x, y, OPPOSITE[k]) - term,
+                Link::AntiBounce(..) => unreachable!(
+                    "in-place streaming has no pressure outlets (refused at construction)"
+                ),
             }
         }
     })
@@ -246,7 +249,10 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     };
     let mut f: [T; Q] = std::array::from_fn(|i| match edges.link(x, y, i) {
         Link::Cell(sx, sy) => read(idx(sx, sy, OPPOSITE[i])),
-        Link::Bounce(term) | Link::AntiBounce(term, _) => read(idx(x, y, i)) + term,
+        Link::Bounce(term) => read(idx(x, y, i)) + term,
+        Link::AntiBounce(..) => {
+            unreachable!("in-place streaming has no pressure outlets (refused at construction)")
+        }
     });
     let pre = (F::SOLIDS && force.solid_row(y * edges.nx + x)).then_some(f);
     op.collide(&mut f, F::FORCED.then(|| force.at(y * edges.nx + x)));
@@ -256,8 +262,9 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     for i in 0..Q {
         match edges.link(x, y, OPPOSITE[i]) {
             Link::Cell(dx, dy) => write(idx(dx, dy, i), f[i]),
-            Link::Bounce(term) | Link::AntiBounce(term, _) => {
-                write(idx(x, y, OPPOSITE[i]), f[i] + term)
+            Link::Bounce(term) => write(idx(x, y, OPPOSITE[i]), f[i] + term),
+            Link::AntiBounce(..) => {
+                unreachable!("in-place streaming has no pressure outlets (refused at construction)")
             }
         }
     }

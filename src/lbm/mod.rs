@@ -1,10 +1,12 @@
 //! The D2Q9 lattice Boltzmann fluid solver.
 //!
-//! [`LbmSolver`] owns the populations (two [`Distributions`] buffers, swapped every step), the
-//! optional per-cell force field that a coupling writes into, and the boundary rules. Each
-//! [`LbmSolver::step`] is one fused pull stream–collide sweep with Guo forcing. The stored state
+//! [`LbmSolver`] owns the populations (one [`Distributions`] buffer streamed in place, or two
+//! swapped every step where a pressure outlet needs the pull pattern), the optional per-cell
+//! force field that a coupling writes into, and the boundary rules. Each [`LbmSolver::step`] is
+//! one fused stream–collide sweep with Guo forcing. The stored state
 //! is post-collision, so the macroscopic fields at the current time are
-//! `ρ = Σ f*_i`, `u = (Σ f*_i c_i − F/2)/ρ`.
+//! `ρ = ρ_b + Σ f*_i`, `u = (Σ f*_i c_i − F/2)/ρ`, where `ρ_b` is 0 for raw storage and 1 for
+//! the shifted form ([`Representation`]), which stores `f_i − w_i`.
 //!
 //! Units: everything here is in lattice units (`h = Δt = 1`, reference density 1); see
 //! [`crate::units`] for the conversion.
@@ -26,7 +28,7 @@ pub use collision::{CollisionModel, MrtRates};
 pub use distributions::Distributions;
 pub use fluid::{Fluid, Precision};
 pub use monitor::{FieldStats, MonitorLimits, Quantity, Violation};
-pub use psm::SolidCell;
+pub use psm::{SOLID_MAP_BYTES_PER_CELL, SolidCell};
 
 use crate::math::Real;
 use boundary::Edges;
@@ -131,6 +133,15 @@ impl Streaming {
     }
 }
 
+/// The solid cells handed to [`LbmSolver::step_solids`].
+#[derive(Clone, Copy, Debug)]
+pub enum Solids<'a> {
+    /// These cells, each at most once.
+    Cells(&'a [SolidCell]),
+    /// The cells of the previous call, unchanged (none before the first).
+    Unchanged,
+}
+
 /// Per-cell force density written by couplings (lattice units), added to the body force.
 #[derive(Clone, Debug)]
 pub struct ForceField<T> {
@@ -191,8 +202,9 @@ pub struct LbmSolver<T: Real = f64> {
 
 impl<T: Real> LbmSolver<T> {
     /// A solver whose cells start at equilibrium with `initial(x, y) = (ρ, u_x, u_y)` (lattice
-    /// units, at cell centres). The stored populations are `f^eq(ρ, u − F/(2ρ))` with the body
-    /// force `F`, so that the reported velocity at step 0 is exactly `u`.
+    /// units, at cell centres). The stored populations are `f^eq(ρ, u − F/(2ρ)) − w_i ρ_b`
+    /// with the body force `F` (computed in `f64`, then rounded), so that the reported velocity
+    /// at step 0 is exactly `u`.
     pub fn new(
         params: FluidParams,
         initial: impl Fn(usize, usize) -> (f64, f64, f64),
@@ -397,12 +409,25 @@ impl<T: Real> LbmSolver<T> {
     /// the stream–collide sweep: one pass over the lattice, whatever the number of covered
     /// cells.
     pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
+        self.step_solids(Solids::Cells(solids), Some(exchange));
+    }
+
+    /// [`LbmSolver::step_with_solids`] for a coupling that knows more: [`Solids::Unchanged`]
+    /// reuses the last call's cells without looking at them (a fixed bed), and `exchange =
+    /// None` skips the force on the solid (nobody reads it this step). With `Some`, it gets
+    /// the force from each cell in the order they were last given.
+    pub fn step_solids(&mut self, solids: Solids<'_>, exchange: Option<&mut Vec<[f64; 2]>>) {
         let (nx, ny) = (self.params.nx, self.params.ny);
         let mut map = self.solids.take().unwrap_or_else(|| psm::SolidMap::new(nx, ny));
-        map.set(solids);
+        if let Solids::Cells(cells) = solids {
+            map.set(cells);
+        }
+        map.record_exchange = exchange.is_some();
         self.sweep(Some(&map));
-        exchange.clear();
-        exchange.extend(solids.iter().map(|c| map.exchange(c)));
+        if let Some(exchange) = exchange {
+            exchange.clear();
+            exchange.extend(map.cells().iter().map(|c| map.exchange(c)));
+        }
         self.solids = Some(map);
     }
 
@@ -444,9 +469,9 @@ impl<T: Real> LbmSolver<T> {
     /// collide at cell `(x, y)` (streamed, boundary rules applied; lattice units). The
     /// velocity the collision will use is `(j + F/2)/ρ` with the force `F` on the cell then.
     pub fn streamed_moments(&self, x: usize, y: usize) -> (f64, f64, f64) {
-        let f = self.pre_collision(x, y);
+        let f = self.pre_collision(x, y).map(Real::to_f64);
         let (sum, jx, jy) = collision::moments(&f);
-        (self.repr.base::<f64>() + sum.to_f64(), jx.to_f64(), jy.to_f64())
+        (self.repr.base::<f64>() + sum, jx, jy)
     }
 
     /// Pre-collision populations `f_i(x, y)` of the coming step (streamed, boundary rules
@@ -463,9 +488,10 @@ impl<T: Real> LbmSolver<T> {
             Streaming::InPlace if self.steps.is_multiple_of(2) => self.f.cell(x, y),
             Streaming::InPlace => std::array::from_fn(|i| match self.edges.link(x, y, i) {
                 boundary::Link::Cell(sx, sy) => self.f.get(sx, sy, lattice::OPPOSITE[i]),
-                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t, _) => {
-                    self.f.get(x, y, i) + t
-                }
+                boundary::Link::Bounce(t) => self.f.get(x, y, i) + t,
+                boundary::Link::AntiBounce(..) => unreachable!(
+                    "in-place streaming has no pressure outlets (refused at construction)"
+                ),
             }),
         }
     }
@@ -480,9 +506,10 @@ impl<T: Real> LbmSolver<T> {
             Streaming::InPlace if even => self.f.set(x, y, o, v),
             Streaming::InPlace => match self.edges.link(x, y, o) {
                 boundary::Link::Cell(dx, dy) => self.f.set(dx, dy, i, v),
-                boundary::Link::Bounce(t) | boundary::Link::AntiBounce(t, _) => {
-                    self.f.set(x, y, o, v + t)
-                }
+                boundary::Link::Bounce(t) => self.f.set(x, y, o, v + t),
+                boundary::Link::AntiBounce(..) => unreachable!(
+                    "in-place streaming has no pressure outlets (refused at construction)"
+                ),
             },
         }
     }
@@ -520,9 +547,9 @@ impl<T: Real> LbmSolver<T> {
 
     /// Density and velocity `(ρ, u_x, u_y)` of cell `(x, y)` at the current step.
     pub fn macroscopic(&self, x: usize, y: usize) -> (f64, f64, f64) {
-        let f = self.post_collision(x, y);
+        let f = self.post_collision(x, y).map(Real::to_f64);
         let (sum, jx, jy) = collision::moments(&f);
-        let (rho, jx, jy) = (self.repr.base::<f64>() + sum.to_f64(), jx.to_f64(), jy.to_f64());
+        let rho = self.repr.base::<f64>() + sum;
         let (fx, fy) = self.force_at(x, y);
         (rho, (jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
     }

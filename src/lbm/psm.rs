@@ -140,6 +140,9 @@ fn collide_psm_lanes<T: Real, const L: usize>(
     m
 }
 
+/// Bytes per lattice cell of the solid map (weight, solid velocity, exchange).
+pub const SOLID_MAP_BYTES_PER_CELL: usize = 8 + 16 + 16;
+
 /// The solid cells of a step as per-cell arrays the fused kernels read: weight, solid velocity,
 /// and the force on the solid each covered cell produced (stored as `f64` bits in atomics, so
 /// the row-parallel kernels write their disjoint cells without `unsafe`; relaxed stores, read
@@ -154,6 +157,8 @@ pub(crate) struct SolidMap {
     last: Vec<SolidCell>,
     /// Covered cells per row.
     rows: Vec<u32>,
+    /// Whether the sweep stores the force on the solid (set per step by the solver).
+    pub(crate) record_exchange: bool,
 }
 
 impl SolidMap {
@@ -168,22 +173,19 @@ impl SolidMap {
             active: Vec::new(),
             last: Vec::new(),
             rows: vec![0; ny],
+            record_exchange: true,
         }
     }
 
     /// Bytes held.
     pub(crate) fn bytes(&self) -> usize {
-        self.weight.len() * (8 + 16 + 16)
+        self.weight.len() * SOLID_MAP_BYTES_PER_CELL
             + self.active.capacity() * 8
             + self.last.capacity() * std::mem::size_of::<SolidCell>()
     }
 
-    /// Replaces the covered cells by `cells` (each cell at most once); nothing to do when they
-    /// are the last call's (fixed disks).
+    /// Replaces the covered cells by `cells` (each cell at most once).
     pub(crate) fn set(&mut self, cells: &[SolidCell]) {
-        if self.last == cells {
-            return;
-        }
         self.last.clear();
         self.last.extend_from_slice(cells);
         for &k in &self.active {
@@ -198,6 +200,11 @@ impl SolidMap {
             self.rows[c.y] += 1;
             self.active.push(k);
         }
+    }
+
+    /// The covered cells as last set.
+    pub(crate) fn cells(&self) -> &[SolidCell] {
+        &self.last
     }
 
     /// The force on the solid from `cell` in the last sweep (zero for a weight of zero).
@@ -222,6 +229,7 @@ impl Clone for SolidMap {
             active: self.active.clone(),
             last: self.last.clone(),
             rows: self.rows.clone(),
+            record_exchange: self.record_exchange,
         }
     }
 }
@@ -271,6 +279,9 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         let solid = SolidCell { x: 0, y: 0, weight: b, velocity: self.map.velocity[cell] };
         let (out, fs) = collide_psm(pre, post, force, &solid, self.base);
         *post = out;
+        if !self.map.record_exchange {
+            return;
+        }
         let [a, c] = &self.map.exchange[cell];
         a.store(fs[0].to_bits(), Ordering::Relaxed);
         c.store(fs[1].to_bits(), Ordering::Relaxed);
@@ -301,6 +312,9 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
             w[l] = weight[l];
         }
         let exchange = collide_psm_lanes(pre, post, &force, &w, &us, self.base);
+        if !self.map.record_exchange {
+            return;
+        }
         for l in 0..L {
             if w[l] != 0.0 {
                 let [a, c] = &self.map.exchange[cell + l];

@@ -122,7 +122,9 @@ pub struct Derived {
     pub precision: String,
     /// Body force in lattice units.
     pub body_force_lattice: [f64; 2],
-    /// Lattice memory [bytes] (two population buffers).
+    /// Lattice memory [bytes]: the population buffers (one streamed in place, two with a
+    /// pressure outlet) in the storage precision, plus the solid map of IMB or the force
+    /// field of IBM when the scene has particles.
     pub lattice_bytes: u64,
 }
 
@@ -1139,8 +1141,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                 json!(mach),
             );
         }
-        let lattice_bytes =
-            (nx as u64) * (ny as u64) * 9 * precision_of(fl.precision).bytes() as u64 * 2;
+        let lattice_bytes = lattice_bytes_per_cell(&file) * (nx as u64) * (ny as u64);
         if lattice_bytes > limits.max_lattice_bytes {
             c.error(
                 "/domain/spacing",
@@ -1258,6 +1259,22 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         }),
         None => Err(c.issues),
     }
+}
+
+/// Bytes per cell of the fluid a scenario builds (see [`Derived::lattice_bytes`]).
+fn lattice_bytes_per_cell(file: &ScenarioFile) -> u64 {
+    let b = &file.domain.boundaries;
+    let outlet = [&b.left, &b.right, &b.bottom, &b.top]
+        .iter()
+        .any(|s| matches!(s, BoundarySpec::PressureOutlet { .. }));
+    let float = precision_of(file.fluid.precision).bytes() as u64;
+    let buffers = if outlet { 2 } else { 1 };
+    let coupling = match (disk_count(&file.particles), file.coupling.method) {
+        (0, _) => 0,
+        (_, CouplingMethodSpec::Imb) => crate::lbm::SOLID_MAP_BYTES_PER_CELL as u64,
+        (_, CouplingMethodSpec::Ibm) => 2 * float,
+    };
+    buffers * 9 * float + coupling
 }
 
 /// The solver's precision for the wire form's.

@@ -19,6 +19,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use thiserror::Error;
 
+use crate::lbm::Precision;
+
 pub use plan::{Axis, MAX_POINTS, Point, product};
 pub use reference::{
     LANDING_GAP, Probe, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
@@ -139,9 +141,11 @@ impl Sweep {
             let best = results
                 .iter()
                 .filter(|r| r.status == "completed")
+                // Most cell updates, then the wider storage float, then the slowest.
                 .max_by(|a, b| {
-                    (a.cell_updates, a.wall_time)
-                        .partial_cmp(&(b.cell_updates, b.wall_time))
+                    let wide = |r: &PointResult| u8::from(r.precision == Precision::F64.name());
+                    (a.cell_updates, wide(a), a.wall_time)
+                        .partial_cmp(&(b.cell_updates, wide(b), b.wall_time))
                         .unwrap_or(std::cmp::Ordering::Equal)
                 })
                 .map(|r| r.index);
@@ -156,8 +160,8 @@ impl Sweep {
                 if tied > 1 {
                     reference_note = Some(format!(
                         "{tied} completed runs share the most cell updates; the slowest of them \
-                         (run {i}) is the reference, and runs of other settings are judged \
-                         against it"
+                         in the widest storage (run {i}) is the reference, and runs of other \
+                         settings are judged against it"
                     ));
                 }
                 for r in results.iter_mut().filter(|r| r.status == "completed") {
@@ -310,6 +314,7 @@ impl Sweep {
         out.nx = v.derived.nx;
         out.ny = v.derived.ny;
         out.tau = v.derived.tau;
+        out.precision = v.derived.precision.clone();
         out.mach = v.derived.mach_max;
         out.cell_reynolds = v.derived.cell_reynolds;
         out.dt = v.derived.dt;
@@ -487,6 +492,9 @@ pub struct PointResult {
     pub ny: usize,
     /// Relaxation time.
     pub tau: f64,
+    /// Storage float of the populations (`f64`, `f32`; `f64` in reports that predate it).
+    #[serde(default = "default_precision")]
+    pub precision: String,
     /// Time step [s].
     pub dt: f64,
     /// Mach number of the expected peak speed.
@@ -501,7 +509,8 @@ pub struct PointResult {
     pub wall_time: f64,
     /// Million lattice updates per second.
     pub mlups: f64,
-    /// Fluid memory (populations, scratch, force field) [bytes].
+    /// Fluid memory (populations, force field or solid map) [bytes]: measured after the run,
+    /// the validation estimate for a run that did not start.
     pub memory_bytes: u64,
     /// Wall time per stage [s].
     pub stage_times: Vec<(String, f64)>,
@@ -513,6 +522,10 @@ pub struct PointResult {
     pub error: Option<f64>,
     /// On the Pareto front of error against wall time.
     pub pareto: bool,
+}
+
+fn default_precision() -> String {
+    Precision::F64.name().into()
 }
 
 impl PointResult {
@@ -527,6 +540,7 @@ impl PointResult {
             nx: 0,
             ny: 0,
             tau: 0.0,
+            precision: default_precision(),
             dt: 0.0,
             mach: 0.0,
             cell_reynolds: 0.0,
