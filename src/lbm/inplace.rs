@@ -94,8 +94,10 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                     blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
                 }
                 let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-                let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
-                op.collide_block(&mut blk, fb.as_ref());
+                if !(F::SOLIDS && force.covered_block::<LANES>(base + k)) {
+                    let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
+                    op.collide_block(&mut blk, fb.as_ref());
+                }
                 if let Some(pre) = &pre {
                     force.post_block(base + k, pre, &mut blk);
                 }
@@ -208,8 +210,10 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
         }
     }
     let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-    let fb = F::FORCED.then(|| force.block::<L>(base + k));
-    op.collide_block(&mut blk, fb.as_ref());
+    if !(F::SOLIDS && force.covered_block::<L>(base + k)) {
+        let fb = F::FORCED.then(|| force.block::<L>(base + k));
+        op.collide_block(&mut blk, fb.as_ref());
+    }
     if let Some(pre) = &pre {
         force.post_block(base + k, pre, &mut blk);
     }

@@ -41,6 +41,14 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     #[inline(always)]
     fn post(&self, _cell: usize, _pre: &[T; Q], _post: &mut [T; Q]) {}
 
+    /// Whether every one of the `L` cells from `cell` is fully covered (`B = 1`), so that the
+    /// fluid collision's result would be discarded by [`ForceSource::post_block`] (its weight
+    /// is `1 − B = 0`): kernels then skip it. Default: no.
+    #[inline(always)]
+    fn covered_block<const L: usize>(&self, _cell: usize) -> bool {
+        false
+    }
+
     /// [`ForceSource::post`] for `L` consecutive cells held as planes.
     #[inline(always)]
     fn post_block<const L: usize>(&self, cell: usize, pre: &[[T; L]; Q], post: &mut [[T; L]; Q]) {
@@ -194,8 +202,10 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
         }
         let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-        let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
-        op.collide_block(&mut blk, fb.as_ref());
+        if !(F::SOLIDS && force.covered_block::<LANES>(base + k)) {
+            let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
+            op.collide_block(&mut blk, fb.as_ref());
+        }
         if let Some(pre) = &pre {
             force.post_block(base + k, pre, &mut blk);
         }

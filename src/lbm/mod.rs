@@ -626,9 +626,12 @@ mod tests {
     use super::*;
 
     /// Cells of a disk that overlaps the bottom wall and the periodic left edge, with weights
-    /// between 0 and 1 and a rigid-body velocity that changes with `step`.
+    /// between 0 and 1 and a rigid-body velocity that changes with `step`, and a fully covered
+    /// strip (`B = 1`) along row 7 long enough to fill whole vector blocks.
     fn solid_cells(nx: usize, ny: usize, step: u64) -> Vec<SolidCell> {
-        let mut out = Vec::new();
+        let mut out: Vec<SolidCell> = (1..18.min(nx))
+            .map(|x| SolidCell { x, y: 7, weight: 1.0, velocity: [0.01, -1e-4 * step as f64] })
+            .collect();
         for y in 0..ny {
             for x in 0..nx {
                 let (dx, dy) = (x as f64 - 1.5, y as f64 - 2.0);

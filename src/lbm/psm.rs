@@ -44,25 +44,29 @@ pub fn collide_psm<T: Real>(
     cell: &SolidCell,
     base: f64,
 ) -> ([T; Q], [f64; 2]) {
-    let fd: [f64; Q] = std::array::from_fn(|i| f[i].to_f64());
-    let (sum, jx, jy) = moments(&fd);
-    let rho = base + sum;
-    let ux = (jx + 0.5 * force.0) / rho;
-    let uy = (jy + 0.5 * force.1) / rho;
+    // In the storage float, like the fluid's collision: the shifted form keeps the digits of
+    // the deviations this update works on.
+    let (fx, fy) = (T::from_f64(force.0), T::from_f64(force.1));
+    let (usx, usy) = (T::from_f64(cell.velocity[0]), T::from_f64(cell.velocity[1]));
+    let half = T::from_f64(0.5);
+    let (sum, jx, jy) = moments(f);
+    let rho = T::from_f64(base) + sum;
+    let ux = (jx + half * fx) / rho;
+    let uy = (jy + half * fy) / rho;
     let feq_u = equilibrium_stored(sum, rho, ux, uy);
-    let feq_s = equilibrium_stored(sum, rho, cell.velocity[0], cell.velocity[1]);
-    let b = cell.weight;
+    let feq_s = equilibrium_stored(sum, rho, usx, usy);
+    let b = T::from_f64(cell.weight);
     let mut out = [T::ZERO; Q];
-    let mut momentum = [0.0; 2];
+    let mut momentum = [T::ZERO; 2];
     for i in 0..Q {
         let o = OPPOSITE[i];
-        let omega_s = (fd[o] - feq_u[o]) - (fd[i] - feq_s[i]);
-        let fluid_change = fluid[i].to_f64() - fd[i];
-        out[i] = T::from_f64(fd[i] + (1.0 - b) * fluid_change + b * omega_s);
-        momentum[0] += b * omega_s * C[i][0] as f64;
-        momentum[1] += b * omega_s * C[i][1] as f64;
+        let omega_s = (f[o] - feq_u[o]) - (f[i] - feq_s[i]);
+        let fluid_change = fluid[i] - f[i];
+        out[i] = f[i] + (T::ONE - b) * fluid_change + b * omega_s;
+        momentum[0] += b * omega_s * T::from_f64(C[i][0] as f64);
+        momentum[1] += b * omega_s * T::from_f64(C[i][1] as f64);
     }
-    (out, [-momentum[0], -momentum[1]])
+    (out, [-momentum[0].to_f64(), -momentum[1].to_f64()])
 }
 
 /// [`collide_psm`] for `L` cells held as planes, lane by lane in the same operation order (so
@@ -72,24 +76,20 @@ pub fn collide_psm<T: Real>(
 fn collide_psm_lanes<T: Real, const L: usize>(
     pre: &[[T; L]; Q],
     post: &mut [[T; L]; Q],
-    force: &[[f64; L]; 2],
-    weight: &[f64; L],
-    us: &[[f64; L]; 2],
-    base: f64,
-) -> [[f64; L]; 2] {
+    force: &[[T; L]; 2],
+    weight: &[T; L],
+    us: &[[T; L]; 2],
+    base: T,
+) -> [[T; L]; 2] {
     // Plain loops over fixed-size arrays (closures in `array::from_fn` here were left as calls).
-    let mut fd = [[0.0f64; L]; Q];
-    for i in 0..Q {
-        for l in 0..L {
-            fd[i][l] = pre[i][l].to_f64();
-        }
-    }
-    let mut sum = [0.0; L];
-    let mut rho = [0.0; L];
-    let mut ux = [0.0; L];
-    let mut uy = [0.0; L];
-    let mut u2 = [0.0; L];
-    let mut s2 = [0.0; L];
+    let half = T::from_f64(0.5);
+    let fd = pre;
+    let mut sum = [T::ZERO; L];
+    let mut rho = [T::ZERO; L];
+    let mut ux = [T::ZERO; L];
+    let mut uy = [T::ZERO; L];
+    let mut u2 = [T::ZERO; L];
+    let mut s2 = [T::ZERO; L];
     for l in 0..L {
         // The sums of `moments`, term by term in its order.
         let r = fd[0][l]
@@ -106,33 +106,42 @@ fn collide_psm_lanes<T: Real, const L: usize>(
         let r_full = base + r;
         sum[l] = r;
         rho[l] = r_full;
-        ux[l] = (jx + 0.5 * force[0][l]) / r_full;
-        uy[l] = (jy + 0.5 * force[1][l]) / r_full;
-        u2[l] = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);
-        s2[l] = 1.5 * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
+        ux[l] = (jx + half * force[0][l]) / r_full;
+        uy[l] = (jy + half * force[1][l]) / r_full;
+        // As `equilibrium_stored` forms 3/2 u².
+        u2[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
+        s2[l] = T::from_f64(1.5) * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
     }
-    let mut feq_u = [[0.0f64; L]; Q];
-    let mut feq_s = [[0.0f64; L]; Q];
-    for i in 0..Q {
-        for l in 0..L {
-            feq_u[i][l] = feq_i(i, sum[l], rho[l], dot_c(i, ux[l], uy[l]), u2[l]);
-            feq_s[i][l] = feq_i(i, sum[l], rho[l], dot_c(i, us[0][l], us[1][l]), s2[l]);
-        }
+    // Each direction written out (`$i` a literal), so `c_i`, `w_i` and `ī` fold to constants
+    // and the lane loops have no branch left to stop them vectorising.
+    let mut feq_u = [[T::ZERO; L]; Q];
+    let mut feq_s = [[T::ZERO; L]; Q];
+    macro_rules! equilibria {
+        ($($i:literal),*) => {$(
+            for l in 0..L {
+                feq_u[$i][l] = feq_i($i, sum[l], rho[l], dot_c($i, ux[l], uy[l]), u2[l]);
+                feq_s[$i][l] = feq_i($i, sum[l], rho[l], dot_c($i, us[0][l], us[1][l]), s2[l]);
+            }
+        )*};
     }
-    let mut m = [[0.0; L]; 2];
-    for i in 0..Q {
-        let o = OPPOSITE[i];
-        let (cx, cy) = (C[i][0] as f64, C[i][1] as f64);
-        for l in 0..L {
-            let b = weight[l];
-            let omega_s = (fd[o][l] - feq_u[o][l]) - (fd[i][l] - feq_s[i][l]);
-            let fluid_change = post[i][l].to_f64() - fd[i][l];
-            let out = T::from_f64(fd[i][l] + (1.0 - b) * fluid_change + b * omega_s);
-            post[i][l] = if b != 0.0 { out } else { post[i][l] };
-            m[0][l] += b * omega_s * cx;
-            m[1][l] += b * omega_s * cy;
-        }
+    equilibria!(0, 1, 2, 3, 4, 5, 6, 7, 8);
+    let mut m = [[T::ZERO; L]; 2];
+    macro_rules! blend {
+        ($($i:literal),*) => {$(
+            let o = OPPOSITE[$i];
+            let (cx, cy) = (T::from_f64(C[$i][0] as f64), T::from_f64(C[$i][1] as f64));
+            for l in 0..L {
+                let b = weight[l];
+                let omega_s = (fd[o][l] - feq_u[o][l]) - (fd[$i][l] - feq_s[$i][l]);
+                let fluid_change = post[$i][l] - fd[$i][l];
+                let out = fd[$i][l] + (T::ONE - b) * fluid_change + b * omega_s;
+                post[$i][l] = if b != T::ZERO { out } else { post[$i][l] };
+                m[0][l] += b * omega_s * cx;
+                m[1][l] += b * omega_s * cy;
+            }
+        )*};
     }
+    blend!(0, 1, 2, 3, 4, 5, 6, 7, 8);
     for l in 0..L {
         m[0][l] = -m[0][l];
         m[1][l] = -m[1][l];
@@ -197,6 +206,10 @@ impl SolidMap {
             let k = c.y * self.nx + c.x;
             self.weight[k] = c.weight;
             self.velocity[k] = c.velocity;
+            // A weight too small for the storage float is never written by the sweep.
+            for a in &self.exchange[k] {
+                a.store(0, Ordering::Relaxed);
+            }
             self.rows[c.y] += 1;
             self.active.push(k);
         }
@@ -267,7 +280,8 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
     #[inline(always)]
     fn post(&self, cell: usize, pre: &[T; Q], post: &mut [T; Q]) {
         let b = self.map.weight[cell];
-        if b == 0.0 {
+        // Zero in the storage float (as the lanes test it).
+        if T::from_f64(b) == T::ZERO {
             return;
         }
         let force = if F::FORCED {
@@ -287,6 +301,11 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         c.store(fs[1].to_bits(), Ordering::Relaxed);
     }
 
+    #[inline(always)]
+    fn covered_block<const L: usize>(&self, cell: usize) -> bool {
+        self.map.weight[cell..cell + L].iter().all(|&b| b == 1.0)
+    }
+
     /// Branch-free over the lanes (an uncovered lane keeps the fluid's result by a select), so
     /// the lanes can be computed side by side; a block without solid is left untouched.
     #[inline(always)]
@@ -295,31 +314,24 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         if weight.iter().all(|&b| b == 0.0) {
             return;
         }
-        let mut force = [[0.0f64; L]; 2];
-        if F::FORCED {
-            let f = self.inner.block::<L>(cell);
-            for l in 0..L {
-                force[0][l] = f[0][l].to_f64();
-                force[1][l] = f[1][l].to_f64();
-            }
-        }
+        let force = if F::FORCED { self.inner.block::<L>(cell) } else { [[T::ZERO; L]; 2] };
         let v = &self.map.velocity[cell..cell + L];
-        let mut us = [[0.0f64; L]; 2];
-        let mut w = [0.0f64; L];
+        let mut us = [[T::ZERO; L]; 2];
+        let mut w = [T::ZERO; L];
         for l in 0..L {
-            us[0][l] = v[l][0];
-            us[1][l] = v[l][1];
-            w[l] = weight[l];
+            us[0][l] = T::from_f64(v[l][0]);
+            us[1][l] = T::from_f64(v[l][1]);
+            w[l] = T::from_f64(weight[l]);
         }
-        let exchange = collide_psm_lanes(pre, post, &force, &w, &us, self.base);
+        let exchange = collide_psm_lanes(pre, post, &force, &w, &us, T::from_f64(self.base));
         if !self.map.record_exchange {
             return;
         }
         for l in 0..L {
-            if w[l] != 0.0 {
+            if w[l] != T::ZERO {
                 let [a, c] = &self.map.exchange[cell + l];
-                a.store(exchange[0][l].to_bits(), Ordering::Relaxed);
-                c.store(exchange[1][l].to_bits(), Ordering::Relaxed);
+                a.store(exchange[0][l].to_f64().to_bits(), Ordering::Relaxed);
+                c.store(exchange[1][l].to_f64().to_bits(), Ordering::Relaxed);
             }
         }
     }
