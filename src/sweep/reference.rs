@@ -102,8 +102,9 @@ impl Reference {
                  difference"
             }
             Reference::Finest => {
-                "the sweep's completed run with the most cell updates (ties: the longest wall \
-                 time); error = the largest relative difference of the quantities measured"
+                "the sweep's completed run with the most cell updates (ties: f64 storage, then \
+                 the longest wall time); error = the largest relative difference of the \
+                 quantities measured"
             }
         }
     }
