@@ -125,6 +125,8 @@ impl ParticlePhase {
             omega: &omega,
         });
         self.mapped = true;
+        // New cells: hand them to the fluid on the coming step.
+        self.on_lattice = false;
     }
 
     fn reduce(&mut self, units: &UnitSystem) {
@@ -406,7 +408,9 @@ impl Simulation {
     }
 
     /// Adds particles coupled to the fluid.
-    pub fn with_particles(mut self, particles: ParticlePhase) -> Self {
+    pub fn with_particles(mut self, mut particles: ParticlePhase) -> Self {
+        // This fluid has none of the phase's cells yet.
+        particles.on_lattice = false;
         self.particles = Some(particles);
         self
     }

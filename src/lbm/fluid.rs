@@ -17,9 +17,9 @@ pub enum Precision {
     #[default]
     F64,
     /// 32-bit IEEE floats in the shifted form ([`Representation::Shifted`]): half the memory
-    /// and memory traffic of the populations; collisions and boundary rules in 32-bit
-    /// arithmetic, the partially saturated update and the read-outs (density, velocity) in
-    /// 64-bit from the widened populations.
+    /// and memory traffic of the populations; collisions, boundary rules and the partially
+    /// saturated update in 32-bit arithmetic, the read-outs (density, velocity) in 64-bit from
+    /// the widened populations.
     F32,
 }
 

@@ -94,7 +94,7 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                     blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
                 }
                 let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-                if !(F::SOLIDS && force.covered_block::<LANES>(base + k)) {
+                if !(pre.is_some() && force.covered_block::<LANES>(base + k)) {
                     let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
                     op.collide_block(&mut blk, fb.as_ref());
                 }
@@ -210,7 +210,7 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
         }
     }
     let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-    if !(F::SOLIDS && force.covered_block::<L>(base + k)) {
+    if !(pre.is_some() && force.covered_block::<L>(base + k)) {
         let fb = F::FORCED.then(|| force.block::<L>(base + k));
         op.collide_block(&mut blk, fb.as_ref());
     }

@@ -43,7 +43,8 @@ pub(crate) trait ForceSource<T: Real>: Sync {
 
     /// Whether every one of the `L` cells from `cell` is fully covered (`B = 1`), so that the
     /// fluid collision's result would be discarded by [`ForceSource::post_block`] (its weight
-    /// is `1 − B = 0`): kernels then skip it. Default: no.
+    /// is `1 − B = 0`): kernels then skip it, with the same result for finite populations (up
+    /// to the sign of a zero). Default: no.
     #[inline(always)]
     fn covered_block<const L: usize>(&self, _cell: usize) -> bool {
         false
@@ -202,7 +203,7 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
         }
         let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-        if !(F::SOLIDS && force.covered_block::<LANES>(base + k)) {
+        if !(pre.is_some() && force.covered_block::<LANES>(base + k)) {
             let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
             op.collide_block(&mut blk, fb.as_ref());
         }

@@ -1261,6 +1261,13 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     }
 }
 
+impl Validated {
+    /// Whether some disk moves (is not fixed).
+    pub fn has_moving_particles(&self) -> bool {
+        self.particles.as_ref().is_some_and(|p| p.disks.iter().any(|d| !d.fixed))
+    }
+}
+
 /// Bytes per cell of the fluid a scenario builds (see [`Derived::lattice_bytes`]).
 fn lattice_bytes_per_cell(file: &ScenarioFile) -> u64 {
     let b = &file.domain.boundaries;

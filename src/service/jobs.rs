@@ -432,9 +432,9 @@ impl Jobs {
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
         let mut v = scenario::from_value(value, &self.limits)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
-        // The probe sees every step, as on the command line; the recorder keeps to its own
-        // `output.every`.
-        if v.particles.is_some() {
+        // The probe sees every step of a scene with moving disks, as on the command line; the
+        // recorder keeps to its own `output.every`.
+        if v.has_moving_particles() {
             v.observe_every = 1;
         }
         let dir = self.job_dir(id);

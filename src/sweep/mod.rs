@@ -211,8 +211,9 @@ impl Sweep {
             Ok(ready) => ready,
             Err(done) => return *done,
         };
-        // The disk's landing needs every step; a frame costs the probe nothing else.
-        if v.particles.is_some() {
+        // A moving disk's landing needs every step; a frame costs the probe nothing else. A
+        // fixed bed keeps its schedule, so its forces are summed only when seen.
+        if v.has_moving_particles() {
             v.observe_every = 1;
         }
         let mut sim = match v.build() {
