@@ -312,3 +312,30 @@ fn cli_validate_and_run_exit_codes() {
     assert!(s["reason"].as_str().expect("reason").contains("diverged at step"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_memory_estimate_covers_what_the_fluid_holds() {
+    // The validation estimate (the service's admission check) must not be below what the
+    // fluid really holds after its first steps, and not far above it (15 %): in place or with
+    // two buffers, f64 or f32, IMB's solid map and IBM's force field.
+    for (name, sets) in [
+        ("packed-bed", vec!["time.duration=0.001"]),
+        ("packed-bed", vec!["time.duration=0.001", "fluid.precision=\"f32\""]),
+        ("settling-disk", vec!["time.duration=0.001", "coupling.method=\"imb\""]),
+        ("settling-disk", vec!["time.duration=0.001", "coupling.method=\"ibm\""]),
+        ("inlet-outlet-channel", vec!["time.duration=0.01"]),
+        ("poiseuille-channel", vec!["time.duration=0.01", "fluid.precision=\"f32\""]),
+    ] {
+        let valid = scenario::from_value(with(bundled(name), &sets), &ValidationLimits::default())
+            .expect("valid");
+        let estimate = valid.derived.lattice_bytes as f64;
+        let mut sim = valid.build().expect("build");
+        let report = sim.run(&mut NullObserver);
+        assert_eq!(report.status, slurry::coupling::RunStatus::Completed);
+        let held = sim.fluid().memory_bytes() as f64;
+        assert!(
+            estimate >= held && estimate <= 1.15 * held,
+            "{name} {sets:?}: estimated {estimate} B, held {held} B"
+        );
+    }
+}

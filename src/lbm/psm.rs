@@ -196,12 +196,15 @@ impl SolidMap {
     /// Replaces the covered cells by `cells` (each cell at most once).
     pub(crate) fn set(&mut self, cells: &[SolidCell]) {
         self.last.clear();
+        // Exact capacities, so the memory held is what the validation estimates.
+        self.last.reserve_exact(cells.len());
         self.last.extend_from_slice(cells);
         for &k in &self.active {
             self.weight[k] = 0.0;
             self.rows[k / self.nx] = 0;
         }
         self.active.clear();
+        self.active.reserve_exact(cells.len());
         for c in cells {
             let k = c.y * self.nx + c.x;
             self.weight[k] = c.weight;

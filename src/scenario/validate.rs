@@ -1141,7 +1141,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
                 json!(mach),
             );
         }
-        let lattice_bytes = lattice_bytes_per_cell(&file) * (nx as u64) * (ny as u64);
+        let lattice_bytes = lattice_bytes_estimate(&file, nx, ny);
         if lattice_bytes > limits.max_lattice_bytes {
             c.error(
                 "/domain/spacing",
@@ -1266,6 +1266,34 @@ impl Validated {
     pub fn has_moving_particles(&self) -> bool {
         self.particles.as_ref().is_some_and(|p| p.disks.iter().any(|d| !d.fixed))
     }
+}
+
+/// Bytes of the fluid a scenario builds on an `nx × ny` lattice (see
+/// [`Derived::lattice_bytes`]): the per-cell buffers, and for IMB the solid map's list of
+/// covered cells (a cell and its index per covered cell, up to `π (r/h + 1)²` cells a disk).
+fn lattice_bytes_estimate(file: &ScenarioFile, nx: usize, ny: usize) -> u64 {
+    let cells = (nx as u64) * (ny as u64);
+    let mut bytes = lattice_bytes_per_cell(file) * cells;
+    if file.coupling.method == CouplingMethodSpec::Imb && file.domain.spacing > 0.0 {
+        let h = file.domain.spacing;
+        let covered: f64 = file
+            .particles
+            .iter()
+            .map(|p| {
+                let (n, r) = match p {
+                    ParticleSpec::Disk { radius, .. } => (1.0, *radius),
+                    ParticleSpec::Lattice { count, radius, .. } => {
+                        (f64::from(count[0]) * f64::from(count[1]), *radius)
+                    }
+                };
+                n * std::f64::consts::PI * (r.max(0.0) / h + 1.0).powi(2)
+            })
+            .sum();
+        let per_covered = (std::mem::size_of::<crate::lbm::SolidCell>() + 8) as u64;
+        // `as` saturates a non-finite or huge estimate; the lattice bounds it anyway.
+        bytes += (covered.min(cells as f64) as u64) * per_covered;
+    }
+    bytes
 }
 
 /// Bytes per cell of the fluid a scenario builds (see [`Derived::lattice_bytes`]).
