@@ -651,18 +651,31 @@ mod tests {
         out
     }
 
+    /// Periodic along x, a resting bottom wall and a top wall sliding at 0.03.
+    fn sliding_lid_channel() -> Boundaries {
+        Boundaries {
+            left: Boundary::Periodic,
+            right: Boundary::Periodic,
+            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
+            top: Boundary::Wall { velocity: [0.03, 0.0] },
+        }
+    }
+
+    fn three_models() -> [CollisionModel; 3] {
+        [
+            CollisionModel::Bgk,
+            CollisionModel::Trt { magic: 0.25 },
+            CollisionModel::Mrt(MrtRates::default()),
+        ]
+    }
+
     #[test]
     fn the_shifted_form_is_the_raw_one_up_to_rounding() {
         // Storing f − w changes only where the rest state is added back: every model, both
         // streaming patterns, bounce-back, a velocity inlet, a pressure outlet, a force field
         // and partially saturated cells must give the same flow to rounding.
         let (nx, ny) = (23, 9);
-        let channel = Boundaries {
-            left: Boundary::Periodic,
-            right: Boundary::Periodic,
-            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
-            top: Boundary::Wall { velocity: [0.03, 0.0] },
-        };
+        let channel = sliding_lid_channel();
         let open = Boundaries {
             left: Boundary::VelocityInlet { profile: vec![[0.02, 0.0]; ny] },
             right: Boundary::PressureOutlet { density: 1.001 },
@@ -674,11 +687,7 @@ mod tests {
             (channel, Streaming::Pull),
             (open, Streaming::Pull),
         ];
-        let models = [
-            CollisionModel::Bgk,
-            CollisionModel::Trt { magic: 0.25 },
-            CollisionModel::Mrt(MrtRates::default()),
-        ];
+        let models = three_models();
         for collision in models {
             for (boundaries, streaming) in &cases {
                 let params = FluidParams {
@@ -742,17 +751,8 @@ mod tests {
     #[test]
     fn the_fused_solid_collision_equals_the_unfused_one_bit_for_bit() {
         let (nx, ny) = (23, 9);
-        let channel = Boundaries {
-            left: Boundary::Periodic,
-            right: Boundary::Periodic,
-            bottom: Boundary::Wall { velocity: [0.0, 0.0] },
-            top: Boundary::Wall { velocity: [0.03, 0.0] },
-        };
-        let models = [
-            CollisionModel::Bgk,
-            CollisionModel::Trt { magic: 0.25 },
-            CollisionModel::Mrt(MrtRates::default()),
-        ];
+        let channel = sliding_lid_channel();
+        let models = three_models();
         for collision in models {
             for streaming in [Streaming::Pull, Streaming::InPlace] {
                 for field in [false, true] {
