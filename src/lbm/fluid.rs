@@ -6,8 +6,8 @@
 //! per-cell read-out once per cell (a predictable branch beside the nine loads it makes).
 
 use crate::lbm::{
-    FieldStats, FluidParams, LbmError, LbmSolver, MonitorLimits, Representation, SolidCell, Solids,
-    Streaming, Violation,
+    FieldStats, FluidParams, LbmError, LbmSolver, MonitorLimits, Representation, Solids, Streaming,
+    Violation,
 };
 
 /// The storage float of the populations (scenario key `fluid.precision`, default `f64`).
@@ -110,11 +110,6 @@ impl Fluid {
         each!(self, s => s.step())
     }
 
-    /// [`LbmSolver::step_with_solids`].
-    pub fn step_with_solids(&mut self, solids: &[SolidCell], exchange: &mut Vec<[f64; 2]>) {
-        each!(self, s => s.step_with_solids(solids, exchange))
-    }
-
     /// [`LbmSolver::step_solids`].
     pub fn step_solids(&mut self, solids: Solids<'_>, exchange: Option<&mut Vec<[f64; 2]>>) {
         each!(self, s => s.step_solids(solids, exchange))
@@ -128,11 +123,6 @@ impl Fluid {
     /// [`LbmSolver::macroscopic`].
     pub fn macroscopic(&self, x: usize, y: usize) -> (f64, f64, f64) {
         each!(self, s => s.macroscopic(x, y))
-    }
-
-    /// [`LbmSolver::force_at`].
-    pub fn force_at(&self, x: usize, y: usize) -> (f64, f64) {
-        each!(self, s => s.force_at(x, y))
     }
 
     /// The coupling force density on cell `(x, y)` (lattice units, 0 without a field).
