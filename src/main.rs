@@ -95,6 +95,15 @@ enum Command {
         /// Storage float of the populations (f32 is stored shifted, as in scenarios).
         #[arg(long, value_enum, default_value_t = BenchPrecision::F64)]
         precision: BenchPrecision,
+        /// Time a scenario's own fluid kernel instead (a file or a bundled name): its lattice,
+        /// collision, precision, boundaries and body force, with a bed of fixed IMB disks mapped
+        /// once, and none of a run's other stages. A run's wall time per step over this is what
+        /// those stages cost.
+        #[arg(long, conflicts_with_all = ["nx", "ny", "collision", "streaming", "precision"])]
+        scenario: Option<PathBuf>,
+        /// Override a key of the --scenario, as `run --set` does (repeatable).
+        #[arg(long, value_name = "KEY=JSON", requires = "scenario")]
+        set: Vec<String>,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -269,8 +278,13 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             streaming,
             repeat,
             precision,
+            scenario,
+            set,
             json,
         } => {
+            if let Some(path) = scenario {
+                return bench_scenario_cmd(&path, &set, steps, threads, repeat, json);
+            }
             let streaming = match streaming {
                 BenchStreaming::Pull => Streaming::Pull,
                 BenchStreaming::InPlace => Streaming::InPlace,
@@ -805,11 +819,102 @@ struct BenchArgs {
     json: bool,
 }
 
-fn bench_cmd<T: slurry::math::Real>(a: &BenchArgs) -> Result<ExitCode> {
-    let BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json } = *a;
+/// The rates of `repeat` timed runs of `steps` steps after a warm-up of a tenth of them,
+/// sorted (MLUPS).
+fn time_steps(
+    pool: &rayon::ThreadPool,
+    cells: f64,
+    steps: u64,
+    repeat: usize,
+    mut step: impl FnMut() + Send,
+) -> Vec<f64> {
+    let mut rates: Vec<f64> = pool.install(|| {
+        for _ in 0..(steps / 10).max(1) {
+            step();
+        }
+        (0..repeat.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                for _ in 0..steps {
+                    step();
+                }
+                cells * steps as f64 / t.elapsed().as_secs_f64() / 1e6
+            })
+            .collect()
+    });
+    rates.sort_by(|a, b| a.total_cmp(b));
+    rates
+}
+
+fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize)> {
     let threads =
         threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    Ok((rayon::ThreadPoolBuilder::new().num_threads(threads).build()?, threads))
+}
+
+fn bench_scenario_cmd(
+    path: &Path,
+    set: &[String],
+    steps: u64,
+    threads: Option<usize>,
+    repeat: usize,
+    json: bool,
+) -> Result<ExitCode> {
+    let v = match load(path, set, u64::MAX >> 20, false)? {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("{e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let (pool, threads) = thread_pool(threads)?;
+    let mut sim = v.build().context("building the simulation")?;
+    if let Err(why) = sim.step_kernel() {
+        anyhow::bail!("{} has no fluid kernel of its own to time: {why}", path.display());
+    }
+    let fluid = sim.fluid();
+    let p = fluid.params();
+    let (nx, ny) = (p.nx, p.ny);
+    let collision = p.collision.name();
+    let (precision, streaming) = (fluid.precision(), fluid.streaming());
+    let disks = sim.particles().map_or(0, |pp| pp.dem().particles().len());
+    let cells = (nx * ny) as f64;
+    let mut failed = None;
+    let rates = time_steps(&pool, cells, steps, repeat, || {
+        if let Err(why) = sim.step_kernel() {
+            failed = Some(why);
+        }
+    });
+    if let Some(why) = failed {
+        anyhow::bail!("stepping the kernel failed: {why}");
+    }
+    let (best, median) = (rates[rates.len() - 1], rates[rates.len() / 2]);
+    let name = v.file.name.clone().unwrap_or_else(|| path.display().to_string());
+    if json {
+        let out = serde_json::json!({
+            "scenario": name, "nx": nx, "ny": ny, "steps": steps, "repeat": repeat,
+            "collision": collision, "threads": threads, "precision": precision.name(),
+            "streaming": streaming.name(), "fixed_disks": disks,
+            "mlups_best": best, "mlups_median": median,
+            "ms_per_step_best": cells / best / 1e3, "ms_per_step_median": cells / median / 1e3,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "{name}: {nx}×{ny} {collision} {} {}, {disks} fixed disks, {threads} threads: \
+             {best:.1} MLUPS best ({:.3} ms per step), {median:.1} median ({:.3} ms)",
+            precision.name(),
+            streaming.name(),
+            cells / best / 1e3,
+            cells / median / 1e3,
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_cmd<T: slurry::math::Real>(a: &BenchArgs) -> Result<ExitCode> {
+    let BenchArgs { nx, ny, steps, collision, threads, streaming, repeat, json } = *a;
+    let (pool, threads) = thread_pool(threads)?;
     let model = match collision {
         BenchCollision::Bgk => CollisionModel::Bgk,
         BenchCollision::Trt => CollisionModel::Trt { magic: 3.0 / 16.0 },
@@ -829,21 +934,7 @@ fn bench_cmd<T: slurry::math::Real>(a: &BenchArgs) -> Result<ExitCode> {
         (1.0, 0.01 * (ky * y as f64).sin(), 0.01 * (kx * x as f64).sin())
     })?;
     let cells = (nx * ny) as f64;
-    let mut rates: Vec<f64> = pool.install(|| {
-        for _ in 0..(steps / 10).max(1) {
-            solver.step();
-        }
-        (0..repeat.max(1))
-            .map(|_| {
-                let t = Instant::now();
-                for _ in 0..steps {
-                    solver.step();
-                }
-                cells * steps as f64 / t.elapsed().as_secs_f64() / 1e6
-            })
-            .collect()
-    });
-    rates.sort_by(|a, b| a.total_cmp(b));
+    let rates = time_steps(&pool, cells, steps, repeat, || solver.step());
     let best = rates[rates.len() - 1];
     let median = rates[rates.len() / 2];
     // Each update reads and writes nine populations.

@@ -632,6 +632,34 @@ impl Simulation {
         Ok(())
     }
 
+    /// Steps the fluid stage alone, as this scene leaves it when nothing else needs doing: no
+    /// monitor, no observer, no force reduction, and for a bed of fixed disks coupled by IMB its
+    /// solid cells mapped once and no force exchange kept. This is the scene's own kernel, the
+    /// baseline `slurry bench --scenario` times; a run's wall time per step over it is what the
+    /// other stages cost. Scenes whose particles move, or that use IBM (whose forcing iterates
+    /// each step), have no such kernel: `Err(reason)`, and nothing is stepped.
+    pub fn step_kernel(&mut self) -> Result<(), &'static str> {
+        let Some(pp) = self.particles.as_mut() else {
+            self.fluid.step();
+            return Ok(());
+        };
+        if !pp.all_fixed {
+            return Err("its particles move, so the coupling runs every step");
+        }
+        if !matches!(pp.method, Method::Imb(_)) {
+            return Err("IBM iterates its forcing every step");
+        }
+        if !pp.mapped {
+            pp.map(&self.units);
+        }
+        if let Method::Imb(imb) = &pp.method {
+            let solids = if pp.on_lattice { Solids::Unchanged } else { Solids::Cells(imb.cells()) };
+            self.fluid.step_solids(solids, None);
+            pp.on_lattice = true;
+        }
+        Ok(())
+    }
+
     /// Wall time per stage so far.
     pub fn timings(&self) -> &StageTimings {
         &self.timings

@@ -321,11 +321,12 @@ impl<T: Real> Collide<T> for Trt<T> {
                     let dm = self.omega_m * (half * (fi - fo) - e_m);
                     let (mut ai, mut ao) = (fi - dp - dm, fo - dp + dm);
                     if let Some(fc) = force {
+                        // Guo's term split into its even and odd parts directly: with
+                        // c_ī = −c_i, S^± = (S_i ± S_ī)/2 are w (9 (c·u)(c·F) − 3 u·F) and
+                        // w 3 c·F.
                         let cf = dot_c($i, fc[0][l], fc[1][l]);
-                        let s_i = guo_i($i, cu, cf, uf[l]);
-                        let s_o = guo_i($o, -cu, -cf, uf[l]);
-                        let sp = half * (s_i + s_o);
-                        let sm = half * (s_i - s_o);
+                        let sp = w * (T::from_f64(9.0) * cu * cf - T::from_f64(3.0) * uf[l]);
+                        let sm = w * (T::from_f64(3.0) * cf);
                         ai += self.weight_p * sp + self.weight_m * sm;
                         ao += self.weight_p * sp - self.weight_m * sm;
                     }

@@ -176,6 +176,16 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 odd_block::<T, Op, F, LANES>(ptr, len, &reads, &writes, k, base, op, force);
                 k += LANES;
             }
+            // The rest in halving blocks (a row of 200 leaves 6 = 4 + 2 interior cells), so at
+            // most one cell goes through the scalar path.
+            if k + LANES / 2 <= n {
+                odd_block::<T, Op, F, { LANES / 2 }>(ptr, len, &reads, &writes, k, base, op, force);
+                k += LANES / 2;
+            }
+            if k + LANES / 4 <= n {
+                odd_block::<T, Op, F, { LANES / 4 }>(ptr, len, &reads, &writes, k, base, op, force);
+                k += LANES / 4;
+            }
             while k < n {
                 odd_block::<T, Op, F, 1>(ptr, len, &reads, &writes, k, base, op, force);
                 k += 1;

@@ -198,35 +198,52 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let base = y * nx + 1;
     let mut k = 0;
     while k + LANES <= n {
-        let mut blk = [[T::ZERO; LANES]; Q];
-        for i in 0..Q {
-            blk[i].copy_from_slice(&srcs[i][k..k + LANES]);
-        }
-        let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-        if !(pre.is_some() && force.covered_block::<LANES>(base + k)) {
-            let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
-            op.collide_block(&mut blk, fb.as_ref());
-        }
-        if let Some(pre) = &pre {
-            force.post_block(base + k, pre, &mut blk);
-        }
-        for i in 0..Q {
-            let start = i * nx + 1 + k;
-            row[start..start + LANES].copy_from_slice(&blk[i]);
-        }
+        interior_block::<T, Op, F, LANES>(&srcs, row, nx, base, k, op, force);
         k += LANES;
     }
+    // The rest in halving blocks (a row of 200 leaves 6 = 4 + 2 interior cells), so at most
+    // one cell goes through the scalar path.
+    if k + LANES / 2 <= n {
+        interior_block::<T, Op, F, { LANES / 2 }>(&srcs, row, nx, base, k, op, force);
+        k += LANES / 2;
+    }
+    if k + LANES / 4 <= n {
+        interior_block::<T, Op, F, { LANES / 4 }>(&srcs, row, nx, base, k, op, force);
+        k += LANES / 4;
+    }
     while k < n {
-        let mut f: [T; Q] = std::array::from_fn(|i| srcs[i][k]);
-        let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(f);
-        op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
-        if let Some(pre) = &pre {
-            force.post(base + k, pre, &mut f);
-        }
-        for i in 0..Q {
-            row[i * nx + 1 + k] = f[i];
-        }
+        interior_block::<T, Op, F, 1>(&srcs, row, nx, base, k, op, force);
         k += 1;
+    }
+}
+
+/// `L` interior cells `1 + k ..` of a row: gather from the shifted source slices, collide (and
+/// apply the solid update), write the row's planes.
+#[inline(always)]
+fn interior_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
+    srcs: &[&[T]; Q],
+    row: &mut [T],
+    nx: usize,
+    base: usize,
+    k: usize,
+    op: &Op,
+    force: &F,
+) {
+    let mut blk = [[T::ZERO; L]; Q];
+    for i in 0..Q {
+        blk[i].copy_from_slice(&srcs[i][k..k + L]);
+    }
+    let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
+    if !(pre.is_some() && force.covered_block::<L>(base + k)) {
+        let fb = F::FORCED.then(|| force.block::<L>(base + k));
+        op.collide_block(&mut blk, fb.as_ref());
+    }
+    if let Some(pre) = &pre {
+        force.post_block(base + k, pre, &mut blk);
+    }
+    for i in 0..Q {
+        let start = i * nx + 1 + k;
+        row[start..start + L].copy_from_slice(&blk[i]);
     }
 }
 

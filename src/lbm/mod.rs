@@ -629,8 +629,20 @@ mod tests {
     /// between 0 and 1 and a rigid-body velocity that changes with `step`, and a fully covered
     /// strip (`B = 1`) along row 7 long enough to fill whole vector blocks.
     fn solid_cells(nx: usize, ny: usize, step: u64) -> Vec<SolidCell> {
+        moving_or_resting_cells(nx, ny, step, true)
+    }
+
+    /// A fully covered strip along row 7 and a partly covered disk near (1.5, 2), moving and
+    /// spinning (`moving`) or all at rest (a fixed bed).
+    fn moving_or_resting_cells(nx: usize, ny: usize, step: u64, moving: bool) -> Vec<SolidCell> {
+        let speed = if moving { 1.0 } else { 0.0 };
         let mut out: Vec<SolidCell> = (1..18.min(nx))
-            .map(|x| SolidCell { x, y: 7, weight: 1.0, velocity: [0.01, -1e-4 * step as f64] })
+            .map(|x| SolidCell {
+                x,
+                y: 7,
+                weight: 1.0,
+                velocity: [0.01 * speed, -1e-4 * step as f64 * speed],
+            })
             .collect();
         for y in 0..ny {
             for x in 0..nx {
@@ -643,7 +655,7 @@ mod tests {
                         x,
                         y,
                         weight: w,
-                        velocity: [0.01 - spin * dy, spin * dx],
+                        velocity: [(0.01 - spin * dy) * speed, spin * dx * speed],
                     });
                 }
             }
@@ -750,12 +762,23 @@ mod tests {
 
     #[test]
     fn the_fused_solid_collision_equals_the_unfused_one_bit_for_bit() {
+        // Moving solids take the general lane update, resting ones (a fixed bed) the one
+        // without solid velocity, and fully covered resting blocks the one without the fluid's
+        // share; f32 stores shifted populations, where a slip between `s` and `ρ` shows.
+        for moving in [true, false] {
+            fused_equals_unfused::<f64>(moving);
+            fused_equals_unfused::<f32>(moving);
+        }
+    }
+
+    fn fused_equals_unfused<T: Real>(moving: bool) {
         let (nx, ny) = (23, 9);
         let channel = sliding_lid_channel();
         let models = three_models();
         for collision in models {
             for streaming in [Streaming::Pull, Streaming::InPlace] {
                 for field in [false, true] {
+                    let what = format!("{} {collision:?} {streaming:?} moving {moving}", T::NAME);
                     let params = FluidParams {
                         nx,
                         ny,
@@ -768,7 +791,7 @@ mod tests {
                         (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 9.0), -0.002)
                     };
                     let mut fused =
-                        LbmSolver::<f64>::with_streaming(params, streaming, init).expect("solver");
+                        LbmSolver::<T>::with_streaming(params, streaming, init).expect("solver");
                     if field {
                         for y in 0..ny {
                             for x in 0..nx {
@@ -779,21 +802,17 @@ mod tests {
                     let mut plain = fused.clone();
                     let (mut e1, mut e2) = (Vec::new(), Vec::new());
                     for step in 0..5 {
-                        let cells = solid_cells(nx, ny, step);
+                        let cells = moving_or_resting_cells(nx, ny, step, moving);
                         fused.step_with_solids(&cells, &mut e1);
                         plain.step_with_solids_reference(&cells, &mut e2);
-                        assert_eq!(e1, e2, "{collision:?} {streaming:?} step {step}");
-                        assert!(e1.iter().any(|f| f[0] != 0.0));
+                        assert_eq!(e1, e2, "{what} step {step}");
+                        assert!(e1.iter().any(|f| f[0] != 0.0), "{what}");
                     }
-                    assert_eq!(
-                        fused.distributions(),
-                        plain.distributions(),
-                        "{collision:?} {streaming:?}"
-                    );
+                    assert_eq!(fused.distributions(), plain.distributions(), "{what}");
                     // A plain step after the solids have gone leaves no trace of them.
                     fused.step_with_solids(&[], &mut e1);
                     plain.step();
-                    assert_eq!(fused.distributions(), plain.distributions());
+                    assert_eq!(fused.distributions(), plain.distributions(), "{what}");
                 }
             }
         }

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::lbm::collision::{dot_c, equilibrium_stored, feq_i, moments};
 use crate::lbm::kernel::ForceSource;
-use crate::lbm::lattice::{C, OPPOSITE, Q};
+use crate::lbm::lattice::{C, OPPOSITE, Q, W};
 use crate::math::Real;
 
 /// A cell partly or fully covered by a solid (lattice units).
@@ -72,8 +72,13 @@ pub fn collide_psm<T: Real>(
 /// [`collide_psm`] for `L` cells held as planes, lane by lane in the same operation order (so
 /// bit for bit the same), written plane-wise so the lanes compute side by side. Lanes with
 /// `weight == 0` keep `post`. Returns the force on the solid per lane.
+///
+/// `AT_REST`: every solid velocity of the block is zero (a fixed bed), so the solid
+/// equilibrium is `w_i s` (`c·u_s = u_s² = 0`) and `us` is not read: the same values up to
+/// the sign of a zero, for a third less arithmetic. `COVERED`: every weight is 1, so the fluid
+/// collision's share `(1 − B) Δ_i` is zero and `post` holds the pre-collision populations.
 #[inline(always)]
-fn collide_psm_lanes<T: Real, const L: usize>(
+fn collide_psm_lanes<T: Real, const L: usize, const AT_REST: bool, const COVERED: bool>(
     pre: &[[T; L]; Q],
     post: &mut [[T; L]; Q],
     force: &[[T; L]; 2],
@@ -110,7 +115,9 @@ fn collide_psm_lanes<T: Real, const L: usize>(
         uy[l] = (jy + half * force[1][l]) / r_full;
         // As `equilibrium_stored` forms 3/2 u².
         u2[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
-        s2[l] = T::from_f64(1.5) * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
+        if !AT_REST {
+            s2[l] = T::from_f64(1.5) * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
+        }
     }
     // Each direction written out (`$i` a literal), so `c_i`, `w_i` and `ī` fold to constants
     // and the lane loops have no branch left to stop them vectorising.
@@ -120,7 +127,12 @@ fn collide_psm_lanes<T: Real, const L: usize>(
         ($($i:literal),*) => {$(
             for l in 0..L {
                 feq_u[$i][l] = feq_i($i, sum[l], rho[l], dot_c($i, ux[l], uy[l]), u2[l]);
-                feq_s[$i][l] = feq_i($i, sum[l], rho[l], dot_c($i, us[0][l], us[1][l]), s2[l]);
+                feq_s[$i][l] = if AT_REST {
+                    // feq_i with c·u = 3/2 u² = 0: w (s + ρ·0) = w s (for finite ρ).
+                    T::from_f64(W[$i]) * sum[l]
+                } else {
+                    feq_i($i, sum[l], rho[l], dot_c($i, us[0][l], us[1][l]), s2[l])
+                };
             }
         )*};
     }
@@ -133,9 +145,14 @@ fn collide_psm_lanes<T: Real, const L: usize>(
             for l in 0..L {
                 let b = weight[l];
                 let omega_s = (fd[o][l] - feq_u[o][l]) - (fd[$i][l] - feq_s[$i][l]);
-                let fluid_change = post[$i][l] - fd[$i][l];
-                let out = fd[$i][l] + (T::ONE - b) * fluid_change + b * omega_s;
-                post[$i][l] = if b != T::ZERO { out } else { post[$i][l] };
+                if COVERED {
+                    // B = 1: f + 0·Δ + 1·Ω^S.
+                    post[$i][l] = fd[$i][l] + omega_s;
+                } else {
+                    let fluid_change = post[$i][l] - fd[$i][l];
+                    let out = fd[$i][l] + (T::ONE - b) * fluid_change + b * omega_s;
+                    post[$i][l] = if b != T::ZERO { out } else { post[$i][l] };
+                }
                 m[0][l] += b * omega_s * cx;
                 m[1][l] += b * omega_s * cy;
             }
@@ -166,6 +183,8 @@ pub(crate) struct SolidMap {
     last: Vec<SolidCell>,
     /// Covered cells per row.
     rows: Vec<u32>,
+    /// Whether every covered cell's solid velocity is zero (a fixed bed).
+    at_rest: bool,
     /// Whether the sweep stores the force on the solid (set per step by the solver).
     pub(crate) record_exchange: bool,
 }
@@ -182,6 +201,7 @@ impl SolidMap {
             active: Vec::new(),
             last: Vec::new(),
             rows: vec![0; ny],
+            at_rest: true,
             record_exchange: true,
         }
     }
@@ -205,6 +225,7 @@ impl SolidMap {
         }
         self.active.clear();
         self.active.reserve_exact(cells.len());
+        self.at_rest = cells.iter().all(|c| c.velocity == [0.0, 0.0]);
         for c in cells {
             let k = c.y * self.nx + c.x;
             self.weight[k] = c.weight;
@@ -245,6 +266,7 @@ impl Clone for SolidMap {
             active: self.active.clone(),
             last: self.last.clone(),
             rows: self.rows.clone(),
+            at_rest: self.at_rest,
             record_exchange: self.record_exchange,
         }
     }
@@ -318,15 +340,28 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
             return;
         }
         let force = if F::FORCED { self.inner.block::<L>(cell) } else { [[T::ZERO; L]; 2] };
-        let v = &self.map.velocity[cell..cell + L];
         let mut us = [[T::ZERO; L]; 2];
         let mut w = [T::ZERO; L];
         for l in 0..L {
-            us[0][l] = T::from_f64(v[l][0]);
-            us[1][l] = T::from_f64(v[l][1]);
             w[l] = T::from_f64(weight[l]);
         }
-        let exchange = collide_psm_lanes(pre, post, &force, &w, &us, T::from_f64(self.base));
+        let base = T::from_f64(self.base);
+        let exchange = if self.map.at_rest {
+            // A fixed bed: no solid velocity to read, and fully covered blocks without the
+            // fluid's share.
+            if weight.iter().all(|&b| b == 1.0) {
+                collide_psm_lanes::<T, L, true, true>(pre, post, &force, &w, &us, base)
+            } else {
+                collide_psm_lanes::<T, L, true, false>(pre, post, &force, &w, &us, base)
+            }
+        } else {
+            let v = &self.map.velocity[cell..cell + L];
+            for l in 0..L {
+                us[0][l] = T::from_f64(v[l][0]);
+                us[1][l] = T::from_f64(v[l][1]);
+            }
+            collide_psm_lanes::<T, L, false, false>(pre, post, &force, &w, &us, base)
+        };
         if !self.map.record_exchange {
             return;
         }
