@@ -52,22 +52,7 @@ fn a_fixed_bed_sums_its_forces_only_on_observed_steps_and_they_are_the_same() {
     // step (and the flow must not notice either way).
     use slurry::coupling::{Control, FnObserver, Frame};
     let run = |every: u64| {
-        let mut v =
-            scenario::parse_value(scenario::bundled("packed-bed").expect("bundled")).expect("json");
-        for s in [
-            "domain.width=0.004",
-            "domain.height=0.004",
-            "time.duration=0.01",
-            "time.tau=1.5",
-            "fluid.viscosity=1e-4",
-            "monitor.every=1000000",
-            &format!("output.every={every}"),
-            "particles=[{\"type\":\"disk\",\"position\":[0.001,0.002],\"radius\":0.0006,\"density\":3000,\"fixed\":true},{\"type\":\"disk\",\"position\":[0.003,0.001],\"radius\":0.0005,\"density\":3000,\"fixed\":true}]",
-        ] {
-            scenario::apply_override(&mut v, s).expect("override");
-        }
-        let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
-        let mut sim = valid.build().expect("build");
+        let mut sim = two_disk_bed(&[&format!("output.every={every}")]).build().expect("build");
         let mut seen = Vec::new();
         let mut obs = FnObserver(|f: &Frame<'_>| -> Result<Control, std::convert::Infallible> {
             let pp = f.particles.expect("particles");
@@ -87,4 +72,58 @@ fn a_fixed_bed_sums_its_forces_only_on_observed_steps_and_they_are_the_same() {
         assert!(f.iter().all(|v| v.x > 0.0), "dragged downstream at step {step}");
     }
     assert_eq!(u1, u7);
+}
+
+/// Two fixed disks in a 4 mm periodic box driven by a body force, for 0.01 s, with `sets`
+/// applied last.
+fn two_disk_bed(sets: &[&str]) -> slurry::scenario::Validated {
+    let mut v =
+        scenario::parse_value(scenario::bundled("packed-bed").expect("bundled")).expect("json");
+    for s in [
+        "domain.width=0.004",
+        "domain.height=0.004",
+        "time.duration=0.01",
+        "time.tau=1.5",
+        "fluid.viscosity=1e-4",
+        "monitor.every=1000000",
+        "particles=[{\"type\":\"disk\",\"position\":[0.001,0.002],\"radius\":0.0006,\"density\":3000,\"fixed\":true},{\"type\":\"disk\",\"position\":[0.003,0.001],\"radius\":0.0005,\"density\":3000,\"fixed\":true}]",
+    ]
+    .into_iter()
+    .chain(sets.iter().copied())
+    {
+        scenario::apply_override(&mut v, s).expect("override");
+    }
+    scenario::from_value(v, &ValidationLimits::default()).expect("valid")
+}
+
+#[test]
+fn the_kernel_bench_times_is_the_fluid_stage_of_the_run() {
+    // `slurry bench --scenario` times `step_kernel`: it must compute what a run's fluid stage
+    // computes (the same flow bit for bit), and refuse scenes whose coupling runs every step.
+    let valid = two_disk_bed(&["output.every=7"]);
+    let mut run = valid.build().expect("build");
+    let report = run.run(&mut NullObserver);
+    assert_eq!(report.status, RunStatus::Completed);
+    let mut kernel = valid.build().expect("build");
+    for _ in 0..report.steps {
+        kernel.step_kernel().expect("a fixed IMB bed has a kernel");
+    }
+    assert_eq!(kernel.fluid().steps(), report.steps);
+    let (u_run, u_kernel) = (run.fluid().velocity_field(), kernel.fluid().velocity_field());
+    assert!(u_run.iter().any(|u| u[0] > 0.0), "the flow moved");
+    assert_eq!(u_run, u_kernel);
+    // A pure fluid steps the plain kernel.
+    let mut fluid = two_disk_bed(&["particles=[]"]).build().expect("build");
+    fluid.step_kernel().expect("a pure fluid has a kernel");
+    assert_eq!(fluid.fluid().steps(), 1);
+    // IBM iterates its forcing each step; a moving disk is coupled each step: no kernel, and
+    // nothing stepped.
+    for sets in
+        [&["coupling.method=\"ibm\"", "coupling.markers=20"][..], &["particles.0.fixed=false"]]
+    {
+        let mut sim = two_disk_bed(sets).build().expect("build");
+        let why = sim.step_kernel().expect_err("no kernel of its own");
+        assert!(why.contains("IBM") || why.contains("move"), "{why}");
+        assert_eq!(sim.fluid().steps(), 0);
+    }
 }

@@ -250,6 +250,33 @@ fn slurry() -> Command {
 }
 
 #[test]
+fn cli_bench_times_a_scenario_kernel_or_says_why_not() {
+    let out = slurry()
+        .args(["bench", "--scenario", "packed-bed", "--steps", "4", "--repeat", "1", "--json"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let b: Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(b["scenario"], json!("packed-bed"));
+    assert_eq!((b["nx"].clone(), b["ny"].clone()), (json!(200), json!(400)));
+    assert_eq!(b["fixed_disks"], json!(200));
+    assert_eq!((b["collision"].clone(), b["precision"].clone()), (json!("trt"), json!("f64")));
+    assert!(b["mlups_best"].as_f64().expect("rate") > 0.0);
+    // A settling disk is coupled every step: refused, with the reason.
+    let out = slurry()
+        .args(["bench", "--scenario", "settling-disk", "--steps", "4"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no fluid kernel of its own") && err.contains("move"), "{err}");
+    // The lattice options belong to the plain bench.
+    let out =
+        slurry().args(["bench", "--scenario", "packed-bed", "--nx", "10"]).output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
 fn cli_validate_and_run_exit_codes() {
     let dir = std::env::temp_dir().join(format!("slurry-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
