@@ -61,6 +61,13 @@ pub(crate) fn post_collision<T: Real>(
     y: usize,
     odd_count: bool,
 ) -> [T; Q] {
+    if !odd_count && x >= 1 && x + 1 < a.nx() && edges.row_has_full_neighbours(y) {
+        // An interior cell: every neighbour exists, so `link` is the plain offset `x + c_k`
+        // (the monitor's scan reads the whole field this way).
+        return std::array::from_fn(|k| {
+            a.get((x as i64 + C[k][0] as i64) as usize, edges.source_row(y, -C[k][1]), k)
+        });
+    }
     std::array::from_fn(|k| {
         if odd_count {
             a.get(x, y, OPPOSITE[k])

@@ -557,8 +557,8 @@ impl<T: Real> LbmSolver<T> {
     /// Field statistics and the first cell outside `limits`, if any.
     pub fn scan(&self, limits: &MonitorLimits) -> (FieldStats, Option<Violation>) {
         let nx = self.params.nx;
-        let velocity = |cell: usize, rho: f64, jx: f64, jy: f64| {
-            let (fx, fy) = self.force_at(cell % nx, cell / nx);
+        let velocity = |x: usize, y: usize, rho: f64, jx: f64, jy: f64| {
+            let (fx, fy) = self.force_at(x, y);
             ((jx - 0.5 * fx) / rho, (jy - 0.5 * fy) / rho)
         };
         let cell = |x: usize, y: usize| self.post_collision(x, y);

@@ -110,7 +110,7 @@ pub(crate) fn scan<T: Real>(
     base: f64,
     nx: usize,
     ny: usize,
-    velocity: &(impl Fn(usize, f64, f64, f64) -> (f64, f64) + Sync),
+    velocity: &(impl Fn(usize, usize, f64, f64, f64) -> (f64, f64) + Sync),
     limits: &MonitorLimits,
 ) -> (FieldStats, Option<Violation>) {
     let mach2_max = limits.mach_max * limits.mach_max / 3.0;
@@ -139,7 +139,7 @@ pub(crate) fn scan<T: Real>(
                     jy += C[i][1] as f64 * v;
                 }
                 let rho = base + sum;
-                let (ux, uy) = velocity(y * nx + x, rho, jx, jy);
+                let (ux, uy) = velocity(x, y, rho, jx, jy);
                 let u2 = ux * ux + uy * uy;
                 p.mass += rho;
                 p.ke += 0.5 * rho * u2;
