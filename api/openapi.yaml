@@ -913,7 +913,8 @@
             "description": "Cell updates at the assumed speed [s]."
           },
           "assumed_mlups": {
-            "type": "number"
+            "type": "number",
+            "description": "Speed assumed for this scene [MLUPS]: what the development machine reaches for its kind (pure fluid, fixed IMB bed, moving disks by coupling method) and storage float."
           }
         }
       },

@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 
 use crate::scenario::{Issue, Severity, Validated};
 use crate::service::db::JobRow;
-use crate::service::jobs::ESTIMATE_MLUPS;
+use crate::service::jobs::estimate_mlups;
 
 /// A link (OGC / RFC 8288 style).
 #[derive(Clone, Debug, Serialize)]
@@ -117,6 +117,7 @@ pub fn derived_of(v: &Validated) -> Value {
     let d = &v.derived;
     let cells = (d.nx * d.ny) as u64;
     let particles = v.particles.as_ref().map_or(0, |p| p.disks.len());
+    let mlups = estimate_mlups(v);
     json!({
         "lattice": d,
         "estimate": {
@@ -125,8 +126,8 @@ pub fn derived_of(v: &Validated) -> Value {
             "particles": particles,
             "memory_bytes": d.lattice_bytes,
             "cell_updates": cells * d.steps,
-            "expected_wall_time_s": (cells * d.steps) as f64 / (ESTIMATE_MLUPS * 1e6),
-            "assumed_mlups": ESTIMATE_MLUPS,
+            "expected_wall_time_s": (cells * d.steps) as f64 / (mlups * 1e6),
+            "assumed_mlups": mlups,
         },
         "warnings": v.warnings.iter().filter(|w| w.severity == Severity::Warning).collect::<Vec<&Issue>>(),
     })

@@ -14,6 +14,7 @@ use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
 use crate::coupling::{Control, Frame, Observer, RunStatus};
+use crate::lbm::Precision;
 use crate::output::recorder::rfc3339;
 use crate::output::{LogEntry, OutputError, Recorder, RecorderInfo, RunSummary};
 use crate::scenario::{self, Validated, ValidationLimits};
@@ -83,9 +84,22 @@ pub enum Cancelled {
     Removed,
 }
 
-/// Measured speed used for the wall-time estimate [MLUPS] (coupled runs on the 2-core
-/// development machine, one job at a time, reach 90–120).
-pub const ESTIMATE_MLUPS: f64 = 100.0;
+/// Speed assumed for a job's wall-time estimate [MLUPS], by what the scene holds and its
+/// storage float: what the 2-core development machine reaches running one job at a time
+/// (`slurry bench --scenario`, `slurry run --summary`): a pure fluid about 165–210 in f64
+/// (forced or not), f32 about 1.5 × that; a fixed IMB bed 80–95, f32 about 1.2 ×; moving disks
+/// 90–120, with f32 1.4 × faster for IMB and 1.15 × for IBM, whose marker iteration does not
+/// shrink.
+pub fn estimate_mlups(v: &Validated) -> f64 {
+    let f32_storage = v.precision == Precision::F32;
+    let pick = |f64_rate: f64, f32_rate: f64| if f32_storage { f32_rate } else { f64_rate };
+    match &v.particles {
+        None => pick(180.0, 270.0),
+        Some(p) if p.ibm.is_some() => pick(100.0, 115.0),
+        Some(_) if !v.has_moving_particles() => pick(85.0, 105.0),
+        Some(_) => pick(100.0, 140.0),
+    }
+}
 
 /// The queue, the workers' shared state and the per-job event streams.
 pub struct Jobs {
@@ -542,5 +556,34 @@ impl Observer for JobObserver<'_> {
             }
         }
         Ok(if self.cancel.load(Ordering::SeqCst) { Control::Stop } else { Control::Continue })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene(name: &str, sets: &[&str]) -> Validated {
+        let mut v = scenario::parse_value(scenario::bundled(name).expect("bundled")).expect("json");
+        for s in sets {
+            scenario::apply_override(&mut v, s).expect("override");
+        }
+        scenario::from_value(v, &ValidationLimits::default()).expect("valid")
+    }
+
+    #[test]
+    fn the_estimate_follows_what_the_scene_holds_and_its_storage() {
+        let fluid = estimate_mlups(&scene("packed-bed", &["particles=[]"]));
+        let bed = estimate_mlups(&scene("packed-bed", &[]));
+        let bed32 = estimate_mlups(&scene("packed-bed", &["fluid.precision=\"f32\""]));
+        let disk = estimate_mlups(&scene("settling-disk", &["coupling.method=\"imb\""]));
+        let disk32 = estimate_mlups(&scene(
+            "settling-disk",
+            &["coupling.method=\"imb\"", "fluid.precision=\"f32\""],
+        ));
+        let ibm = estimate_mlups(&scene("settling-disk", &["coupling.method=\"ibm\""]));
+        // A pure fluid runs the bare kernel; the bed pays its partially saturated cells.
+        assert_eq!((fluid, bed, bed32), (180.0, 85.0, 105.0));
+        assert_eq!((disk, disk32, ibm), (100.0, 140.0, 100.0));
     }
 }
