@@ -370,6 +370,13 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
     }
 }
 
+/// Runs `f` on a worker of a pool with one thread per core, as the service runs its jobs: a
+/// time loop on an outside thread hands every step's sweep to sleeping workers and waits for
+/// it, a wake-up per step (5–10 % of a 0.35 ms step, measured on 200 × 400).
+fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> Result<R> {
+    Ok(rayon::ThreadPoolBuilder::new().build()?.install(f))
+}
+
 /// Reads, overrides and validates a scenario; `recording` false lifts the recording-size limit
 /// (nothing will be recorded).
 fn load(
@@ -479,20 +486,23 @@ fn sweep_cmd(path: &Path, a: &SweepArgs) -> Result<ExitCode> {
             sweep.reference.description()
         );
     }
-    let report = sweep.run(&command_line(), |r| {
-        if !a.quiet {
-            let err = r.error.map_or("–".to_string(), |e| format!("{:.3} %", 100.0 * e));
-            eprintln!(
-                "[{}/{n}] {}: {} in {:.2} s ({:.0} MLUPS), error {err}{}",
-                r.index + 1,
-                r.label(),
-                r.status,
-                r.wall_time,
-                r.mlups,
-                r.reason.as_ref().map_or(String::new(), |m| format!(" — {m}"))
-            );
-        }
-    });
+    let command = command_line();
+    let report = on_pool(|| {
+        sweep.run(&command, |r| {
+            if !a.quiet {
+                let err = r.error.map_or("–".to_string(), |e| format!("{:.3} %", 100.0 * e));
+                eprintln!(
+                    "[{}/{n}] {}: {} in {:.2} s ({:.0} MLUPS), error {err}{}",
+                    r.index + 1,
+                    r.label(),
+                    r.status,
+                    r.wall_time,
+                    r.mlups,
+                    r.reason.as_ref().map_or(String::new(), |m| format!(" — {m}"))
+                );
+            }
+        })
+    })?;
     slurry::sweep::write_all(&report, &a.out)?;
     if let Some(m) = &a.map {
         write_map_files(&report, &a.out, m)?;
@@ -712,7 +722,7 @@ fn run_cmd(path: &Path, set: &[String], o: &RunOpts) -> Result<ExitCode> {
         trace,
         recorder,
     };
-    let report = sim.run(&mut obs);
+    let report = on_pool(|| sim.run(&mut obs))?;
     if obs.terminal && !o.quiet && report.steps != v.derived.steps {
         eprintln!(); // end the progress bar's line
     }
