@@ -47,7 +47,8 @@ print(f"{sys.argv[1]:<6} run, step unrecorded best {min(step):.4f} ms  median {s
 PY
 }
 
-PURE="--set particles=[] --set fluid.body_force=[0,0]"
+# The pure fluid: the bed's lattice without disks or body force, a uniform drift. The runs
+# are packed-bed's 3000 steps, observed every 100 (its `output.every`).
 UNIFORM='fluid.initial={"type":"uniform","velocity":[0.001,0]}'
 i=0
 while [ "$i" -lt "$ROUNDS" ]; do
@@ -55,10 +56,13 @@ while [ "$i" -lt "$ROUNDS" ]; do
   echo "round $i"
   kernel bed packed-bed
   run bed packed-bed
-  # shellcheck disable=SC2086
-  kernel pure packed-bed $PURE --set "$UNIFORM"
-  # shellcheck disable=SC2086
-  run pure packed-bed $PURE --set "$UNIFORM"
+  kernel pure packed-bed --set 'particles=[]' --set 'fluid.body_force=[0,0]' --set "$UNIFORM"
+  run pure packed-bed --set 'particles=[]' --set 'fluid.body_force=[0,0]' --set "$UNIFORM"
   "$S" bench --nx 200 --ny 400 --collision trt --steps 100 --repeat 30 --json >"$TMP/b.json"
-  "$PY" -c "import json; d = json.load(open('$TMP/b.json')); print(f\"bare   periodic kernel    best {80000 / d['mlups_best'] / 1e3:.4f} ms  median {80000 / d['mlups_median'] / 1e3:.4f} ms\")"
+  "$PY" - "$TMP/b.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+cells = d["nx"] * d["ny"]
+print(f"bare   periodic kernel    best {cells / d['mlups_best'] / 1e3:.4f} ms  median {cells / d['mlups_median'] / 1e3:.4f} ms")
+PY
 done

@@ -372,7 +372,8 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
 
 /// Runs `f` on a worker of a pool with one thread per core, as the service runs its jobs: a
 /// time loop on an outside thread hands every step's sweep to sleeping workers and waits for
-/// it, a wake-up per step (5–10 % of a 0.35 ms step, measured on 200 × 400).
+/// it, a wake-up per step (the pure fluid's stage on 200 × 400 sat 7–13 % above its kernel
+/// alone that way; README, "What a scene pays for").
 fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> Result<R> {
     Ok(rayon::ThreadPoolBuilder::new().build()?.install(f))
 }
@@ -879,7 +880,7 @@ fn bench_scenario_cmd(
     };
     let (pool, threads) = thread_pool(threads)?;
     let mut sim = v.build().context("building the simulation")?;
-    if let Err(why) = sim.step_kernel() {
+    if let Err(why) = pool.install(|| sim.step_kernel()) {
         anyhow::bail!("{} has no fluid kernel of its own to time: {why}", path.display());
     }
     let fluid = sim.fluid();
@@ -902,7 +903,7 @@ fn bench_scenario_cmd(
     let name = v.file.name.clone().unwrap_or_else(|| path.display().to_string());
     if json {
         let out = serde_json::json!({
-            "scenario": name, "nx": nx, "ny": ny, "steps": steps, "repeat": repeat,
+            "scenario": name, "nx": nx, "ny": ny, "steps": steps, "repeat": repeat.max(1),
             "collision": collision, "threads": threads, "precision": precision.name(),
             "streaming": streaming.name(), "fixed_disks": disks,
             "mlups_best": best, "mlups_median": median,

@@ -637,7 +637,9 @@ impl Simulation {
     /// solid cells mapped once and no force exchange kept. This is the scene's own kernel, the
     /// baseline `slurry bench --scenario` times; a run's wall time per step over it is what the
     /// other stages cost. Scenes whose particles move, or that use IBM (whose forcing iterates
-    /// each step), have no such kernel: `Err(reason)`, and nothing is stepped.
+    /// each step), have no such kernel: `Err(reason)`, and nothing is stepped. A later
+    /// [`Simulation::run`] continues from the steps taken here (without a frame at t = 0; its
+    /// monitor, statistics and stage timings do not cover them).
     pub fn step_kernel(&mut self) -> Result<(), &'static str> {
         let Some(pp) = self.particles.as_mut() else {
             self.fluid.step();

@@ -772,7 +772,15 @@ mod tests {
     }
 
     fn fused_equals_unfused<T: Real>(moving: bool) {
-        let (nx, ny) = (23, 9);
+        // 23 and 24 columns: interior rows of 21 = 8 + 8 + 4 + 1 and 22 = 8 + 8 + 4 + 2 cells
+        // (every block size of the row tails), the in-place even step's scalar tail of 7.
+        for nx in [23, 24] {
+            fused_equals_unfused_on::<T>(moving, nx);
+        }
+    }
+
+    fn fused_equals_unfused_on<T: Real>(moving: bool, nx: usize) {
+        let ny = 9;
         let channel = sliding_lid_channel();
         let models = three_models();
         for collision in models {
