@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use crate::lbm::boundary::{Edges, Link};
 use crate::lbm::collision::Collide;
 use crate::lbm::distributions::Distributions;
-use crate::lbm::kernel::{ForceSource, rows_per_task};
+use crate::lbm::kernel::{ForceSource, collide_block_with_solids, rows_per_task};
 use crate::lbm::lattice::{C, OPPOSITE, Q};
 use crate::math::Real;
 
@@ -100,14 +100,7 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 for i in 0..Q {
                     blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
                 }
-                let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-                if !(pre.is_some() && force.covered_block::<LANES>(base + k)) {
-                    let fb = F::FORCED.then(|| force.block::<LANES>(base + k));
-                    op.collide_block(&mut blk, fb.as_ref());
-                }
-                if let Some(pre) = &pre {
-                    force.post_block(base + k, pre, &mut blk);
-                }
+                collide_block_with_solids(&mut blk, base + k, op, force);
                 for i in 0..Q {
                     let o = OPPOSITE[i] * nx + k;
                     row[o..o + LANES].copy_from_slice(&blk[i]);
@@ -226,14 +219,7 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
             std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
         }
     }
-    let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-    if !(pre.is_some() && force.covered_block::<L>(base + k)) {
-        let fb = F::FORCED.then(|| force.block::<L>(base + k));
-        op.collide_block(&mut blk, fb.as_ref());
-    }
-    if let Some(pre) = &pre {
-        force.post_block(base + k, pre, &mut blk);
-    }
+    collide_block_with_solids(&mut blk, base + k, op, force);
     for i in 0..Q {
         assert!(writes[i] + k + L <= len);
         // SAFETY: in bounds (checked); the slots `A[x + c_i][i]` belong to the same cells,

@@ -233,17 +233,35 @@ fn interior_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
     for i in 0..Q {
         blk[i].copy_from_slice(&srcs[i][k..k + L]);
     }
-    let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(blk);
-    if !(pre.is_some() && force.covered_block::<L>(base + k)) {
-        let fb = F::FORCED.then(|| force.block::<L>(base + k));
-        op.collide_block(&mut blk, fb.as_ref());
-    }
-    if let Some(pre) = &pre {
-        force.post_block(base + k, pre, &mut blk);
-    }
+    collide_block_with_solids(&mut blk, base + k, op, force);
     for i in 0..Q {
         let start = i * nx + 1 + k;
         row[start..start + L].copy_from_slice(&blk[i]);
+    }
+}
+
+/// Collides the block of `L` cells from linear index `cell` in place and, where the force
+/// source has solids in its row, applies their update to the pre-collision copy (a fully
+/// covered block skips the fluid collision, whose share is zero). Every kernel's blocks.
+#[inline(always)]
+pub(crate) fn collide_block_with_solids<
+    T: Real,
+    Op: Collide<T>,
+    F: ForceSource<T>,
+    const L: usize,
+>(
+    blk: &mut [[T; L]; Q],
+    cell: usize,
+    op: &Op,
+    force: &F,
+) {
+    let pre = (F::SOLIDS && force.solid_row(cell)).then_some(*blk);
+    if !(pre.is_some() && force.covered_block::<L>(cell)) {
+        let fb = F::FORCED.then(|| force.block::<L>(cell));
+        op.collide_block(blk, fb.as_ref());
+    }
+    if let Some(pre) = &pre {
+        force.post_block(cell, pre, blk);
     }
 }
 
