@@ -2,32 +2,54 @@
 //! documented order ([`stage`]), checks for divergence, and reports to an [`Observer`].
 
 pub mod ibm_phase;
+mod method;
 pub mod observer;
 pub mod stage;
 
 use std::time::Instant;
 
-pub use observer::{Control, FnObserver, Frame, NullObserver, Observer};
+pub use method::{Coupling, IbmConfig};
+pub use observer::{Control, FnObserver, Frame, NullObserver, Observer, ObserverFailure};
 pub use stage::{Stage, StageTimings};
 
 use crate::dem::{DemError, DemSolver};
 pub use ibm_phase::{IbmCoupling, InternalMass};
 
-use crate::imb::{DiskGeometry, ImbCoupling};
-use crate::lbm::{FieldStats, Fluid, LbmError, MonitorLimits, Solids};
+use crate::imb::DiskGeometry;
+use crate::lbm::{FieldStats, Fluid, FluidParams, LbmError, MonitorLimits, Solids};
 use crate::math::Vec2;
 use crate::units::UnitSystem;
+use method::{Method, runaway_hint};
 
-/// The particles of a run and their coupling to the fluid (immersed moving boundary).
+/// Whether any of a scene's disks moves (then the coupling runs every step).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Motion {
+    /// Every disk is fixed: a bed, whose forces only observers read.
+    AllFixed,
+    /// Some disk moves.
+    SomeMoving,
+}
+
+/// Where the solid cells of an IMB coupling stand.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Solid {
+    /// Not mapped yet.
+    Unmapped,
+    /// Mapped; the fluid does not hold these cells yet.
+    Mapped,
+    /// Mapped, and the fluid holds the current cells.
+    OnLattice,
+}
+
+/// The particles of a run and their coupling to the fluid.
 #[derive(Clone, Debug)]
 pub struct ParticlePhase {
     dem: DemSolver,
+    coupling: Coupling,
     method: Method,
     substeps: u32,
-    all_fixed: bool,
-    mapped: bool,
-    /// Whether the fluid holds the current solid cells (IMB).
-    on_lattice: bool,
+    motion: Motion,
+    solid: Solid,
     exchange: Vec<[f64; 2]>,
     force_lattice: Vec<Vec2>,
     torque_lattice: Vec<f64>,
@@ -37,27 +59,20 @@ pub struct ParticlePhase {
     first_contact: Vec<Option<f64>>,
 }
 
-/// The coupling method of the particles.
-#[derive(Clone, Debug)]
-pub enum Method {
-    /// Immersed moving boundary (partially saturated cells).
-    Imb(ImbCoupling),
-    /// Immersed boundary, implicit flexible forcing.
-    Ibm(Box<IbmCoupling>),
-}
-
 impl ParticlePhase {
-    /// Particles `dem` coupled by `method`, with `substeps` DEM steps per fluid step.
-    pub fn new(dem: DemSolver, method: Method, substeps: u32) -> Self {
+    /// Particles `dem` coupled by `coupling` to a fluid of `fluid`'s lattice, whose spacing is
+    /// `h` [m], with `substeps` DEM steps per fluid step.
+    fn new(dem: DemSolver, coupling: Coupling, fluid: &FluidParams, h: f64, substeps: u32) -> Self {
         let n = dem.particles().len();
         let all_fixed = (0..n).all(|i| dem.particles().is_fixed(i));
+        let radius: Vec<f64> = (0..n).map(|i| dem.particles().radius(i) / h).collect();
         ParticlePhase {
+            method: Method::new(&coupling, &radius, fluid),
             dem,
-            method,
+            coupling,
             substeps: substeps.max(1),
-            all_fixed,
-            mapped: false,
-            on_lattice: false,
+            motion: if all_fixed { Motion::AllFixed } else { Motion::SomeMoving },
+            solid: Solid::Unmapped,
             exchange: Vec::new(),
             force_lattice: vec![Vec2::ZERO; n],
             torque_lattice: vec![0.0; n],
@@ -71,6 +86,15 @@ impl ParticlePhase {
     /// The DEM state.
     pub fn dem(&self) -> &DemSolver {
         &self.dem
+    }
+
+    /// How the particles are coupled to the fluid.
+    pub fn coupling(&self) -> &Coupling {
+        &self.coupling
+    }
+
+    fn all_fixed(&self) -> bool {
+        self.motion == Motion::AllFixed
     }
 
     /// Hydrodynamic force on each particle at the last step [N/m].
@@ -124,9 +148,8 @@ impl ParticlePhase {
             velocity: &velocity,
             omega: &omega,
         });
-        self.mapped = true;
         // New cells: hand them to the fluid on the coming step.
-        self.on_lattice = false;
+        self.solid = Solid::Mapped;
     }
 
     fn reduce(&mut self, units: &UnitSystem) {
@@ -188,17 +211,6 @@ pub enum ParticleError {
     },
 }
 
-/// What would cure a runaway disk of density ratio `ratio` under `method`.
-fn runaway_hint(method: &Method, ratio: f64) -> String {
-    match method {
-        Method::Ibm(_) if ratio < 1.5 => format!(
-            "with ρ_s/ρ_f = {ratio:.2} the immersed boundary's internal-fluid term nearly cancels the disk's inertia and the explicit coupling is unstable; use coupling.method = \"imb\", or a finer lattice"
-        ),
-        Method::Ibm(_) => "shorten the time step (τ closer to ½ or a finer lattice), or use coupling.method = \"imb\"".into(),
-        Method::Imb(_) => "shorten the time step, or refine the lattice".into(),
-    }
-}
-
 /// How often and how strictly the run is watched.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MonitorConfig {
@@ -223,8 +235,8 @@ pub enum RunStatus {
     Stopped,
     /// The monitor found the run diverging; the state after `step` was not reported.
     Diverged(LbmError),
-    /// The observer failed.
-    Failed(String),
+    /// The observer failed (its error, to downcast).
+    Failed(ObserverFailure),
     /// The particles or their coupling misbehaved (overlap too deep, non-finite state, IBM
     /// iteration diverging).
     ParticlesFailed(ParticleError),
@@ -247,7 +259,7 @@ impl RunStatus {
             RunStatus::Completed => None,
             RunStatus::Stopped => Some("stopped by request".into()),
             RunStatus::Diverged(e) => Some(e.to_string()),
-            RunStatus::Failed(m) => Some(m.clone()),
+            RunStatus::Failed(e) => Some(e.to_string()),
             RunStatus::ParticlesFailed(e) => Some(e.to_string()),
         }
     }
@@ -407,11 +419,11 @@ impl Simulation {
         }
     }
 
-    /// Adds particles coupled to the fluid.
-    pub fn with_particles(mut self, mut particles: ParticlePhase) -> Self {
-        // This fluid has none of the phase's cells yet.
-        particles.on_lattice = false;
-        self.particles = Some(particles);
+    /// Adds the disks of `dem`, coupled to the fluid by `coupling`, with `substeps` DEM steps
+    /// per fluid step.
+    pub fn with_particles(mut self, dem: DemSolver, coupling: Coupling, substeps: u32) -> Self {
+        let pp = ParticlePhase::new(dem, coupling, self.fluid.params(), self.units.h, substeps);
+        self.particles = Some(pp);
         self
     }
 
@@ -476,7 +488,7 @@ impl Simulation {
             match r {
                 Ok(Control::Continue) => {}
                 Ok(Control::Stop) => return RunStatus::Stopped,
-                Err(e) => return RunStatus::Failed(format!("observer failed: {e}")),
+                Err(e) => return RunStatus::Failed(ObserverFailure::new(e)),
             }
         }
         while self.fluid.steps() < self.total_steps {
@@ -522,7 +534,7 @@ impl Simulation {
                 match r {
                     Ok(Control::Continue) => {}
                     Ok(Control::Stop) => return RunStatus::Stopped,
-                    Err(e) => return RunStatus::Failed(format!("observer failed: {e}")),
+                    Err(e) => return RunStatus::Failed(ObserverFailure::new(e)),
                 }
             }
         }
@@ -542,7 +554,7 @@ impl Simulation {
         let (h, dt) = (self.units.h, self.units.dt);
         match &mut pp.method {
             Method::Imb(_) => {
-                if !(pp.all_fixed && pp.mapped) {
+                if !(pp.all_fixed() && pp.solid != Solid::Unmapped) {
                     pp.map(&self.units);
                 }
             }
@@ -569,16 +581,16 @@ impl Simulation {
         self.timings.add(Stage::MapSolids, t1 - t0);
         // A fixed bed's force is read only by observers: the exchange is summed on the
         // steps they see, and its cells are handed over once.
-        let forces = !pp.all_fixed || seen;
+        let forces = !pp.all_fixed() || seen;
         match &pp.method {
             Method::Imb(imb) => {
-                let solids = if pp.all_fixed && pp.on_lattice {
+                let solids = if pp.all_fixed() && pp.solid == Solid::OnLattice {
                     Solids::Unchanged
                 } else {
                     Solids::Cells(imb.cells())
                 };
                 self.fluid.step_solids(solids, forces.then_some(&mut pp.exchange));
-                pp.on_lattice = true;
+                pp.solid = Solid::OnLattice;
             }
             Method::Ibm(_) => self.fluid.step(),
         }
@@ -599,7 +611,7 @@ impl Simulation {
         }
         let t3 = Instant::now();
         self.timings.add(Stage::HydroForces, t3 - t2);
-        if !pp.all_fixed {
+        if !pp.all_fixed() {
             pp.dem.advance(self.units.dt, pp.substeps, &pp.hydro_force, &pp.hydro_torque)?;
             let p = pp.dem.particles();
             let now = (self.fluid.steps()) as f64 * self.units.dt;
@@ -619,7 +631,7 @@ impl Simulation {
                         speed,
                         lattice_speed,
                         limit,
-                        hint: runaway_hint(&pp.method, ratio),
+                        hint: runaway_hint(&pp.coupling, ratio),
                     });
                 }
                 pp.peak_speed = pp.peak_speed.max(speed);
@@ -645,19 +657,23 @@ impl Simulation {
             self.fluid.step();
             return Ok(());
         };
-        if !pp.all_fixed {
+        if !pp.all_fixed() {
             return Err("its particles move, so the coupling runs every step");
         }
         if !matches!(pp.method, Method::Imb(_)) {
             return Err("IBM iterates its forcing every step");
         }
-        if !pp.mapped {
+        if pp.solid == Solid::Unmapped {
             pp.map(&self.units);
         }
         if let Method::Imb(imb) = &pp.method {
-            let solids = if pp.on_lattice { Solids::Unchanged } else { Solids::Cells(imb.cells()) };
+            let solids = if pp.solid == Solid::OnLattice {
+                Solids::Unchanged
+            } else {
+                Solids::Cells(imb.cells())
+            };
             self.fluid.step_solids(solids, None);
-            pp.on_lattice = true;
+            pp.solid = Solid::OnLattice;
         }
         Ok(())
     }

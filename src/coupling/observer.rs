@@ -68,3 +68,34 @@ where
         (self.0)(frame)
     }
 }
+
+/// An observer's failure, as a run ends with it ([`crate::coupling::RunStatus::Failed`]): the
+/// observer's own error, kept whole so that a caller can downcast it (to a recording's I/O
+/// error, say). Displays as `observer failed: <error>`; two failures are equal when they read
+/// the same.
+#[derive(Clone, Debug)]
+pub struct ObserverFailure(std::sync::Arc<dyn std::error::Error + Send + Sync + 'static>);
+
+impl ObserverFailure {
+    /// Wraps an observer's error.
+    pub fn new(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        ObserverFailure(std::sync::Arc::new(e))
+    }
+
+    /// The observer's error.
+    pub fn error(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        &*self.0
+    }
+}
+
+impl std::fmt::Display for ObserverFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "observer failed: {}", self.0)
+    }
+}
+
+impl PartialEq for ObserverFailure {
+    fn eq(&self, other: &Self) -> bool {
+        self.to_string() == other.to_string()
+    }
+}

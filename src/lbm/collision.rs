@@ -28,6 +28,9 @@ pub enum CollisionModel {
 }
 
 impl CollisionModel {
+    /// The names of the models, as users select them.
+    pub const NAMES: [&'static str; 3] = ["bgk", "trt", "mrt"];
+
     /// The model's name as users select it (`bgk`, `trt`, `mrt`).
     pub fn name(&self) -> &'static str {
         match self {
@@ -35,6 +38,90 @@ impl CollisionModel {
             CollisionModel::Trt { .. } => "trt",
             CollisionModel::Mrt(_) => "mrt",
         }
+    }
+
+    /// The model called `name` (one of [`CollisionModel::NAMES`]) with its default parameters:
+    /// TRT with `Λ = 3/16`, MRT with [`MrtRates::default`].
+    pub fn with_defaults(name: &str) -> Option<CollisionModel> {
+        match name {
+            "bgk" => Some(CollisionModel::Bgk),
+            "trt" => Some(CollisionModel::Trt { magic: 3.0 / 16.0 }),
+            "mrt" => Some(CollisionModel::Mrt(MrtRates::default())),
+            _ => None,
+        }
+    }
+
+    /// Whether the model is single-relaxation (BGK), the least stable near `τ = ½`.
+    pub fn is_bgk(&self) -> bool {
+        matches!(self, CollisionModel::Bgk)
+    }
+}
+
+/// A collision model's operator in the storage float, built once per solver: the closed set the
+/// kernels are monomorphised over ([`with_operator!`] matches it outside the cell loops).
+#[derive(Clone, Debug)]
+pub(crate) enum Operator<T> {
+    /// [`Bgk`].
+    Bgk(Bgk<T>),
+    /// [`Trt`].
+    Trt(Trt<T>),
+    /// [`Mrt`].
+    Mrt(Mrt<T>),
+}
+
+impl<T: Real> Operator<T> {
+    /// The operator of `model` at relaxation time `tau`, for populations stored as `repr`.
+    pub(crate) fn new(model: CollisionModel, tau: f64, repr: Representation) -> Self {
+        match model {
+            CollisionModel::Bgk => Operator::Bgk(Bgk::new(tau).stored(repr)),
+            CollisionModel::Trt { magic } => Operator::Trt(Trt::new(tau, magic).stored(repr)),
+            CollisionModel::Mrt(rates) => Operator::Mrt(Mrt::new(tau, rates).stored(repr)),
+        }
+    }
+}
+
+/// `with_operator!(op_ref, name => expr)`: evaluates `expr` with `name` bound to the concrete
+/// operator inside an [`Operator`], one monomorphised copy of `expr` per model.
+macro_rules! with_operator {
+    ($op:expr, $name:ident => $e:expr) => {
+        match $op {
+            $crate::lbm::collision::Operator::Bgk($name) => $e,
+            $crate::lbm::collision::Operator::Trt($name) => $e,
+            $crate::lbm::collision::Operator::Mrt($name) => $e,
+        }
+    };
+}
+pub(crate) use with_operator;
+
+/// A validated relaxation time `τ > ½` (dimensionless; `ν = (τ − ½)/3` in lattice units). The
+/// one place the lattice's bounds on `τ` are written.
+#[derive(Clone, Copy, Debug, PartialEq, PartialOrd)]
+pub struct Tau(f64);
+
+impl Tau {
+    /// Below this `τ` BGK is marginally stable (0.51).
+    pub const NEAR_HALF: f64 = 0.51;
+    /// Above this `τ` wall positions and time accuracy degrade (2.0).
+    pub const LARGE: f64 = 2.0;
+
+    /// `tau` if it exceeds ½ (a NaN does not).
+    pub fn new(tau: f64) -> Option<Tau> {
+        (tau > 0.5).then_some(Tau(tau))
+    }
+
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+
+    /// Whether `τ < 0.51`, where BGK is marginally stable.
+    pub fn is_near_half(self) -> bool {
+        self.0 < Self::NEAR_HALF
+    }
+
+    /// Whether `τ > 2`, where wall positions and time accuracy degrade.
+    pub fn is_large(self) -> bool {
+        self.0 > Self::LARGE
     }
 }
 

@@ -24,17 +24,17 @@ pub mod psm;
 use thiserror::Error;
 
 pub use boundary::{Boundaries, Boundary, Side};
-pub use collision::{CollisionModel, MrtRates};
+pub use collision::{CollisionModel, MrtRates, Tau};
 pub use distributions::Distributions;
 pub use fluid::{Fluid, Precision};
 pub use monitor::{FieldStats, MonitorLimits, Quantity, Violation};
-pub use psm::{SOLID_MAP_BYTES_PER_CELL, SolidCell};
+pub use psm::{SOLID_MAP_BYTES_PER_CELL, SOLID_MAP_BYTES_PER_COVERED_CELL, SolidCell};
 
 use crate::math::Real;
 use boundary::Edges;
 #[cfg(test)]
 use collision::Collide;
-use collision::{Bgk, Mrt, Trt, equilibrium_stored};
+use collision::{Operator, equilibrium_stored, with_operator};
 use kernel::{FieldForce, NoForce, UniformForce, stream_collide};
 use lattice::Q;
 
@@ -177,13 +177,6 @@ impl<T: Real> ForceField<T> {
     }
 }
 
-#[derive(Clone, Debug)]
-enum Operator<T> {
-    Bgk(Bgk<T>),
-    Trt(Trt<T>),
-    Mrt(Mrt<T>),
-}
-
 /// The D2Q9 solver; `T` is the storage float.
 #[derive(Clone, Debug)]
 pub struct LbmSolver<T: Real = f64> {
@@ -243,24 +236,16 @@ impl<T: Real> LbmSolver<T> {
         if nx == 0 || ny == 0 {
             return Err(LbmError::InvalidParams(format!("lattice {nx}×{ny} has no cells")));
         }
-        // Written so that a NaN τ is rejected too.
-        #[allow(clippy::neg_cmp_op_on_partial_ord)]
-        if !(params.tau > 0.5) {
+        let Some(tau) = Tau::new(params.tau) else {
             return Err(LbmError::InvalidParams(format!("τ = {} must exceed 1/2", params.tau)));
-        }
+        };
         let b = &params.boundaries;
         if b.left.is_periodic() != b.right.is_periodic()
             || b.bottom.is_periodic() != b.top.is_periodic()
         {
             return Err(LbmError::InvalidParams("periodic sides must come in pairs".into()));
         }
-        let op = match params.collision {
-            CollisionModel::Bgk => Operator::Bgk(Bgk::new(params.tau).stored(repr)),
-            CollisionModel::Trt { magic } => {
-                Operator::Trt(Trt::new(params.tau, magic).stored(repr))
-            }
-            CollisionModel::Mrt(rates) => Operator::Mrt(Mrt::new(params.tau, rates).stored(repr)),
-        };
+        let op = Operator::new(params.collision, tau.get(), repr);
         let base = repr.base::<f64>();
         let mut f = Distributions::zeros(nx, ny);
         for y in 0..ny {
@@ -395,11 +380,7 @@ impl<T: Real> LbmSolver<T> {
                 }
             };
         }
-        match &self.op {
-            Operator::Bgk(op) => with_force!(op),
-            Operator::Trt(op) => with_force!(op),
-            Operator::Mrt(op) => with_force!(op),
-        }
+        with_operator!(&self.op, op => with_force!(op));
         self.steps += 1;
     }
 
@@ -448,11 +429,7 @@ impl<T: Real> LbmSolver<T> {
                 let mut fluid = *f;
                 let tf = (T::from_f64(force.0), T::from_f64(force.1));
                 let forced = force != (0.0, 0.0);
-                match &self.op {
-                    Operator::Bgk(op) => op.collide(&mut fluid, forced.then_some(tf)),
-                    Operator::Trt(op) => op.collide(&mut fluid, forced.then_some(tf)),
-                    Operator::Mrt(op) => op.collide(&mut fluid, forced.then_some(tf)),
-                }
+                with_operator!(&self.op, op => op.collide(&mut fluid, forced.then_some(tf)));
                 psm::collide_psm(f, &fluid, force, cell, self.repr.base())
             })
             .collect();
@@ -594,8 +571,7 @@ impl<T: Real> LbmSolver<T> {
 
 /// What would cure a divergence, given the model and the failing quantity.
 fn divergence_hint(p: &FluidParams, v: &Violation) -> String {
-    let near_half = p.tau < 0.51;
-    let model = p.collision.name();
+    let near_half = Tau::new(p.tau).is_some_and(Tau::is_near_half);
     let mut hints = Vec::new();
     match v.quantity {
         Quantity::Mach => hints.push(format!(
@@ -615,7 +591,7 @@ fn divergence_hint(p: &FluidParams, v: &Violation) -> String {
             p.tau
         ));
     }
-    if model == "bgk" {
+    if p.collision.is_bgk() {
         hints.push("TRT (Λ = 1/4) or MRT are markedly more stable than BGK near τ = 1/2".into());
     }
     hints.join("; ")

@@ -169,6 +169,10 @@ fn collide_psm_lanes<T: Real, const L: usize, const AT_REST: bool, const COVERED
 /// Bytes per lattice cell of the solid map (weight, solid velocity, exchange).
 pub const SOLID_MAP_BYTES_PER_CELL: usize = 8 + 16 + 16;
 
+/// Bytes the solid map holds per covered cell: the cell as given and its index in the lattice
+/// (see `SolidMap::bytes`).
+pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = std::mem::size_of::<SolidCell>() + 8;
+
 /// The solid cells of a step as per-cell arrays the fused kernels read: weight, solid velocity,
 /// and the force on the solid each covered cell produced (stored as `f64` bits in atomics, so
 /// the row-parallel kernels write their disjoint cells without `unsafe`; relaxed stores, read

@@ -27,12 +27,13 @@ use thiserror::Error;
 
 use crate::coupling::{Control, Frame, Observer, RunReport, Stage, StageTimings};
 use crate::lbm::MACH_ACCURACY_LIMIT;
+use crate::output::OutputPlan;
 use crate::output::fields::{self, DiskShapes};
 use crate::output::messages::{
     ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of,
 };
 use crate::output::scene::{self, DiskView, DomainView, Level};
-use crate::scenario::{OutputPlan, Severity, Validated};
+use crate::scenario::{Severity, Validated};
 use crate::units::UnitSystem;
 
 /// Why the recording failed.
@@ -601,7 +602,7 @@ fn scenario_metadata(v: &Validated, info: &RecorderInfo) -> mcap::records::Metad
     put("steps", d.steps.to_string());
     let (coupling, count) = match &v.particles {
         None => ("none", 0),
-        Some(p) => (if p.ibm.is_some() { "ibm" } else { "imb" }, p.disks.len()),
+        Some(p) => (p.coupling.name(), p.disks.len()),
     };
     put("coupling", coupling.into());
     put("particles", count.to_string());

@@ -5,24 +5,23 @@
 //! text ──parse──▶ ScenarioFile (schema) ──validate──▶ Validated ──build──▶ Simulation
 //! ```
 
+mod build;
+mod check;
+mod issue;
+mod model;
 pub mod overrides;
 pub mod schema;
-pub mod validate;
 
 use serde_json::Value;
 use thiserror::Error;
 
+/// The recording plan a scenario validates into (defined with the recording).
+pub use crate::output::{FieldKind, OutputPlan};
+pub use check::validate;
+pub use issue::{Issue, Severity};
+pub use model::{Derived, InitialState, ParticlesConfig, Validated, ValidationLimits};
 pub use overrides::{OverrideError, apply_override};
 pub use schema::ScenarioFile;
-pub use validate::{
-    Derived, FieldKind, InitialState, Issue, OutputPlan, ParticlesConfig, Severity, Validated,
-    ValidationLimits, validate,
-};
-
-use crate::coupling::{IbmCoupling, Method, ParticlePhase, Simulation};
-use crate::dem::{DemParams, DemSolver, ParticleSet, WallSet};
-use crate::imb::ImbCoupling;
-use crate::lbm::{Fluid, LbmError};
 
 /// Why a scenario was not accepted.
 #[derive(Debug, Error)]
@@ -119,81 +118,4 @@ pub fn bundled(name: &str) -> Option<&'static str> {
 /// `api/scenario.schema.json`.
 pub fn json_schema() -> Value {
     serde_json::to_value(schemars::schema_for!(ScenarioFile)).unwrap_or(Value::Null)
-}
-
-impl Validated {
-    /// Builds the simulation the scenario describes.
-    pub fn build(&self) -> Result<Simulation, LbmError> {
-        let initial = self.initial.clone();
-        let fluid = Fluid::new(self.fluid.clone(), self.precision, |x, y| initial.at(x, y))?;
-        let sim = Simulation::new(
-            fluid,
-            self.units,
-            self.derived.steps,
-            self.monitor,
-            self.observe_every,
-        );
-        let Some(pc) = &self.particles else { return Ok(sim) };
-        let b = &self.fluid.boundaries;
-        let (w, h) = (self.file.domain.width, self.file.domain.height);
-        let wall = |periodic: bool, at: f64| (!periodic).then_some(at);
-        let (px, py) = (b.left.is_periodic(), b.bottom.is_periodic());
-        let params = DemParams {
-            contact: pc.contact,
-            gravity: pc.gravity,
-            global_damping: pc.global_damping,
-            walls: WallSet {
-                left: wall(px, 0.0),
-                right: wall(px, w),
-                bottom: wall(py, 0.0),
-                top: wall(py, h),
-            },
-            periodic: [px.then_some(w), py.then_some(h)],
-            max_overlap_fraction: 0.1,
-            fluid_density: self.file.fluid.density,
-        };
-        let mut set = ParticleSet::default();
-        for d in &pc.disks {
-            set.push(*d);
-        }
-        let dem = DemSolver::new(params, set);
-        let substeps = pc
-            .substeps
-            .unwrap_or_else(|| dem.substeps_for(self.units.dt, DemSolver::STEPS_PER_CONTACT));
-        let method = match &pc.ibm {
-            None => Method::Imb(ImbCoupling::new(
-                pc.weighting,
-                self.fluid.tau,
-                self.fluid.nx,
-                self.fluid.ny,
-                [px, py],
-            )),
-            Some(ibm) => {
-                // The marker rings, retracted inside the surfaces.
-                let radii: Vec<f64> =
-                    pc.disks.iter().map(|d| d.radius / self.units.h - ibm.retraction).collect();
-                let counts: Vec<usize> = radii
-                    .iter()
-                    .map(|r| {
-                        ibm.markers.unwrap_or_else(|| crate::ibm::markers::default_count(2.0 * r))
-                    })
-                    .collect();
-                let grid =
-                    crate::ibm::Grid { nx: self.fluid.nx, ny: self.fluid.ny, periodic: [px, py] };
-                Method::Ibm(Box::new(IbmCoupling::new(
-                    ibm.forcing,
-                    ibm.internal,
-                    &radii,
-                    &counts,
-                    grid,
-                )))
-            }
-        };
-        Ok(sim.with_particles(ParticlePhase::new(dem, method, substeps)))
-    }
-
-    /// The accepted scenario as JSON (defaults filled in).
-    pub fn accepted_json(&self) -> Value {
-        serde_json::to_value(&self.file).unwrap_or(Value::Null)
-    }
 }

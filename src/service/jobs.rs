@@ -95,7 +95,7 @@ pub fn estimate_mlups(v: &Validated) -> f64 {
     let pick = |f64_rate: f64, f32_rate: f64| if f32_storage { f32_rate } else { f64_rate };
     match &v.particles {
         None => pick(180.0, 270.0),
-        Some(p) if p.ibm.is_some() => pick(100.0, 115.0),
+        Some(p) if p.coupling.ibm().is_some() => pick(100.0, 115.0),
         Some(_) if !v.has_moving_particles() => pick(85.0, 105.0),
         Some(_) => pick(100.0, 140.0),
     }

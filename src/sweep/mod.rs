@@ -28,7 +28,7 @@ pub use reference::{
 };
 pub use report::{write_all, write_csv, write_map, write_markdown, write_svg, write_views};
 
-use crate::coupling::RunStatus;
+use crate::coupling::{Coupling, RunStatus};
 use crate::scenario::{self, Severity, Validated, ValidationLimits};
 
 /// Why a sweep could not be planned.
@@ -306,10 +306,7 @@ impl Sweep {
             return Err(Box::new(out));
         }
         out.series = match self.series_key.as_str() {
-            "coupling.method" => {
-                if v.particles.as_ref().is_some_and(|p| p.ibm.is_some()) { "ibm" } else { "imb" }
-                    .into()
-            }
+            "coupling.method" => v.coupling().map_or("imb", Coupling::name).into(),
             k => p.get(k).unwrap_or("").trim_matches('"').to_string(),
         };
         out.nx = v.derived.nx;
@@ -387,14 +384,13 @@ fn effective_scene(v: &Validated) -> Value {
         o.remove("output");
         o.remove("description");
     }
-    let ibm = v.particles.as_ref().map(|p| p.ibm.is_some());
     if let Some(c) = doc.get_mut("coupling").and_then(Value::as_object_mut) {
-        match ibm {
+        match v.coupling() {
             None => c.clear(),
-            Some(true) => {
+            Some(Coupling::Ibm(_)) => {
                 c.remove("weighting");
             }
-            Some(false) => {
+            Some(Coupling::Imb { .. }) => {
                 for k in [
                     "markers",
                     "kernel",

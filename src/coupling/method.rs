@@ -1,0 +1,100 @@
+//! How the disks are coupled to the fluid: the validated choice ([`Coupling`], scenario key
+//! `coupling.method`) and the state each method carries between steps ([`Method`]), built from
+//! the choice and the lattice it runs on.
+
+use crate::coupling::ibm_phase::{IbmCoupling, InternalMass};
+use crate::ibm::ForcingConfig;
+use crate::imb::{ImbCoupling, Weighting};
+use crate::lbm::FluidParams;
+
+/// The coupling of a scene's disks to its fluid, as validated (scenario key `coupling.method`,
+/// default `ibm`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Coupling {
+    /// Immersed moving boundary: partially saturated cells (Noble & Torczynski 1998, seed
+    /// §2.4), with the weighting `B(ε, τ)` of the solid term.
+    Imb {
+        /// Weighting of the solid collision (default Noble–Torczynski, their eq. 9).
+        weighting: Weighting,
+    },
+    /// Immersed boundary with the implicit flexible forcing (Dash et al. 2014, seed §2.3).
+    Ibm(IbmConfig),
+}
+
+impl Coupling {
+    /// The method's name as users select it (`imb`, `ibm`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Coupling::Imb { .. } => "imb",
+            Coupling::Ibm(_) => "ibm",
+        }
+    }
+
+    /// The IBM settings, when the coupling is IBM.
+    pub fn ibm(&self) -> Option<&IbmConfig> {
+        match self {
+            Coupling::Ibm(c) => Some(c),
+            Coupling::Imb { .. } => None,
+        }
+    }
+}
+
+/// Validated IBM settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IbmConfig {
+    /// Markers on each disk, in the order of the disks (`coupling.markers`, or by default
+    /// about one a lattice spacing along the marker ring: [`crate::ibm::markers::default_count`]).
+    pub markers: Vec<usize>,
+    /// The forcing iteration.
+    pub forcing: ForcingConfig,
+    /// Internal-fluid treatment (default `grid`).
+    pub internal: InternalMass,
+    /// Markers this many lattice spacings inside the surface (0 to ½, default 0.3).
+    pub retraction: f64,
+}
+
+/// The state a coupling method carries between steps.
+#[derive(Clone, Debug)]
+pub(crate) enum Method {
+    /// Immersed moving boundary (partially saturated cells).
+    Imb(ImbCoupling),
+    /// Immersed boundary, implicit flexible forcing.
+    Ibm(Box<IbmCoupling>),
+}
+
+impl Method {
+    /// The state of `coupling` for disks of radii `radius` [lattice spacings] on the lattice of
+    /// `fluid`.
+    pub(crate) fn new(coupling: &Coupling, radius: &[f64], fluid: &FluidParams) -> Method {
+        let b = &fluid.boundaries;
+        let periodic = [b.left.is_periodic(), b.bottom.is_periodic()];
+        match coupling {
+            Coupling::Imb { weighting } => {
+                Method::Imb(ImbCoupling::new(*weighting, fluid.tau, fluid.nx, fluid.ny, periodic))
+            }
+            Coupling::Ibm(ibm) => {
+                // The marker rings, retracted inside the surfaces.
+                let rings: Vec<f64> = radius.iter().map(|r| r - ibm.retraction).collect();
+                let grid = crate::ibm::Grid { nx: fluid.nx, ny: fluid.ny, periodic };
+                Method::Ibm(Box::new(IbmCoupling::new(
+                    ibm.forcing,
+                    ibm.internal,
+                    &rings,
+                    &ibm.markers,
+                    grid,
+                )))
+            }
+        }
+    }
+}
+
+/// What would cure a runaway disk of density ratio `ratio` under `coupling`.
+pub(crate) fn runaway_hint(coupling: &Coupling, ratio: f64) -> String {
+    match coupling {
+        Coupling::Ibm(_) if ratio < 1.5 => format!(
+            "with ρ_s/ρ_f = {ratio:.2} the immersed boundary's internal-fluid term nearly cancels the disk's inertia and the explicit coupling is unstable; use coupling.method = \"imb\", or a finer lattice"
+        ),
+        Coupling::Ibm(_) => "shorten the time step (τ closer to ½ or a finer lattice), or use coupling.method = \"imb\"".into(),
+        Coupling::Imb { .. } => "shorten the time step, or refine the lattice".into(),
+    }
+}

@@ -1,0 +1,130 @@
+//! What the run records: the channels' intervals, the fields of `/fluid/grid` and its
+//! stride (each message within what a viewer reads in one chunk), and the recording's size
+//! against the limit.
+
+use serde_json::json;
+
+use crate::output::plan::{DEFAULT_FIELD_CELLS, MAX_FIELD_MESSAGE_BYTES, recording_bytes};
+use crate::output::{FieldKind, OutputPlan};
+use crate::scenario::issue::Collector;
+use crate::scenario::schema::{FieldSpec, OutputSpec};
+
+/// The recorded field for the wire form's.
+fn field_kind(f: FieldSpec) -> FieldKind {
+    match f {
+        FieldSpec::Speed => FieldKind::Speed,
+        FieldSpec::Ux => FieldKind::Ux,
+        FieldSpec::Uy => FieldKind::Uy,
+        FieldSpec::Density => FieldKind::Density,
+        FieldSpec::Pressure => FieldKind::Pressure,
+        FieldSpec::Vorticity => FieldKind::Vorticity,
+        FieldSpec::SolidFraction => FieldKind::SolidFraction,
+    }
+}
+
+/// Checks `/output` on the lattice `nx × ny` (when known) for a run of `steps` steps with
+/// `disks` disks, against a recording limit of `max_bytes` [bytes, uncompressed].
+pub(super) fn plan(
+    c: &mut Collector,
+    o: &OutputSpec,
+    lattice: Option<(usize, usize)>,
+    steps: u64,
+    disks: u64,
+    max_bytes: u64,
+) -> OutputPlan {
+    if o.every == 0 {
+        c.error("/output/every", "must be at least 1", json!(0), "≥ 1");
+    }
+    let every = o.every.max(1);
+    let fields: Vec<FieldKind> = match &o.fields {
+        None => vec![FieldKind::Speed],
+        Some(list) => {
+            let mut out: Vec<FieldKind> = Vec::new();
+            for (k, f) in list.iter().enumerate() {
+                let f = field_kind(*f);
+                if out.contains(&f) {
+                    c.error(
+                        &format!("/output/fields/{k}"),
+                        "field listed twice",
+                        json!(f.name()),
+                        "each field once",
+                    );
+                } else {
+                    out.push(f);
+                }
+            }
+            out
+        }
+    };
+    let fields_every = match o.fields_every {
+        Some(n) => {
+            if n == 0 || n % every != 0 {
+                c.error(
+                    "/output/fields_every",
+                    "must be a positive multiple of /output/every",
+                    json!(n),
+                    &format!("a multiple of {every}"),
+                );
+            }
+            n.max(every)
+        }
+        None => (steps / 100).max(1).div_ceil(every) * every,
+    };
+    let (nx, ny) = lattice.unwrap_or((1, 1));
+    let cells = |s: u64| (nx as u64).div_ceil(s) * (ny as u64).div_ceil(s);
+    let fields_stride = match o.fields_stride {
+        Some(0) => {
+            c.error("/output/fields_stride", "must be at least 1", json!(0), "≥ 1");
+            1
+        }
+        Some(s) => s,
+        None if o.fields.is_some() => 1,
+        None => (1..).find(|&s| cells(s) <= DEFAULT_FIELD_CELLS).unwrap_or(1) as u32,
+    };
+    let bytes = cells(u64::from(fields_stride)) * 4 * fields.len() as u64;
+    if lattice.is_some() && bytes > MAX_FIELD_MESSAGE_BYTES {
+        let fit = (1..)
+            .find(|&s| cells(s) * 4 * fields.len() as u64 <= MAX_FIELD_MESSAGE_BYTES)
+            .unwrap_or(1);
+        c.error(
+            "/output/fields_stride",
+            format!(
+                "a /fluid/grid message of {} fields on {}×{} cells is {:.1} MiB, over the 4 MiB a viewer reads in one chunk; use fields_stride ≥ {fit}, or fewer fields",
+                fields.len(),
+                nx.div_ceil(fields_stride as usize),
+                ny.div_ceil(fields_stride as usize),
+                bytes as f64 / 1048576.0
+            ),
+            json!(fields_stride),
+            &format!("≥ {fit}"),
+        );
+    }
+    let plan = OutputPlan {
+        every,
+        particles: o.particles,
+        stats: o.stats,
+        scene: o.scene,
+        force_arrows: o.force_arrows,
+        fields,
+        fields_every,
+        fields_stride,
+    };
+    let total = recording_bytes(&plan, nx, ny, steps, disks);
+    if lattice.is_some() && total > max_bytes {
+        // The intervals, scaled alike, that would fit.
+        let k = total.div_ceil(max_bytes.max(1));
+        c.error(
+            "/output",
+            format!(
+                "the recording would take about {:.1} GiB uncompressed, over the {:.1} GiB limit; record every {} steps and fields every {} (or fewer fields, a larger fields_stride)",
+                total as f64 / (1u64 << 30) as f64,
+                max_bytes as f64 / (1u64 << 30) as f64,
+                every * k,
+                plan.fields_every * k
+            ),
+            json!({"every": every, "fields_every": plan.fields_every}),
+            &format!("≤ {max_bytes} bytes"),
+        );
+    }
+    plan
+}
