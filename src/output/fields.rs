@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::imb::for_each_covered_cell;
 use crate::lbm::Fluid;
-use crate::output::FieldKind;
+use crate::scenario::FieldKind;
 use crate::units::UnitSystem;
 
 /// Disks in lattice units, for the solid-fraction field.

@@ -4,11 +4,9 @@
 
 pub mod fields;
 pub mod messages;
-pub mod plan;
 pub mod recorder;
 pub mod scene;
 pub mod summary;
 
-pub use plan::{FieldKind, OutputPlan};
 pub use recorder::{LogEntry, OutputError, Recorder, RecorderInfo};
 pub use summary::RunSummary;

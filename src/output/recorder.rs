@@ -27,13 +27,12 @@ use thiserror::Error;
 
 use crate::coupling::{Control, Frame, Observer, RunReport, Stage, StageTimings};
 use crate::lbm::MACH_ACCURACY_LIMIT;
-use crate::output::OutputPlan;
 use crate::output::fields::{self, DiskShapes};
 use crate::output::messages::{
     ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of,
 };
 use crate::output::scene::{self, DiskView, DomainView, Level};
-use crate::scenario::{Severity, Validated};
+use crate::scenario::{OutputPlan, Severity, Validated};
 use crate::units::UnitSystem;
 
 /// Why the recording failed.

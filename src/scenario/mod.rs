@@ -10,17 +10,17 @@ mod check;
 mod issue;
 mod model;
 pub mod overrides;
+pub mod plan;
 pub mod schema;
 
 use serde_json::Value;
 use thiserror::Error;
 
-/// The recording plan a scenario validates into (defined with the recording).
-pub use crate::output::{FieldKind, OutputPlan};
 pub use check::validate;
 pub use issue::{Issue, Severity};
 pub use model::{Derived, InitialState, ParticlesConfig, Validated, ValidationLimits};
 pub use overrides::{OverrideError, apply_override};
+pub use plan::{FieldKind, OutputPlan};
 pub use schema::ScenarioFile;
 
 /// Why a scenario was not accepted.

@@ -4,12 +4,12 @@
 use serde::Serialize;
 
 use super::issue::Issue;
+use super::plan::OutputPlan;
 use super::schema::ScenarioFile;
 use crate::coupling::{Coupling, MonitorConfig};
 use crate::dem::{ContactModel, Disk};
 use crate::lbm::{FluidParams, Precision};
 use crate::math::Vec2;
-use crate::output::OutputPlan;
 use crate::units::UnitSystem;
 
 /// Limits set by whoever runs scenarios (the CLI or the service), not by the scenario.

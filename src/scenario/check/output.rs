@@ -4,9 +4,10 @@
 
 use serde_json::json;
 
-use crate::output::plan::{DEFAULT_FIELD_CELLS, MAX_FIELD_MESSAGE_BYTES, recording_bytes};
-use crate::output::{FieldKind, OutputPlan};
 use crate::scenario::issue::Collector;
+use crate::scenario::plan::{
+    DEFAULT_FIELD_CELLS, FieldKind, MAX_FIELD_MESSAGE_BYTES, OutputPlan, recording_bytes,
+};
 use crate::scenario::schema::{FieldSpec, OutputSpec};
 
 /// The recorded field for the wire form's.

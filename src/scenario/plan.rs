@@ -1,5 +1,6 @@
-//! What a run records, as planned at validation: the channels switched on, their intervals,
-//! the fields of `/fluid/grid` and its stride, and the size a recording will take.
+//! What a run records, as planned at validation (`output` in the scenario): the channels
+//! switched on, their intervals, the fields of `/fluid/grid` and its stride, and the size a
+//! recording will take. The recorder ([`crate::output::recorder`]) follows this plan.
 
 use serde::Serialize;
 
