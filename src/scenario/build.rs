@@ -8,17 +8,16 @@ use crate::dem::{DemParams, DemSolver, ParticleSet, WallSet};
 use crate::lbm::{Fluid, LbmError};
 
 impl Validated {
-    /// Builds the simulation the scenario describes.
+    /// Builds the simulation the scenario describes, observed every `output.every` steps.
     pub fn build(&self) -> Result<Simulation, LbmError> {
+        self.build_observed(self.observe_every)
+    }
+
+    /// Builds the simulation the scenario describes, observed every `every` steps (≥ 1).
+    pub fn build_observed(&self, every: u64) -> Result<Simulation, LbmError> {
         let initial = self.initial.clone();
         let fluid = Fluid::new(self.fluid.clone(), self.precision, |x, y| initial.at(x, y))?;
-        let sim = Simulation::new(
-            fluid,
-            self.units,
-            self.derived.steps,
-            self.monitor,
-            self.observe_every,
-        );
+        let sim = Simulation::new(fluid, self.units, self.derived.steps, self.monitor, every);
         let Some(pc) = &self.particles else { return Ok(sim) };
         let b = &self.fluid.boundaries;
         let (w, h) = (self.file.domain.width, self.file.domain.height);

@@ -8,6 +8,8 @@ use futures_util::StreamExt;
 use serde_json::Value;
 use thiserror::Error;
 
+use crate::service::db::JobStatus;
+
 /// Why a submission failed.
 #[derive(Debug, Error)]
 pub enum ClientError {
@@ -30,6 +32,9 @@ pub enum ClientError {
     /// The event stream ended before the job did.
     #[error("the event stream ended before the job did")]
     StreamEnded,
+    /// The service named a job status this client does not know.
+    #[error("the service reported an unknown job status {0:?}")]
+    UnknownStatus(String),
 }
 
 /// What [`submit`] should do.
@@ -51,7 +56,7 @@ pub struct Submitted {
     /// The job id.
     pub job_id: String,
     /// Final status (`accepted` when not waiting).
-    pub status: String,
+    pub status: JobStatus,
     /// Where the recording was saved, when waited for and present.
     pub saved: Option<PathBuf>,
 }
@@ -101,7 +106,7 @@ pub async fn submit(scenario: String, o: &SubmitOptions) -> Result<Submitted, Cl
         );
     }
     if !o.wait {
-        return Ok(Submitted { job_id: id, status: "accepted".into(), saved: None });
+        return Ok(Submitted { job_id: id, status: JobStatus::Accepted, saved: None });
     }
     let status = follow(&http, &base, &id, o.quiet).await?;
     let out = o.out.clone().unwrap_or_else(|| PathBuf::from(format!("{id}.mcap")));
@@ -115,7 +120,7 @@ async fn follow(
     base: &str,
     id: &str,
     quiet: bool,
-) -> Result<String, ClientError> {
+) -> Result<JobStatus, ClientError> {
     let r = http.get(format!("{base}/v1/jobs/{id}/events")).send().await?;
     if !r.status().is_success() {
         return Err(problem(r).await);
@@ -158,7 +163,9 @@ async fn follow(
                                 v["message"].as_str().unwrap_or("")
                             );
                         }
-                        return Ok(v["status"].as_str().unwrap_or("").to_string());
+                        let name = v["status"].as_str().unwrap_or("");
+                        return JobStatus::parse(name)
+                            .ok_or_else(|| ClientError::UnknownStatus(name.to_string()));
                     }
                     _ => {}
                 }

@@ -1,0 +1,156 @@
+//! The kernel benchmarks of `slurry bench`: the bare stream–collide sweep on a periodic lattice
+//! ([`kernel`]), and a scene's own fluid kernel ([`scene_kernel`]: its lattice, collision,
+//! precision, boundaries and body force, a bed of fixed IMB disks mapped once, nothing else).
+//! Each times `repeat` runs of `steps` steps after a warm-up of a tenth of them and reports
+//! the best and the median rate in MLUPS (million lattice-cell updates per second).
+
+use std::time::Instant;
+
+use thiserror::Error;
+
+use crate::coupling::Simulation;
+use crate::lbm::{
+    Boundaries, CollisionModel, FluidParams, LbmError, LbmSolver, Precision, Streaming,
+};
+use crate::math::Real;
+
+/// Why a benchmark could not run.
+#[derive(Debug, Error)]
+pub enum BenchError {
+    /// The solver could not be built.
+    #[error("building the solver: {0}")]
+    Build(#[from] LbmError),
+    /// The thread pool could not be built.
+    #[error("thread pool: {0}")]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+    /// The scene has no fluid kernel of its own (its disks move, or it uses IBM).
+    #[error("{0}")]
+    NoKernel(&'static str),
+    /// Stepping the scene's kernel failed part-way.
+    #[error("stepping the kernel failed: {0}")]
+    Stepping(&'static str),
+}
+
+/// The bare kernel to time: a periodic `nx × ny` lattice at `τ = 0.8` with a small shear
+/// wave.
+#[derive(Clone, Copy, Debug)]
+pub struct KernelBench {
+    /// Cells along x (default 200).
+    pub nx: usize,
+    /// Cells along y (default 600).
+    pub ny: usize,
+    /// Timed steps per repetition (default 1000).
+    pub steps: u64,
+    /// Collision model (default BGK).
+    pub collision: CollisionModel,
+    /// Storage float (default f64).
+    pub precision: Precision,
+    /// Streaming pattern (default in place).
+    pub streaming: Streaming,
+    /// Worker threads (default: all cores).
+    pub threads: Option<usize>,
+    /// Repetitions (default 5).
+    pub repeat: usize,
+}
+
+/// Rates measured [MLUPS], best and median, with the threads used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rates {
+    /// The best repetition.
+    pub best: f64,
+    /// The median repetition.
+    pub median: f64,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+/// Times the bare kernel of `b`.
+pub fn kernel(b: &KernelBench) -> Result<Rates, BenchError> {
+    match b.precision {
+        Precision::F64 => kernel_in::<f64>(b),
+        Precision::F32 => kernel_in::<f32>(b),
+    }
+}
+
+/// Bytes of populations one cell update reads and writes (nine each way) in `precision`.
+pub fn bytes_per_update(precision: Precision) -> f64 {
+    2.0 * 9.0 * precision.bytes() as f64
+}
+
+fn kernel_in<T: Real>(b: &KernelBench) -> Result<Rates, BenchError> {
+    let (pool, threads) = thread_pool(b.threads)?;
+    let (nx, ny) = (b.nx, b.ny);
+    let params = FluidParams {
+        nx,
+        ny,
+        tau: 0.8,
+        collision: b.collision,
+        boundaries: Boundaries::periodic(),
+        body_force: [0.0, 0.0],
+    };
+    let mut solver = LbmSolver::<T>::with_streaming(params, b.streaming, |x, y| {
+        let kx = 2.0 * std::f64::consts::PI / nx as f64;
+        let ky = 2.0 * std::f64::consts::PI / ny as f64;
+        (1.0, 0.01 * (ky * y as f64).sin(), 0.01 * (kx * x as f64).sin())
+    })?;
+    let rates = time_steps(&pool, (nx * ny) as f64, b.steps, b.repeat, || solver.step());
+    Ok(Rates { best: rates[rates.len() - 1], median: rates[rates.len() / 2], threads })
+}
+
+/// Times the fluid kernel of the scene `sim` ([`Simulation::step_kernel`]) for `repeat` runs
+/// of `steps` steps on `threads` threads; nothing is stepped if the scene has no such kernel.
+pub fn scene_kernel(
+    sim: &mut Simulation,
+    steps: u64,
+    threads: Option<usize>,
+    repeat: usize,
+) -> Result<Rates, BenchError> {
+    let (pool, threads) = thread_pool(threads)?;
+    pool.install(|| sim.step_kernel()).map_err(BenchError::NoKernel)?;
+    let p = sim.fluid().params();
+    let cells = (p.nx * p.ny) as f64;
+    let mut failed = None;
+    let rates = time_steps(&pool, cells, steps, repeat, || {
+        if let Err(why) = sim.step_kernel() {
+            failed = Some(why);
+        }
+    });
+    if let Some(why) = failed {
+        return Err(BenchError::Stepping(why));
+    }
+    Ok(Rates { best: rates[rates.len() - 1], median: rates[rates.len() / 2], threads })
+}
+
+/// The rates of `repeat` timed runs of `steps` steps after a warm-up of a tenth of them,
+/// sorted (MLUPS).
+fn time_steps(
+    pool: &rayon::ThreadPool,
+    cells: f64,
+    steps: u64,
+    repeat: usize,
+    mut step: impl FnMut() + Send,
+) -> Vec<f64> {
+    let mut rates: Vec<f64> = pool.install(|| {
+        for _ in 0..(steps / 10).max(1) {
+            step();
+        }
+        (0..repeat.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                for _ in 0..steps {
+                    step();
+                }
+                cells * steps as f64 / t.elapsed().as_secs_f64() / 1e6
+            })
+            .collect()
+    });
+    rates.sort_by(|a, b| a.total_cmp(b));
+    rates
+}
+
+/// A pool of `threads` workers (default: one a core), and its size.
+fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), BenchError> {
+    let threads =
+        threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    Ok((rayon::ThreadPoolBuilder::new().num_threads(threads).build()?, threads))
+}

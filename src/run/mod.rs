@@ -1,0 +1,285 @@
+//! One run of a scenario, the way `slurry run`, `slurry sweep` and the service's jobs all run
+//! it:
+//!
+//! 1. [`load`]: a scenario file (or a bundled one, by name) with `--set` overrides, validated;
+//! 2. [`Pipeline`]: the simulation built, the MCAP recording and the CSV trace attached if
+//!    asked for, and the caller's [`Watch`] (progress, cancellation, measurements) called on
+//!    every frame with the run's [`Progress`];
+//! 3. [`Outcome`]: the report, the summary, and how the recording and the trace ended.
+//!
+//! Nothing here picks a thread pool: callers run [`Pipeline::run`] inside theirs.
+
+pub mod console;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use thiserror::Error;
+
+use crate::coupling::{Control, Frame, Observer, RunReport};
+use crate::lbm::LbmError;
+use crate::output::{LogEntry, OutputError, Recorder, RecorderInfo, RunSummary, TraceWriter};
+use crate::scenario::{self, OverrideError, ScenarioError, Validated, ValidationLimits};
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, Error)]
+pub enum LoadError {
+    /// The file could not be read (and no bundled scenario has that name).
+    #[error("reading {} (bundled scenarios: {bundled})", path.display())]
+    Read {
+        /// The path given.
+        path: PathBuf,
+        /// The bundled scenarios' names, comma-separated.
+        bundled: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A `--set` override is malformed or does not fit the document.
+    #[error(transparent)]
+    Override(#[from] OverrideError),
+    /// The scenario is not JSON, does not fit the schema, or is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+}
+
+/// The text of the scenario at `path`, or of the bundled scenario of that name when no such
+/// file exists.
+pub fn read_text(path: &Path) -> Result<String, LoadError> {
+    let bundled = path.to_str().and_then(scenario::bundled);
+    match bundled {
+        Some(t) if !path.exists() => Ok(t.to_string()),
+        _ => std::fs::read_to_string(path).map_err(|source| LoadError::Read {
+            path: path.to_path_buf(),
+            bundled: scenario::BUNDLED.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+            source,
+        }),
+    }
+}
+
+/// The scenario at `path` as JSON, with the overrides `set` (`KEY=VALUE`) applied in order.
+pub fn load_value(path: &Path, set: &[String]) -> Result<Value, LoadError> {
+    let mut value = scenario::parse_value(&read_text(path)?)?;
+    for s in set {
+        scenario::apply_override(&mut value, s)?;
+    }
+    Ok(value)
+}
+
+/// The scenario at `path` with the overrides `set`, validated against `limits`.
+pub fn load(
+    path: &Path,
+    set: &[String],
+    limits: &ValidationLimits,
+) -> Result<Validated, LoadError> {
+    Ok(scenario::from_value(load_value(path, set)?, limits)?)
+}
+
+/// How far a run has got, as progress displays and events report it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Steps completed.
+    pub step: u64,
+    /// Steps the run takes in all.
+    pub total: u64,
+    /// `step / total`, 0 to 1.
+    pub fraction: f64,
+    /// Wall time since the loop started [s].
+    pub elapsed_s: f64,
+    /// Million lattice-cell updates per second so far.
+    pub mlups: f64,
+    /// Wall time still to go at the rate so far [s].
+    pub eta_s: f64,
+}
+
+impl Progress {
+    /// The progress at `step` of `total` on a lattice of `cells` cells, `elapsed` into the
+    /// loop.
+    pub fn new(step: u64, total: u64, cells: f64, elapsed: Duration) -> Self {
+        let elapsed_s = elapsed.as_secs_f64().max(1e-9);
+        let rate = step as f64 / elapsed_s;
+        Progress {
+            step,
+            total,
+            fraction: step as f64 / total.max(1) as f64,
+            elapsed_s,
+            mlups: cells * rate / 1e6,
+            eta_s: total.saturating_sub(step) as f64 / rate.max(1e-9),
+        }
+    }
+
+    /// Whole per cent done, 0 to 100.
+    pub fn percent(&self) -> u8 {
+        (100 * self.step / self.total.max(1)) as u8
+    }
+}
+
+/// What a caller watches of a run besides its recording and trace: progress, cancellation,
+/// measurements. Both methods default to doing nothing.
+pub trait Watch {
+    /// Called on every frame, after the recording and the trace took it; [`Control::Stop`]
+    /// ends the run cleanly (cancellation).
+    fn frame(&mut self, _frame: &Frame<'_>, _progress: &Progress) -> Control {
+        Control::Continue
+    }
+
+    /// The recording's new `/log` entries (warnings and errors), as they are written.
+    fn logged(&mut self, _entries: Vec<LogEntry>) {}
+}
+
+/// Watches nothing.
+impl Watch for () {}
+
+/// Why a run could not start.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The simulation could not be built.
+    #[error("building the simulation: {0}")]
+    Build(#[from] LbmError),
+    /// The trace file could not be created.
+    #[error("creating {}: {source}", path.display())]
+    Trace {
+        /// The trace file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The recording could not be started.
+    #[error(transparent)]
+    Record(#[from] OutputError),
+}
+
+/// Why the run's own observers failed (the run then ends `failed`, its recording finished).
+#[derive(Debug, Error)]
+pub enum ObserveError {
+    /// Writing the CSV trace failed.
+    #[error("writing the trace: {0}")]
+    Trace(#[from] std::io::Error),
+    /// Writing the recording failed.
+    #[error(transparent)]
+    Record(#[from] OutputError),
+}
+
+/// How a run ended, with everything it wrote.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The solver's report.
+    pub report: RunReport,
+    /// The summary (`--summary`, the service's `summary.json`).
+    pub summary: RunSummary,
+    /// The finished recording's path, or why finishing it failed (`None`: not recorded).
+    pub recording: Option<Result<PathBuf, OutputError>>,
+    /// Whether the trace was flushed (`None`: no trace).
+    pub trace: Option<std::io::Result<()>>,
+    /// Memory the fluid holds at the end [bytes] (buffers made on first use included).
+    pub memory_bytes: u64,
+}
+
+/// One run of a validated scenario, with what it writes and how it is watched.
+pub struct Pipeline<'v> {
+    v: &'v Validated,
+    record: Option<(PathBuf, RecorderInfo)>,
+    trace: Option<PathBuf>,
+    every_step_if_moving: bool,
+}
+
+impl<'v> Pipeline<'v> {
+    /// A run of `v` that records nothing, observed every `output.every` steps.
+    pub fn new(v: &'v Validated) -> Self {
+        Pipeline { v, record: None, trace: None, every_step_if_moving: false }
+    }
+
+    /// Records the run into the MCAP file `path`, with `info` in its `scenario` metadata.
+    pub fn record(mut self, path: PathBuf, info: RecorderInfo) -> Self {
+        self.record = Some((path, info));
+        self
+    }
+
+    /// Writes the moving disks of every reported frame into the CSV file `path`.
+    pub fn trace(mut self, path: PathBuf) -> Self {
+        self.trace = Some(path);
+        self
+    }
+
+    /// Shows the watch every step of a scene with moving disks (a probe that measures a landing
+    /// needs them all); the recording and the trace keep to `output.every`.
+    pub fn watch_moving_every_step(mut self) -> Self {
+        self.every_step_if_moving = true;
+        self
+    }
+
+    /// Builds the simulation, attaches the trace and the recording, runs every step reporting
+    /// to `watch`, and finishes the recording (whatever the run's end) and the trace.
+    pub fn run<W: Watch>(self, watch: &mut W) -> Result<Outcome, RunError> {
+        let v = self.v;
+        let every =
+            if self.every_step_if_moving && v.has_moving_particles() { 1 } else { v.observe_every };
+        let mut sim = v.build_observed(every)?;
+        let trace = match self.trace {
+            Some(path) => Some(
+                TraceWriter::create(&path, v.output.every, v.derived.steps)
+                    .map_err(|source| RunError::Trace { path, source })?,
+            ),
+            None => None,
+        };
+        let recorder = match &self.record {
+            Some((path, info)) => Some(Recorder::create(path, v, info)?),
+            None => None,
+        };
+        let mut obs = Observers {
+            recorder,
+            trace,
+            watch,
+            total: v.derived.steps,
+            cells: (v.derived.nx * v.derived.ny) as f64,
+            start: Instant::now(),
+        };
+        let report = sim.run(&mut obs);
+        let Observers { recorder, trace, watch, .. } = obs;
+        let recording = recorder.map(|mut r| {
+            let logged = r.take_logged();
+            if !logged.is_empty() {
+                watch.logged(logged);
+            }
+            r.finish(&report)
+        });
+        let trace = trace.map(TraceWriter::finish);
+        Ok(Outcome {
+            summary: RunSummary::new(v, &report),
+            report,
+            recording,
+            trace,
+            memory_bytes: sim.fluid().memory_bytes() as u64,
+        })
+    }
+}
+
+/// The recording, the trace and the caller's watch, as one observer.
+struct Observers<'w, W> {
+    recorder: Option<Recorder>,
+    trace: Option<TraceWriter>,
+    watch: &'w mut W,
+    total: u64,
+    cells: f64,
+    start: Instant,
+}
+
+impl<W: Watch> Observer for Observers<'_, W> {
+    type Error = ObserveError;
+
+    fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, ObserveError> {
+        if let Some(r) = self.recorder.as_mut() {
+            r.observe(frame)?;
+            let logged = r.take_logged();
+            if !logged.is_empty() {
+                self.watch.logged(logged);
+            }
+        }
+        if let Some(t) = self.trace.as_mut() {
+            t.observe(frame)?;
+        }
+        let progress = Progress::new(frame.step, self.total, self.cells, self.start.elapsed());
+        Ok(self.watch.frame(frame, &progress))
+    }
+}
