@@ -16,7 +16,8 @@ use tokio::sync::broadcast;
 use crate::coupling::{Control, Frame, Observer, RunStatus};
 use crate::lbm::Precision;
 use crate::output::recorder::rfc3339;
-use crate::output::{LogEntry, OutputError, Recorder, RecorderInfo, RunSummary};
+use crate::output::{LogEntry, RecorderInfo};
+use crate::run::{Pipeline, Progress, RunError, Watch};
 use crate::scenario::{self, Validated, ValidationLimits};
 use crate::service::db::{DbError, JobRow, JobStatus, JobStore};
 
@@ -444,44 +445,39 @@ impl Jobs {
         let row = self.db.get(id)?.ok_or(crate::service::ServiceError::Lost(id.into()))?;
         let value: Value = serde_json::from_str(&row.scenario)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
-        let mut v = scenario::from_value(value, &self.limits)
+        let v = scenario::from_value(value, &self.limits)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
-        // The probe sees every step of a scene with moving disks, as on the command line; the
-        // recorder keeps to its own `output.every`.
-        if v.has_moving_particles() {
-            v.observe_every = 1;
-        }
         let dir = self.job_dir(id);
         std::fs::create_dir_all(&dir)
             .map_err(|e| crate::service::ServiceError::Io(dir.clone(), e))?;
         let info = RecorderInfo { extra: vec![("job_id".into(), id.into())] };
-        let rec = Recorder::create(&dir.join("run.mcap"), &v, &info)?;
-        let mut sim = v
-            .build()
-            .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
         // What a sweep's reference needs, measured for every job (a sweep's points are jobs):
-        // cheap, and the Poiseuille profile only where that reference fits.
+        // cheap, and the Poiseuille profile only where that reference fits. The probe sees every
+        // step of a scene with moving disks, as on the command line; the recorder keeps to its
+        // own `output.every`.
         let poiseuille = crate::sweep::fits(crate::sweep::Reference::Poiseuille, &v).is_ok();
-        let mut obs = JobObserver {
+        let mut watch = JobWatch {
             jobs: self,
             id,
             probe: crate::sweep::Probe::new(v.derived.steps, poiseuille),
-            rec,
             cancel,
-            total: v.derived.steps,
-            cells: (v.derived.nx * v.derived.ny) as f64,
-            start: Instant::now(),
             last_event: None,
             last_db: Instant::now(),
         };
-        let report = self.pool.install(|| sim.run(&mut obs));
-        let JobObserver { mut rec, probe, .. } = obs;
-        self.emit_logged(id, rec.take_logged());
-        rec.finish(&report)?;
+        let pipeline =
+            Pipeline::new(&v).record(dir.join("run.mcap"), info).watch_moving_every_step();
+        let outcome = self.pool.install(|| pipeline.run(&mut watch)).map_err(|e| match e {
+            RunError::Record(e) => crate::service::ServiceError::Output(e),
+            e => crate::service::ServiceError::Stored(id.into(), e.to_string()),
+        })?;
+        if let Some(recorded) = outcome.recording {
+            recorded?;
+        }
+        let report = outcome.report;
         let stored =
             |e: serde_json::Error| crate::service::ServiceError::Stored(id.into(), e.to_string());
-        let mut summary = serde_json::to_value(RunSummary::new(&v, &report)).map_err(stored)?;
-        summary["probe"] = serde_json::to_value(&probe).map_err(stored)?;
+        let mut summary = serde_json::to_value(&outcome.summary).map_err(stored)?;
+        summary["probe"] = serde_json::to_value(&watch.probe).map_err(stored)?;
         let summary = serde_json::to_string_pretty(&summary).map_err(stored)?;
         let path = dir.join("summary.json");
         std::fs::write(&path, &summary).map_err(|e| crate::service::ServiceError::Io(path, e))?;
@@ -507,35 +503,26 @@ impl Jobs {
     }
 }
 
-/// Reports a running job: records it, publishes progress (at most 4 events a second, the
-/// database at most once a second) and warnings, and stops it when cancelled.
-struct JobObserver<'a> {
+/// Watches a running job: publishes progress (at most 4 events a second, the database at most
+/// once a second) and the recording's warnings, measures what a sweep's reference needs, and
+/// stops the job when cancelled.
+struct JobWatch<'a> {
     jobs: &'a Jobs,
     id: &'a str,
     probe: crate::sweep::Probe,
-    rec: Recorder,
     cancel: Arc<AtomicBool>,
-    total: u64,
-    cells: f64,
-    start: Instant,
     last_event: Option<Instant>,
     last_db: Instant,
 }
 
-impl Observer for JobObserver<'_> {
-    type Error = OutputError;
-
-    fn observe(&mut self, f: &Frame<'_>) -> Result<Control, OutputError> {
-        self.rec.observe(f)?;
+impl Watch for JobWatch<'_> {
+    fn frame(&mut self, f: &Frame<'_>, p: &Progress) -> Control {
         let Ok(_) = self.probe.observe(f);
-        self.jobs.emit_logged(self.id, self.rec.take_logged());
         let now = Instant::now();
         let due = self.last_event.is_none_or(|t| now.duration_since(t).as_secs_f64() >= 0.25);
-        if due || f.step == self.total {
+        if due || f.step == p.total {
             self.last_event = Some(now);
-            let pct = (100 * f.step / self.total.max(1)) as u8;
-            let el = now.duration_since(self.start).as_secs_f64().max(1e-9);
-            let rate = f.step as f64 / el;
+            let pct = p.percent();
             if let Some(l) = self.jobs.lock_live().get_mut(self.id) {
                 l.progress = pct;
             }
@@ -543,9 +530,8 @@ impl Observer for JobObserver<'_> {
                 self.id,
                 "progress",
                 json!({
-                    "progress": pct, "step": f.step, "steps": self.total,
-                    "sim_time_s": f.sim_time, "mlups": self.cells * rate / 1e6,
-                    "eta_s": (self.total - f.step) as f64 / rate.max(1e-9),
+                    "progress": pct, "step": f.step, "steps": p.total,
+                    "sim_time_s": f.sim_time, "mlups": p.mlups, "eta_s": p.eta_s,
                 }),
             );
             if now.duration_since(self.last_db).as_secs_f64() >= 1.0 {
@@ -555,7 +541,11 @@ impl Observer for JobObserver<'_> {
                 }
             }
         }
-        Ok(if self.cancel.load(Ordering::SeqCst) { Control::Stop } else { Control::Continue })
+        if self.cancel.load(Ordering::SeqCst) { Control::Stop } else { Control::Continue }
+    }
+
+    fn logged(&mut self, entries: Vec<LogEntry>) {
+        self.jobs.emit_logged(self.id, entries);
     }
 }
 

@@ -12,7 +12,9 @@ use serde_json::{Value, json};
 use crate::scenario::{self, Issue, Severity, Validated};
 use crate::service::db::{DbError, JobStatus, SweepRow};
 use crate::service::jobs::{Jobs, SubmitError, now};
-use crate::sweep::{Axis, Probe, ReferenceChoice, RunFacts, Sweep, SweepError, SweepReport};
+use crate::sweep::{
+    Axis, PointStatus, Probe, ReferenceChoice, RunFacts, Sweep, SweepError, SweepReport,
+};
 
 /// The body of `POST /v1/sweeps`.
 #[derive(Debug, Deserialize)]
@@ -63,7 +65,7 @@ struct StoredPoint {
     index: usize,
     settings: Vec<(String, String)>,
     job: Option<String>,
-    status: Option<String>,
+    status: Option<PointStatus>,
     reason: Option<String>,
 }
 
@@ -178,7 +180,7 @@ pub fn create(
                 match scenario::from_value(v.accepted_json(), jobs.limits()) {
                     Ok(v) => batch.push((points.len(), v)),
                     Err(e) => {
-                        stored.status = Some("invalid".into());
+                        stored.status = Some(PointStatus::Invalid);
                         stored.reason = Some(e.to_string());
                     }
                 }
@@ -276,7 +278,7 @@ pub fn status(jobs: &Jobs, row: &SweepRow) -> Result<Value, DbError> {
                 }
             },
             None => (
-                p.status.clone().unwrap_or_else(|| "invalid".into()),
+                p.status.unwrap_or(PointStatus::Invalid).to_string(),
                 p.reason.clone().unwrap_or_default(),
             ),
         };
@@ -318,9 +320,10 @@ pub fn status(jobs: &Jobs, row: &SweepRow) -> Result<Value, DbError> {
 /// The facts of a finished job from its stored summary.
 fn facts_of(summary: &Value) -> (RunFacts, Option<Probe>) {
     let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
-    let status = summary["status"].as_str().unwrap_or("failed").to_string();
+    let status = summary["status"].as_str().and_then(PointStatus::parse);
+    let status = status.unwrap_or(PointStatus::Failed);
     let facts = RunFacts {
-        completed: status == "completed",
+        completed: status == PointStatus::Completed,
         status,
         reason: summary["reason"].as_str().map(String::from),
         steps: summary["steps"].as_u64().unwrap_or(0),
@@ -368,13 +371,13 @@ pub fn report(
         let r = match (sweep.prepare(p, &mut seen), &sp.job) {
             (Err(done), _) => *done,
             (Ok((_, mut out)), None) => {
-                out.status = sp.status.clone().unwrap_or_else(|| "invalid".into());
+                out.status = sp.status.unwrap_or(PointStatus::Invalid);
                 out.reason = sp.reason.clone();
                 out
             }
             (Ok((v, mut out)), Some(id)) => {
                 let Some(j) = jobs.db().get(id)? else {
-                    out.status = "dismissed".into();
+                    out.status = PointStatus::Dismissed;
                     out.reason = Some("the job was deleted".into());
                     results.push(out);
                     continue;
@@ -390,10 +393,9 @@ pub fn report(
                         // No stored run summary (dismissed before it ran, or an internal
                         // failure): the run's own vocabulary, and the job's message.
                         out.status = match j.status {
-                            JobStatus::Dismissed => "stopped",
-                            _ => "failed",
-                        }
-                        .into();
+                            JobStatus::Dismissed => PointStatus::Stopped,
+                            _ => PointStatus::Failed,
+                        };
                         out.reason = Some(j.message.clone());
                         out
                     }

@@ -29,6 +29,7 @@ pub use reference::{
 pub use report::{write_all, write_csv, write_map, write_markdown, write_svg, write_views};
 
 use crate::coupling::{Coupling, RunStatus};
+use crate::run::{Pipeline, RunError};
 use crate::scenario::{self, Severity, Validated, ValidationLimits};
 
 /// Why a sweep could not be planned.
@@ -207,31 +208,31 @@ impl Sweep {
     /// whose scene is the same as an earlier one's in `seen` (a setting with no effect, such as
     /// `coupling.markers` with IMB) is skipped and says which run it repeats.
     pub fn run_point(&self, p: &Point, seen: &mut Vec<(Value, usize)>) -> PointResult {
-        let (mut v, mut out) = match self.prepare(p, seen) {
+        let (v, mut out) = match self.prepare(p, seen) {
             Ok(ready) => ready,
             Err(done) => return *done,
         };
         // A moving disk's landing needs every step; a frame costs the probe nothing else. A
         // fixed bed keeps its schedule, so its forces are summed only when seen.
-        if v.has_moving_particles() {
-            v.observe_every = 1;
-        }
-        let mut sim = match v.build() {
-            Ok(s) => s,
+        let mut probe = self.probe_for(&v);
+        let outcome = match Pipeline::new(&v).watch_moving_every_step().run(&mut probe) {
+            Ok(o) => o,
             Err(e) => {
-                out.status = "invalid".into();
-                out.reason = Some(e.to_string());
+                out.status = PointStatus::Invalid;
+                out.reason = Some(match e {
+                    RunError::Build(e) => e.to_string(),
+                    e => e.to_string(),
+                });
                 return out;
             }
         };
-        let mut probe = self.probe_for(&v);
-        let report = sim.run(&mut probe);
+        let report = outcome.report;
         // After the run: buffers made on first use (the solid map) count too.
-        out.memory_bytes = sim.fluid().memory_bytes() as u64;
+        out.memory_bytes = outcome.memory_bytes;
         let u = &v.units;
         let s = &report.final_stats;
         let facts = RunFacts {
-            status: report.status.name().into(),
+            status: PointStatus::of_run(&report.status),
             reason: report.status.reason(),
             completed: report.status == RunStatus::Completed,
             steps: report.steps,
@@ -273,7 +274,7 @@ impl Sweep {
         let mut doc = self.base.clone();
         for a in p.assignments() {
             if let Err(e) = scenario::apply_override(&mut doc, &a) {
-                out.status = "invalid".into();
+                out.status = PointStatus::Invalid;
                 out.reason = Some(e.to_string());
                 return Err(Box::new(out));
             }
@@ -281,7 +282,7 @@ impl Sweep {
         let v = match scenario::from_value(doc, &self.limits) {
             Ok(v) => v,
             Err(e) => {
-                out.status = "invalid".into();
+                out.status = PointStatus::Invalid;
                 out.reason = Some(
                     e.issues()
                         .iter()
@@ -295,13 +296,13 @@ impl Sweep {
         };
         let scene = effective_scene(&v);
         if let Some((_, k)) = seen.iter().find(|(s, _)| *s == scene) {
-            out.status = "skipped".into();
+            out.status = PointStatus::Skipped;
             out.reason = Some(format!("the same scene as run {k}: these settings have no effect"));
             return Err(Box::new(out));
         }
         seen.push((scene, p.index));
         if let Err(e) = fits(self.reference, &v) {
-            out.status = "invalid".into();
+            out.status = PointStatus::Invalid;
             out.reason = Some(e.to_string());
             return Err(Box::new(out));
         }
@@ -334,7 +335,7 @@ impl Sweep {
         facts: &RunFacts,
         probe: &Probe,
     ) -> PointResult {
-        out.status = facts.status.clone();
+        out.status = facts.status;
         out.reason = facts.reason.clone();
         out.steps = facts.steps;
         out.cell_updates = facts.steps * (out.nx * out.ny) as u64;
@@ -350,11 +351,83 @@ impl Sweep {
     }
 }
 
+/// How a sweep's run ended, or why it did not run (`status` in `sweep.json` and `sweep.csv`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointStatus {
+    /// Every step ran.
+    Completed,
+    /// Stopped by request (a dismissed job).
+    Stopped,
+    /// The monitor found the run diverging.
+    Diverged,
+    /// The run failed (particles, an observer, or the service).
+    Failed,
+    /// Refused at validation, or its reference does not fit the scene.
+    Invalid,
+    /// The same scene as an earlier run: its settings have no effect.
+    Skipped,
+    /// Its service job was deleted.
+    Dismissed,
+}
+
+impl PointStatus {
+    /// The name in `sweep.json`, `sweep.csv` and the reports.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            PointStatus::Completed => "completed",
+            PointStatus::Stopped => "stopped",
+            PointStatus::Diverged => "diverged",
+            PointStatus::Failed => "failed",
+            PointStatus::Invalid => "invalid",
+            PointStatus::Skipped => "skipped",
+            PointStatus::Dismissed => "dismissed",
+        }
+    }
+
+    /// The status of a run that ended as `status`.
+    pub fn of_run(status: &RunStatus) -> Self {
+        match status {
+            RunStatus::Completed => PointStatus::Completed,
+            RunStatus::Stopped => PointStatus::Stopped,
+            RunStatus::Diverged(_) => PointStatus::Diverged,
+            RunStatus::Failed(_) | RunStatus::ParticlesFailed(_) => PointStatus::Failed,
+        }
+    }
+
+    /// The status named `name` (a run summary's `status`), if any.
+    pub fn parse(name: &str) -> Option<Self> {
+        [
+            PointStatus::Completed,
+            PointStatus::Stopped,
+            PointStatus::Diverged,
+            PointStatus::Failed,
+            PointStatus::Invalid,
+            PointStatus::Skipped,
+            PointStatus::Dismissed,
+        ]
+        .into_iter()
+        .find(|s| s.as_str() == name)
+    }
+}
+
+impl std::fmt::Display for PointStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl PartialEq<&str> for PointStatus {
+    fn eq(&self, other: &&str) -> bool {
+        self.as_str() == *other
+    }
+}
+
 /// What a finished run reported, as a sweep needs it (from a run report or a stored summary).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunFacts {
     /// `completed`, `stopped`, `diverged` or `failed`.
-    pub status: String,
+    pub status: PointStatus,
     /// Why it did not complete.
     pub reason: Option<String>,
     /// Whether all steps ran.
@@ -476,9 +549,8 @@ pub struct PointResult {
     pub settings: Vec<(String, String)>,
     /// The plot series the run belongs to.
     pub series: String,
-    /// `completed`, `stopped`, `diverged`, `failed`, `invalid` (refused at validation) or
-    /// `skipped` (the same scene as an earlier run).
-    pub status: String,
+    /// How the run ended, or why it did not run.
+    pub status: PointStatus,
     /// Why it did not complete.
     pub reason: Option<String>,
     /// Validation warnings.
@@ -531,7 +603,7 @@ impl PointResult {
             index: p.index,
             settings: p.settings.clone(),
             series: p.get(series_key).unwrap_or("").trim_matches('"').to_string(),
-            status: "invalid".into(),
+            status: PointStatus::Invalid,
             reason: None,
             warnings: Vec::new(),
             nx: 0,
@@ -639,7 +711,7 @@ mod tests {
     fn result(index: usize, wall: f64, error: Option<f64>) -> PointResult {
         let p = Point { index, settings: vec![("a".into(), index.to_string())] };
         let mut r = PointResult::new(&p, "a");
-        r.status = "completed".into();
+        r.status = PointStatus::Completed;
         r.wall_time = wall;
         r.error = error;
         r

@@ -252,6 +252,14 @@ impl Probe {
     }
 }
 
+/// A sweep's run is watched by its probe alone.
+impl crate::run::Watch for Probe {
+    fn frame(&mut self, frame: &Frame<'_>, _progress: &crate::run::Progress) -> Control {
+        let Ok(c) = self.observe(frame);
+        c
+    }
+}
+
 impl Observer for Probe {
     type Error = std::convert::Infallible;
 

@@ -80,7 +80,7 @@ pub fn write_csv(r: &SweepReport) -> String {
         let mut row: Vec<String> = vec![p.index.to_string()];
         row.extend(p.settings.iter().map(|(_, v)| csv_field(v)));
         row.extend([
-            p.status.clone(),
+            p.status.to_string(),
             p.nx.to_string(),
             p.ny.to_string(),
             format!("{}", p.tau),
@@ -284,7 +284,7 @@ pub fn write_svg(r: &SweepReport) -> String {
         let why = if Some(p.index) == r.reference_point {
             "reference".to_string()
         } else {
-            p.status.clone()
+            p.status.to_string()
         };
         let _ = writeln!(
             svg,
@@ -351,7 +351,7 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
         } else {
             String::new()
         });
-        row.push(p.status.clone());
+        row.push(p.status.to_string());
         if p.steps > 0 {
             row.push(format!("{:.2}", p.wall_time));
             row.push(format!("{:.0}", p.mlups));
