@@ -35,6 +35,22 @@ use crate::output::scene::{self, DiskView, DomainView, Level};
 use crate::scenario::{OutputPlan, Severity, Validated};
 use crate::units::UnitSystem;
 
+/// The channels' topics (the layout above), each written once.
+pub mod topic {
+    /// Particle states, forces and IBM convergence (json).
+    pub const PARTICLES: &str = "/particles";
+    /// Solver statistics (json).
+    pub const SOLVER_STATS: &str = "/solver/stats";
+    /// Moving disks as scene entities (protobuf).
+    pub const SCENE_PARTICLES: &str = "/scene/particles";
+    /// Walls and fixed disks, once (protobuf).
+    pub const SCENE_DOMAIN: &str = "/scene/domain";
+    /// Fluid fields (protobuf `foxglove.Grid`).
+    pub const FLUID_GRID: &str = "/fluid/grid";
+    /// Warnings and errors (protobuf `foxglove.Log`).
+    pub const LOG: &str = "/log";
+}
+
 /// Why the recording failed.
 #[derive(Debug, Error)]
 pub enum OutputError {
@@ -169,11 +185,14 @@ impl Recorder {
         };
         if plan.particles && has_particles {
             ch.particles =
-                Some(json_channel(&mut writer, "/particles", schema_of::<ParticlesMsg>())?);
+                Some(json_channel(&mut writer, topic::PARTICLES, schema_of::<ParticlesMsg>())?);
         }
         if plan.stats {
-            ch.stats =
-                Some(json_channel(&mut writer, "/solver/stats", schema_of::<SolverStatsMsg>())?);
+            ch.stats = Some(json_channel(
+                &mut writer,
+                topic::SOLVER_STATS,
+                schema_of::<SolverStatsMsg>(),
+            )?);
         }
         let proto = |w: &mut mcap::Writer<_>, topic: &str, schema: Option<foxglove::Schema>| {
             let s = schema.ok_or(OutputError::Encode {
@@ -186,23 +205,26 @@ impl Recorder {
         if plan.scene {
             ch.domain = Some(proto(
                 &mut writer,
-                "/scene/domain",
+                topic::SCENE_DOMAIN,
                 foxglove::messages::SceneUpdate::get_schema(),
             )?);
             let moving = v.particles.as_ref().is_some_and(|p| p.disks.iter().any(|d| !d.fixed));
             if moving {
                 ch.scene = Some(proto(
                     &mut writer,
-                    "/scene/particles",
+                    topic::SCENE_PARTICLES,
                     foxglove::messages::SceneUpdate::get_schema(),
                 )?);
             }
         }
         if !plan.fields.is_empty() {
-            ch.grid =
-                Some(proto(&mut writer, "/fluid/grid", foxglove::messages::Grid::get_schema())?);
+            ch.grid = Some(proto(
+                &mut writer,
+                topic::FLUID_GRID,
+                foxglove::messages::Grid::get_schema(),
+            )?);
         }
-        ch.log = proto(&mut writer, "/log", foxglove::messages::Log::get_schema())?;
+        ch.log = proto(&mut writer, topic::LOG, foxglove::messages::Log::get_schema())?;
         let mut rec = Recorder {
             writer,
             partial,
@@ -253,7 +275,7 @@ impl Recorder {
                 solid: [&b.left, &b.right, &b.bottom, &b.top].map(|s| !s.is_periodic()),
                 fixed: &fixed,
             };
-            rec.write_proto(id, 0, &scene::domain_update(&view), "/scene/domain")?;
+            rec.write_proto(id, 0, &scene::domain_update(&view), topic::SCENE_DOMAIN)?;
         }
         Ok(rec)
     }
@@ -327,7 +349,7 @@ impl Recorder {
             message: message.clone(),
         });
         let msg = scene::log(ns, level, subsystem, message);
-        self.write_proto(self.ch.log, ns, &msg, "/log")
+        self.write_proto(self.ch.log, ns, &msg, topic::LOG)
     }
 
     /// Ends the recording: logs how the run ended, writes the `result` metadata, the summary
@@ -504,7 +526,7 @@ impl Observer for Recorder {
         let reported = frame.step.is_multiple_of(self.plan.every) || frame.step == self.total_steps;
         if let Some(id) = self.ch.stats {
             let msg = self.stats_message(frame, ns);
-            self.write_json(id, ns, &msg, "/solver/stats")?;
+            self.write_json(id, ns, &msg, topic::SOLVER_STATS)?;
         }
         if !reported {
             return Ok(Control::Continue);
@@ -538,7 +560,7 @@ impl Observer for Recorder {
                     })
                     .collect(),
             };
-            self.write_json(id, ns, &msg, "/particles")?;
+            self.write_json(id, ns, &msg, topic::PARTICLES)?;
         }
         if let (Some(id), Some(pp)) = (self.ch.scene, frame.particles) {
             let p = pp.dem().particles();
@@ -553,7 +575,7 @@ impl Observer for Recorder {
                     force: arrows.then(|| [pp.hydro_force()[i].x, pp.hydro_force()[i].y]),
                 })
                 .collect();
-            self.write_proto(id, ns, &scene::particles_update(ns, &disks), "/scene/particles")?;
+            self.write_proto(id, ns, &scene::particles_update(ns, &disks), topic::SCENE_PARTICLES)?;
         }
         if let Some(id) = self.ch.grid
             && frame.step.is_multiple_of(self.plan.fields_every)
@@ -576,7 +598,7 @@ impl Observer for Recorder {
             );
             let names: Vec<&str> = self.plan.fields.iter().map(|f| f.name()).collect();
             let g = scene::grid(ns, &names, cols, h, stride, data);
-            self.write_proto(id, ns, &g, "/fluid/grid")?;
+            self.write_proto(id, ns, &g, topic::FLUID_GRID)?;
         }
         self.warnings(frame, ns)?;
         Ok(Control::Continue)

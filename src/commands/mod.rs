@@ -1,0 +1,216 @@
+//! What each command prints and its exit code, from what the library returns.
+
+pub(crate) mod bench;
+pub(crate) mod sweep;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+
+use crate::{RunArgs, ServeArgs, SubmitArgs, ValidateArgs};
+use slurry::coupling::RunStatus;
+use slurry::output::RecorderInfo;
+use slurry::run::{self, LoadError, Pipeline, console::Console};
+use slurry::scenario::{ScenarioError, Severity, ValidationLimits};
+use slurry::service::ServiceConfig;
+use slurry::service::client::{self, SubmitOptions};
+use slurry::service::db::JobStatus;
+
+/// The command line's limits: `mib` MiB of lattice, the defaults otherwise.
+fn cli_limits(mib: u64) -> ValidationLimits {
+    ValidationLimits { max_lattice_bytes: mib << 20, ..Default::default() }
+}
+
+/// `slurry validate`.
+pub(crate) fn validate(a: &ValidateArgs) -> Result<ExitCode> {
+    let ValidateArgs { scene, json, max_memory_mib } = a;
+    let (json, max_memory_mib) = (*json, *max_memory_mib);
+    let v = match valid(run::load(&scene.scenario, &scene.set, &cli_limits(max_memory_mib)))? {
+        Ok(v) => v,
+        Err(e) if json => {
+            let out = serde_json::json!({"valid": false, "issues": e.issues()});
+            println!("{}", serde_json::to_string_pretty(&out)?);
+            return Ok(ExitCode::from(2));
+        }
+        Err(e) => return Ok(invalid(&e)),
+    };
+    if json {
+        let out = serde_json::json!({"valid": true, "derived": v.derived, "warnings": v.warnings});
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("{}", run::console::describe(&scene.scenario.display().to_string(), &v));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `slurry run`.
+pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
+    let RunArgs { scene, out, no_record, summary, quiet, trace, max_memory_mib } = a;
+    let (no_record, quiet, max_memory_mib) = (*no_record, *quiet, *max_memory_mib);
+    // Nothing recorded: no recording-size limit.
+    let mut limits = cli_limits(max_memory_mib);
+    if no_record {
+        limits.max_recording_bytes = u64::MAX;
+    }
+    let v = match valid(run::load(&scene.scenario, &scene.set, &limits))? {
+        Ok(v) => v,
+        Err(e) => return Ok(invalid(&e)),
+    };
+    if !quiet {
+        for w in v.warnings.iter().filter(|w| w.severity == Severity::Warning) {
+            eprintln!("{w}");
+        }
+    }
+    let mut pipeline = Pipeline::new(&v);
+    if let Some(t) = trace {
+        pipeline = pipeline.trace(t.clone());
+    }
+    let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if !no_record {
+        let path = out
+            .clone()
+            .unwrap_or_else(|| default_recording(&scene.scenario, v.file.name.as_deref()));
+        pipeline = pipeline.record(path, RecorderInfo::default());
+        client::stop_on_interrupt(std::sync::Arc::clone(&interrupted));
+    }
+    use std::io::IsTerminal;
+    let mut console = Console::new(interrupted, quiet, std::io::stderr().is_terminal());
+    let outcome = on_pool(|| pipeline.run(&mut console))??;
+    console.end(outcome.report.steps, v.derived.steps);
+    // The summary first, whatever else failed; then every failure.
+    let s = &outcome.summary;
+    if let Some(p) = summary {
+        std::fs::write(p, serde_json::to_string_pretty(s)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    let recorded = outcome.recording.transpose().context("finishing the recording")?;
+    outcome.trace.transpose().context("writing the trace")?;
+    if let Some(ibm) = s.particles.as_ref().and_then(|p| p.ibm.as_ref())
+        && ibm.unconverged_steps > 0
+    {
+        eprintln!(
+            "warning: /coupling/tolerance: the IBM iteration stopped at the limit without reaching the tolerance in {} of {} steps (largest slip {:.3e}); raise /coupling/max_iterations, or see /coupling/relaxation and /coupling/markers",
+            ibm.unconverged_steps, s.steps, ibm.residual_max
+        );
+    }
+    if !quiet {
+        eprintln!(
+            "{}: {} steps, {:.4e} s simulated in {:.2} s ({:.0} MLUPS), mass drift {:.2e}",
+            s.status, s.steps, s.sim_time, s.wall_time, s.mlups, s.fluid.mass_drift
+        );
+        if let Some(p) = &recorded {
+            eprintln!("recorded {}", p.display());
+        }
+    }
+    match &outcome.report.status {
+        RunStatus::Completed | RunStatus::Stopped => Ok(ExitCode::SUCCESS),
+        other => {
+            eprintln!("error: {}", other.reason().unwrap_or_default());
+            Ok(ExitCode::from(1))
+        }
+    }
+}
+
+/// `slurry serve`.
+pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
+    let config = ServiceConfig {
+        data_dir: a.data_dir,
+        workers: a.workers,
+        queue_limit: a.queue_limit,
+        threads: a
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        limits: ValidationLimits {
+            max_lattice_bytes: a.max_memory_mib << 20,
+            max_steps: a.max_steps,
+            max_particles: a.max_particles,
+            max_recording_bytes: a.max_recording_mib << 20,
+        },
+        max_body_bytes: a.max_body_kib << 10,
+        cancel_on_shutdown: a.cancel_on_shutdown,
+        public_url: a.public_url,
+    };
+    slurry::service::serve_until_signal(&a.addr, config, |local, config| {
+        eprintln!(
+            "slurry {} serving on http://{local} (data in {}, {} workers)",
+            env!("CARGO_PKG_VERSION"),
+            config.data_dir.display(),
+            config.workers
+        );
+    })?;
+    eprintln!("stopped");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `slurry submit`.
+pub(crate) fn submit(a: &SubmitArgs) -> Result<ExitCode> {
+    let SubmitArgs { scene, server, wait, out, quiet } = a;
+
+    let text = if scene.set.is_empty() {
+        run::read_text(&scene.scenario)?
+    } else {
+        run::load_value(&scene.scenario, &scene.set)?.to_string()
+    };
+    let o = SubmitOptions { server: server.clone(), wait: *wait, out: out.clone(), quiet: *quiet };
+    match client::block_on(client::submit(text, &o))? {
+        Ok(done) => {
+            println!("{}", done.job_id);
+            if let Some(p) = &done.saved
+                && !o.quiet
+            {
+                eprintln!("saved {}", p.display());
+            }
+            Ok(match done.status {
+                JobStatus::Accepted | JobStatus::Successful | JobStatus::Dismissed => {
+                    ExitCode::SUCCESS
+                }
+                JobStatus::Running | JobStatus::Failed => ExitCode::from(1),
+            })
+        }
+        Err(client::ClientError::Problem { status: 422, title, detail }) => {
+            eprintln!("{title}: {detail}");
+            Ok(ExitCode::from(2))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Splits a load's outcome: an invalid scenario (exit 2) from the errors that are not the
+/// scenario's (an unreadable file, a malformed `--set`: exit 1).
+pub(crate) fn valid<T>(r: Result<T, LoadError>) -> Result<Result<T, ScenarioError>> {
+    match r {
+        Ok(v) => Ok(Ok(v)),
+        Err(LoadError::Scenario(e)) => Ok(Err(e)),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Prints every issue of an invalid scenario; exit code 2.
+pub(crate) fn invalid(e: &ScenarioError) -> ExitCode {
+    for issue in e.issues() {
+        eprintln!("{issue}");
+    }
+    ExitCode::from(2)
+}
+
+/// `NAME.mcap` in the current directory, NAME the scenario's name or the file's stem, with
+/// the characters a file name should not hold replaced.
+fn default_recording(path: &Path, name: Option<&str>) -> PathBuf {
+    let stem = name.map(str::to_string).unwrap_or_else(|| {
+        path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let stem: String = stem
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' })
+        .collect();
+    PathBuf::from(format!("{}.mcap", stem.trim_start_matches('.')))
+}
+
+/// Runs `f` on a worker of a pool with one thread per core, as the service runs its jobs: a
+/// time loop on an outside thread hands every step's sweep to sleeping workers and waits for
+/// it, a wake-up per step (the pure fluid's stage on 200 × 400 sat 7–13 % above its kernel
+/// alone that way; README, "What a scene pays for").
+pub(crate) fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> Result<R> {
+    Ok(rayon::ThreadPoolBuilder::new().build()?.install(f))
+}
