@@ -163,8 +163,8 @@ struct BenchArgs {
 
 #[derive(Args)]
 struct SweepArgs {
-    #[command(flatten)]
-    scene: Scene,
+    /// Scenario JSON file, or the name of a bundled scenario.
+    scenario: PathBuf,
     /// A varied key and its values, parsed as --set does (repeatable; the runs are the
     /// cartesian product, the last --vary varying fastest).
     #[arg(long = "vary", value_name = "KEY=V1,V2,...", required = true)]
@@ -186,6 +186,9 @@ struct SweepArgs {
     /// series value.
     #[arg(long, value_name = "X_KEY,Y_KEY")]
     map: Option<String>,
+    /// Override a scenario key in every run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// No per-run lines.
     #[arg(long)]
     quiet: bool,

@@ -47,7 +47,7 @@ fn write_map_files(report: &slurry::sweep::SweepReport, dir: &Path, keys: &str) 
 /// `slurry sweep`.
 pub(crate) fn sweep(a: &SweepArgs) -> Result<ExitCode> {
     use slurry::sweep::{Axis, ReferenceChoice, Sweep};
-    let base = match valid(run::load_value(&a.scene.scenario, &a.scene.set))? {
+    let base = match valid(run::load_value(&a.scenario, &a.set))? {
         Ok(v) => v,
         Err(e) => return Ok(invalid(&e)),
     };
