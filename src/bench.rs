@@ -18,10 +18,10 @@ use crate::math::Real;
 #[derive(Debug, Error)]
 pub enum BenchError {
     /// The solver could not be built.
-    #[error("building the solver: {0}")]
+    #[error(transparent)]
     Build(#[from] LbmError),
     /// The thread pool could not be built.
-    #[error("thread pool: {0}")]
+    #[error(transparent)]
     Pool(#[from] rayon::ThreadPoolBuildError),
     /// The scene has no fluid kernel of its own (its disks move, or it uses IBM).
     #[error("{0}")]

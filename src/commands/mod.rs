@@ -150,7 +150,13 @@ pub(crate) fn submit(a: &SubmitArgs) -> Result<ExitCode> {
     let text = if scene.set.is_empty() {
         run::read_text(&scene.scenario)?
     } else {
-        run::load_value(&scene.scenario, &scene.set)?.to_string()
+        match run::load_value(&scene.scenario, &scene.set) {
+            Ok(v) => v.to_string(),
+            Err(LoadError::Scenario(ScenarioError::Parse { message, .. })) => {
+                anyhow::bail!("{} is not JSON: {message}", scene.scenario.display())
+            }
+            Err(e) => return Err(e.into()),
+        }
     };
     let o = SubmitOptions { server: server.clone(), wait: *wait, out: out.clone(), quiet: *quiet };
     match client::block_on(client::submit(text, &o))? {

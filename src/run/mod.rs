@@ -134,11 +134,11 @@ impl Watch for () {}
 /// Why a run could not start.
 #[derive(Debug, Error)]
 pub enum RunError {
-    /// The simulation could not be built.
-    #[error("building the simulation: {0}")]
+    /// The simulation could not be built (the cause is the error's source).
+    #[error("building the simulation")]
     Build(#[from] LbmError),
-    /// The trace file could not be created.
-    #[error("creating {}: {source}", path.display())]
+    /// The trace file could not be created (the cause is the error's source).
+    #[error("creating {}", path.display())]
     Trace {
         /// The trace file.
         path: PathBuf,

@@ -468,6 +468,7 @@ impl Jobs {
             Pipeline::new(&v).record(dir.join("run.mcap"), info).watch_moving_every_step();
         let outcome = self.pool.install(|| pipeline.run(&mut watch)).map_err(|e| match e {
             RunError::Record(e) => crate::service::ServiceError::Output(e),
+            RunError::Build(e) => crate::service::ServiceError::Stored(id.into(), e.to_string()),
             e => crate::service::ServiceError::Stored(id.into(), e.to_string()),
         })?;
         if let Some(recorded) = outcome.recording {
