@@ -985,6 +985,23 @@
             "items": {
               "$ref": "#/components/schemas/Link"
             }
+          },
+          "warnings": {
+            "type": "array",
+            "description": "Once the job has ended: the warnings its run raised while it ran (absent when none), as in its summary.json.",
+            "items": {
+              "type": "object",
+              "required": ["origin", "pointer", "severity", "message", "kind", "count", "first_step"],
+              "properties": {
+                "origin": { "const": "run" },
+                "pointer": { "type": "string", "description": "JSON pointer of the scenario key that cures it." },
+                "severity": { "const": "warning" },
+                "message": { "type": "string", "description": "The first occurrence." },
+                "kind": { "enum": ["mach", "overlap", "ibm_unconverged"] },
+                "count": { "type": "integer", "minimum": 1, "description": "Reported frames on which it held (Mach: monitor checks; IBM: every unconverged step)." },
+                "first_step": { "type": "integer", "minimum": 0 }
+              }
+            }
           }
         }
       },

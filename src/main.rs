@@ -98,6 +98,9 @@ struct RunArgs {
     /// fx, fy; SI units).
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// Trace the fixed disks too (their hydrodynamic force is the drag on a fixed body).
+    #[arg(long, requires = "trace")]
+    trace_fixed: bool,
     /// Largest lattice memory accepted [MiB].
     #[arg(long, default_value_t = 4096)]
     max_memory_mib: u64,

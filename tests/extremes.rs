@@ -166,3 +166,24 @@ fn a_one_cell_wide_channel_is_the_same_poiseuille_flow() {
         }
     }
 }
+
+#[test]
+fn the_summary_lists_the_warnings_a_run_raises_with_count_and_first_step() {
+    // Ma ≈ 0.3 is warned at validation, and again at each monitor check that sees it.
+    let v = scene(
+        "poiseuille-channel",
+        &["fluid.body_force=[550,0]", "time.duration=0.1", "monitor.every=50"],
+    )
+    .expect("valid");
+    let out = slurry::run::Pipeline::new(&v).run(&mut ()).expect("run");
+    assert_eq!(out.report.status, RunStatus::Completed);
+    let summary = serde_json::to_value(&out.summary).expect("json");
+    let w = summary["warnings"].as_array().expect("warnings");
+    assert!(w.iter().any(|w| w["origin"] == "validation" && w["pointer"] == "/time/tau"));
+    let mach = w.iter().find(|w| w["origin"] == "run" && w["kind"] == "mach").expect("run-time");
+    let checks = v.derived.steps / 50 + 1;
+    let count = mach["count"].as_u64().expect("count");
+    assert!(count >= 1 && count <= checks, "{mach}");
+    let first = mach["first_step"].as_u64().expect("first");
+    assert!(first % 50 == 0 || first == v.derived.steps, "a monitor step: {mach}");
+}

@@ -303,3 +303,32 @@ fn monitor_steps_between_reported_ones_add_statistics_only() {
     }
     std::fs::remove_file(&path).expect("clean up");
 }
+
+#[test]
+fn the_final_state_is_in_the_fluid_grid_whatever_the_interval() {
+    // 30 steps with fields every 7: the grids at 0, 7, 14, 21, 28 and the last step, 30.
+    let v = scene(
+        "settling-disk",
+        &[
+            "domain.spacing=0.0004",
+            "time.duration=0.048",
+            "coupling.method=\"imb\"",
+            "output.every=7",
+            "output.fields_every=7",
+            "output.fields=[\"speed\"]",
+        ],
+    );
+    assert_eq!(v.derived.steps, 30);
+    let path = out_path("final-grid");
+    let mut rec = Recorder::create(&path, &v, &RecorderInfo::default()).expect("create");
+    let report = v.build().expect("build").run(&mut rec);
+    assert_eq!(report.status, RunStatus::Completed);
+    rec.finish(&report).expect("finish");
+    let r = read(&path);
+    let dt_ns = 1e9 * v.derived.dt;
+    let want: Vec<u64> =
+        [0u64, 7, 14, 21, 28, 30].iter().map(|&s| (s as f64 * dt_ns).round() as u64).collect();
+    let got: Vec<u64> = r.messages["/fluid/grid"].iter().map(|(log, _, _)| *log).collect();
+    assert_eq!(got, want);
+    std::fs::remove_file(&path).expect("clean up");
+}

@@ -726,3 +726,40 @@ async fn a_sweep_through_the_service_measures_what_the_command_line_measures() {
     s.shutdown().await.expect("shutdown");
     std::fs::remove_dir_all(&dir).expect("clean");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_status_carries_the_warnings_its_run_raised() {
+    // One IBM sweep a step cannot meet a tolerance of 1e-12: every step is unconverged.
+    let dir = data_dir("warned");
+    let s = spawn("127.0.0.1:0", config(&dir)).await.expect("start");
+    let api = Api::new(&s);
+    let mut scene = quick();
+    for set in ["coupling.method=\"ibm\"", "coupling.max_iterations=1", "coupling.tolerance=1e-12"]
+    {
+        scenario::apply_override(&mut scene, set).expect("override");
+    }
+    let r = api.post("/v1/jobs", &scene).await;
+    assert_eq!(r.status(), 201);
+    let info: Value = r.json().await.expect("json");
+    let id = info["jobID"].as_str().expect("id").to_string();
+    assert!(info.get("warnings").is_none(), "no run-time warning before it runs: {info}");
+    api.events_until(&id, None, |k, _| k == "done").await;
+    let job: Value = api.get(&format!("/v1/jobs/{id}")).await.json().await.expect("json");
+    assert_eq!(job["status"], "successful");
+    let w = job["warnings"].as_array().expect("warnings");
+    let ibm = w.iter().find(|w| w["kind"] == "ibm_unconverged").expect("ibm warning");
+    assert_eq!(
+        (ibm["origin"].as_str(), ibm["pointer"].as_str()),
+        (Some("run"), Some("/coupling/tolerance"))
+    );
+    // The disk and the fluid start at rest: step 1 has no slip to correct, every later one
+    // stops after its one sweep.
+    assert_eq!(ibm["first_step"], 2, "{ibm}");
+    assert_eq!(ibm["count"], 99, "steps 2 to 100: {ibm}");
+    let res: Value = api.get(&format!("/v1/jobs/{id}/results")).await.json().await.expect("json");
+    assert_eq!(res["summary"]["particles"]["ibm"]["unconverged_steps"], 99);
+    let in_summary = res["summary"]["warnings"].as_array().expect("summary warnings");
+    assert!(in_summary.iter().any(|x| x == ibm), "{in_summary:?}");
+    s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}

@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 
 use crate::{RunArgs, ServeArgs, SubmitArgs, ValidateArgs};
 use slurry::coupling::RunStatus;
-use slurry::output::RecorderInfo;
+use slurry::output::{RecorderInfo, Traced};
 use slurry::run::{self, LoadError, Pipeline, console::Console};
 use slurry::scenario::{ScenarioError, Severity, ValidationLimits};
 use slurry::service::ServiceConfig;
@@ -46,7 +46,7 @@ pub(crate) fn validate(a: &ValidateArgs) -> Result<ExitCode> {
 
 /// `slurry run`.
 pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
-    let RunArgs { scene, out, no_record, summary, quiet, trace, max_memory_mib } = a;
+    let RunArgs { scene, out, no_record, summary, quiet, trace, trace_fixed, max_memory_mib } = a;
     let (no_record, quiet, max_memory_mib) = (*no_record, *quiet, *max_memory_mib);
     // Nothing recorded: no recording-size limit.
     let mut limits = cli_limits(max_memory_mib);
@@ -64,7 +64,8 @@ pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
     }
     let mut pipeline = Pipeline::new(&v);
     if let Some(t) = trace {
-        pipeline = pipeline.trace(t.clone());
+        let traced = if *trace_fixed { Traced::All } else { Traced::Moving };
+        pipeline = pipeline.trace(t.clone(), traced);
     }
     let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     if !no_record {
@@ -146,7 +147,7 @@ pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
 /// `slurry submit`.
 pub(crate) fn submit(a: &SubmitArgs) -> Result<ExitCode> {
     let SubmitArgs { scene, server, wait, out, quiet } = a;
-
+    // The service validates; only `--set` needs the text to be JSON here.
     let text = if scene.set.is_empty() {
         run::read_text(&scene.scenario)?
     } else {

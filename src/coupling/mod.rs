@@ -152,12 +152,15 @@ impl ParticlePhase {
         self.solid = Solid::Mapped;
     }
 
-    fn reduce(&mut self, units: &UnitSystem) {
+    /// The hydrodynamic forces in SI units; IMB's summed from the cells' exchange with the
+    /// share of the uniform force density `body` (lattice units) on each disk's area.
+    fn reduce(&mut self, units: &UnitSystem, body: [f64; 2]) {
         let p = self.dem.particles();
         if let Method::Imb(imb) = &self.method {
             let centre: Vec<Vec2> =
                 (0..p.len()).map(|i| p.position(i).scale(1.0 / units.h)).collect();
-            imb.reduce(&self.exchange, &centre, &mut self.force_lattice, &mut self.torque_lattice);
+            let (f, t) = (&mut self.force_lattice, &mut self.torque_lattice);
+            imb.reduce(&self.exchange, &centre, Vec2::new(body[0], body[1]), f, t);
         }
         for i in 0..p.len() {
             let f = self.force_lattice[i];
@@ -342,6 +345,15 @@ pub struct ParticleReport {
     pub total_hydro_force: Vec2,
     /// Final state of each moving particle (fixed ones are left out).
     pub moving: Vec<ParticleState>,
+    /// Final state of each fixed particle (their hydrodynamic forces), when there are at most
+    /// [`ParticleReport::FIXED_LISTED`] of them; empty otherwise (a bed's total is
+    /// `total_hydro_force`).
+    pub fixed: Vec<ParticleState>,
+}
+
+impl ParticleReport {
+    /// Most fixed particles listed one by one (32).
+    pub const FIXED_LISTED: usize = 32;
 }
 
 impl ParticlePhase {
@@ -379,6 +391,14 @@ impl ParticlePhase {
             peak_speed: self.peak_speed,
             total_hydro_force: self.hydro_force.iter().fold(Vec2::ZERO, |a, b| a + *b),
             moving: (0..p.len()).filter(|&i| !p.is_fixed(i)).map(|i| self.state(i)).collect(),
+            fixed: {
+                let fixed: Vec<usize> = (0..p.len()).filter(|&i| p.is_fixed(i)).collect();
+                if fixed.len() <= ParticleReport::FIXED_LISTED {
+                    fixed.into_iter().map(|i| self.state(i)).collect()
+                } else {
+                    Vec::new()
+                }
+            },
         }
     }
 }
@@ -607,7 +627,7 @@ impl Simulation {
             );
         }
         if forces {
-            pp.reduce(&self.units);
+            pp.reduce(&self.units, self.fluid.params().body_force);
         }
         let t3 = Instant::now();
         self.timings.add(Stage::HydroForces, t3 - t2);

@@ -27,10 +27,12 @@ pub struct ForcingConfig {
     /// Delta kernel (default Peskin 4-point).
     pub kernel: DeltaKernel,
     /// Largest marker slip accepted, relative to the body's velocity scale (default 1e-5). The
-    /// scale is the largest of the markers' desired speeds and the fluid speeds interpolated
-    /// at them before the first correction; a relative rule does not change meaning with Δt
-    /// (an absolute slip in lattice units would: at small Δt every slip is below 1e-5 and no
-    /// force is ever applied).
+    /// scale is the largest of the markers' desired speeds and the fluid speeds at the nodes
+    /// their kernels reach, before the first correction: the flow's own speed near the body,
+    /// which a fixed or resting body in a moving fluid does not make zero (the speed
+    /// interpolated at the markers alone would: the last step's forcing has already brought it
+    /// near the body's). A relative rule does not change meaning with Δt (an absolute slip in
+    /// lattice units would: at small Δt every slip is below 1e-5 and no force is ever applied).
     pub tolerance: f64,
     /// Iteration limit (default 100).
     pub max_iterations: u32,
@@ -166,7 +168,7 @@ pub fn solve(
         // Interpolate and measure the slip (gather over markers).
         let interp = interpolate_all(&stencils, &u);
         if iterations == 0 {
-            velocity_scale(markers, &interp, &mut speed_scale);
+            velocity_scale(markers, &stencils, &u, &mut speed_scale);
         }
         let slip: Vec<Vec2> = markers.iter().zip(&interp).map(|(m, ui)| m.velocity - *ui).collect();
         let done = record_convergence(cfg, markers, &slip, &speed_scale, iterations, &mut conv);
@@ -209,11 +211,18 @@ fn marker_density(stencils: &[Vec<(usize, f64)>], rho: &[f64]) -> Vec<f64> {
     stencils.iter().map(|s| s.iter().map(|&(k, w)| rho[k] * w).sum()).collect()
 }
 
-/// Each body's velocity scale for the relative tolerance: the largest desired marker speed
-/// and fluid speed interpolated at its markers before the first correction.
-fn velocity_scale(markers: &[MarkerState], interp: &[Vec2], scale: &mut [f64]) {
-    for (m, ui) in markers.iter().zip(interp) {
-        scale[m.body] = scale[m.body].max(m.velocity.norm()).max(ui.norm());
+/// Each body's velocity scale for the relative tolerance: the largest of its markers' desired
+/// speeds and the fluid speeds `u` (before the first correction) at the nodes their stencils
+/// reach. The interpolated speeds are weighted means of those, so they are covered too.
+fn velocity_scale(
+    markers: &[MarkerState],
+    stencils: &[Vec<(usize, f64)>],
+    u: &[Vec2],
+    scale: &mut [f64],
+) {
+    for (m, st) in markers.iter().zip(stencils) {
+        let near = st.iter().fold(0.0f64, |a, &(k, _)| a.max(u[k].norm()));
+        scale[m.body] = scale[m.body].max(m.velocity.norm()).max(near);
     }
 }
 
@@ -287,7 +296,7 @@ fn conjugate_gradient(
     let rho_l = marker_density(stencils, rho);
     let interp = interpolate_all(stencils, &st.u);
     let mut r: Vec<Vec2> = markers.iter().zip(&interp).map(|(m, ui)| m.velocity - *ui).collect();
-    velocity_scale(markers, &interp, &mut st.speed_scale);
+    velocity_scale(markers, stencils, &st.u, &mut st.speed_scale);
     let mut p = r.clone();
     let mut rr = dot(&r, &r);
     let mut du = vec![Vec2::ZERO; st.u.len()];
@@ -478,5 +487,35 @@ mod tests {
         let (a, b) = (jacobi.body_force[0], cg.body_force[0]);
         assert!((a - b).norm() < 1e-6 * a.norm(), "{a:?} vs {b:?}");
         assert!((jacobi.body_torque[0] - cg.body_torque[0]).abs() < 1e-6 * a.norm());
+    }
+
+    #[test]
+    fn a_fixed_ring_in_the_flow_its_last_step_stopped_is_done_at_once() {
+        // Regression: a fixed body's markers want no velocity, and the flow the last step's
+        // forcing left at them is about the slip still to remove, while a few nodes away the
+        // stream still moves. A scale of the markers' own speeds made the tolerance relative to
+        // what is left, so it was unreachable and every step ran to the limit; against the
+        // flow's speed near the ring, a step with nothing left to correct takes no sweep.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let markers = ring(79, 12.5, Vec2::ZERO);
+        let centre = [Vec2::new(32.3, 31.8)];
+        let stream = Vec2::new(0.01, 0.0);
+        let cfg = ForcingConfig {
+            kernel: DeltaKernel::Peskin4,
+            tolerance: 1e-5,
+            max_iterations: 100,
+            relaxation: Relaxation::ConjugateGradient,
+        };
+        let first = solve(&grid, &cfg, &markers, &centre, &|_, _| (1.0, stream));
+        assert!(first.convergence[0].converged, "{:?}", first.convergence[0]);
+        // The flow as that step left it: the stream plus its correction, δu = f/(2ρ).
+        let du: HashMap<(usize, usize), Vec2> =
+            first.node_force.iter().map(|(k, f)| (*k, f.scale(0.5))).collect();
+        let left =
+            |x: usize, y: usize| (1.0, stream + du.get(&(x, y)).copied().unwrap_or(Vec2::ZERO));
+        let second = solve(&grid, &cfg, &markers, &centre, &left);
+        let c = second.convergence[0];
+        assert!(c.converged && c.iterations == 0, "{c:?}");
+        assert!(c.residual <= 1e-5 * stream.norm(), "{c:?}");
     }
 }

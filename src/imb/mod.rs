@@ -35,12 +35,26 @@ pub struct ImbCoupling {
     periodic: [bool; 2],
     cells: Vec<SolidCell>,
     owner: Vec<usize>,
+    /// Each disk's area on the lattice, `Σ ε` over the cells it covers (cells²).
+    area: Vec<f64>,
+    /// Each disk's first moment of area about its centre, `Σ ε (x − X)` (cells³).
+    moment: Vec<Vec2>,
 }
 
 impl ImbCoupling {
     /// A coupling on an `nx × ny` lattice with relaxation time `τ`.
     pub fn new(weighting: Weighting, tau: f64, nx: usize, ny: usize, periodic: [bool; 2]) -> Self {
-        ImbCoupling { weighting, tau, nx, ny, periodic, cells: Vec::new(), owner: Vec::new() }
+        ImbCoupling {
+            weighting,
+            tau,
+            nx,
+            ny,
+            periodic,
+            cells: Vec::new(),
+            owner: Vec::new(),
+            area: Vec::new(),
+            moment: Vec::new(),
+        }
     }
 
     /// The covered cells of the last mapping.
@@ -54,14 +68,19 @@ impl ImbCoupling {
     pub fn map(&mut self, disks: &DiskGeometry<'_>) {
         self.cells.clear();
         self.owner.clear();
+        let n = disks.centre.len();
+        self.area = vec![0.0; n];
+        self.moment = vec![Vec2::ZERO; n];
         let mut seen: HashMap<(usize, usize), usize> = HashMap::new();
-        for k in 0..disks.centre.len() {
+        for k in 0..n {
             let c = disks.centre[k];
             let (v, w) = (disks.velocity[k], disks.omega[k]);
             for_each_covered_cell(c.x, c.y, disks.radius[k], |i, j, eps| {
                 let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
                 let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
                 let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
+                self.area[k] += eps;
+                self.moment[k] = self.moment[k] + Vec2::new(rx, ry).scale(eps);
                 let cell = SolidCell {
                     x,
                     y,
@@ -85,16 +104,27 @@ impl ImbCoupling {
     }
 
     /// Sums the per-cell forces on the solid (`exchange`, in the order of [`Self::cells`]) into a
-    /// force and a torque about the centre per disk (lattice units), in cell order.
+    /// force and a torque about the centre per disk (lattice units), in cell order, and adds the
+    /// share of the uniform force density `body` (lattice units) that falls on each disk's
+    /// area: `body` stands for a pressure gradient, `−∇p`, which acts on the solid as on the
+    /// fluid (`F = −∇p A`, the Archimedes force of the gradient). The fluid collision applies it
+    /// to the fluid's share of each cell only, so without this term the disk would miss it; the
+    /// immersed boundary method, which forces the fluid inside the disk and holds it there with
+    /// its markers, passes the same force to the disk through them.
     pub fn reduce(
         &self,
         exchange: &[[f64; 2]],
         centres: &[Vec2],
+        body: Vec2,
         force: &mut [Vec2],
         torque: &mut [f64],
     ) {
-        force.iter_mut().for_each(|f| *f = Vec2::ZERO);
-        torque.iter_mut().for_each(|t| *t = 0.0);
+        for (k, (f, t)) in force.iter_mut().zip(torque.iter_mut()).enumerate() {
+            let a = self.area.get(k).copied().unwrap_or(0.0);
+            let m = self.moment.get(k).copied().unwrap_or(Vec2::ZERO);
+            *f = body.scale(a);
+            *t = m.cross(body);
+        }
         for ((cell, &k), fs) in self.cells.iter().zip(&self.owner).zip(exchange) {
             let c = centres[k];
             let mut r = Vec2::new(cell.x as f64 + 0.5 - c.x, cell.y as f64 + 0.5 - c.y);

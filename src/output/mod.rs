@@ -8,7 +8,9 @@ pub mod recorder;
 pub mod scene;
 pub mod summary;
 pub mod trace;
+pub mod warnings;
 
 pub use recorder::{LogEntry, OutputError, Recorder, RecorderInfo};
 pub use summary::RunSummary;
-pub use trace::TraceWriter;
+pub use trace::{TraceWriter, Traced};
+pub use warnings::{RunWarning, RunWarnings};

@@ -8,7 +8,7 @@
 //! | `/solver/stats` | json | `slurry.SolverStats` | every `output.every` steps |
 //! | `/scene/particles` | protobuf | `foxglove.SceneUpdate` | every `output.every` steps (moving disks) |
 //! | `/scene/domain` | protobuf | `foxglove.SceneUpdate` | once at t = 0 (walls, fixed disks) |
-//! | `/fluid/grid` | protobuf | `foxglove.Grid` | every `output.fields_every` steps |
+//! | `/fluid/grid` | protobuf | `foxglove.Grid` | every `output.fields_every` steps, and the last |
 //! | `/log` | protobuf | `foxglove.Log` | warnings and errors, with their step |
 //!
 //! Log time = publish time = each message's own `timestamp` = simulated time in ns from 0.
@@ -26,12 +26,12 @@ use foxglove::Encode;
 use thiserror::Error;
 
 use crate::coupling::{Control, Frame, Observer, RunReport, Stage, StageTimings};
-use crate::lbm::MACH_ACCURACY_LIMIT;
 use crate::output::fields::{self, DiskShapes};
 use crate::output::messages::{
     ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of,
 };
 use crate::output::scene::{self, DiskView, DomainView, Level};
+use crate::output::warnings::{RunWarning, RunWarnings};
 use crate::scenario::{OutputPlan, Severity, Validated};
 use crate::units::UnitSystem;
 
@@ -97,9 +97,6 @@ struct Channels {
     log: u16,
 }
 
-/// How many unconverged-IBM warnings `/log` carries before it only counts them.
-const IBM_WARNINGS: u32 = 20;
-
 /// Writes a run into an MCAP file; see the module documentation for the layout.
 pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
@@ -115,9 +112,7 @@ pub struct Recorder {
     last: Option<(u64, Instant, StageTimings)>,
     initial_mass: Option<f64>,
     last_ns: u64,
-    ibm_warned: u32,
-    mach_warned: bool,
-    overlap_warned: bool,
+    run_warnings: RunWarnings,
     buf: Vec<u8>,
     logged: Vec<LogEntry>,
 }
@@ -239,9 +234,7 @@ impl Recorder {
             last: None,
             initial_mass: None,
             last_ns: 0,
-            ibm_warned: 0,
-            mach_warned: false,
-            overlap_warned: false,
+            run_warnings: RunWarnings::default(),
             buf: Vec::with_capacity(4096),
             logged: Vec::new(),
         };
@@ -452,68 +445,15 @@ impl Recorder {
     }
 
     fn warnings(&mut self, frame: &Frame<'_>, ns: u64) -> Result<(), OutputError> {
-        if let Some(s) = frame.stats
-            && !self.mach_warned
-            && s.max_mach() > MACH_ACCURACY_LIMIT
-        {
-            self.mach_warned = true;
-            self.log(
-                    ns,
-                    Level::Warning,
-                    "lbm",
-                    format!(
-                        "step {}: Mach {:.3} exceeds the accuracy limit {MACH_ACCURACY_LIMIT} (compressibility error grows as Ma²); lower the time step or raise τ",
-                        frame.step,
-                        s.max_mach()
-                    ),
-                )?;
-        }
-        let Some(pp) = frame.particles else { return Ok(()) };
-        // Half the depth at which the run fails.
-        let limit = pp.dem().params().max_overlap_fraction;
-        if !self.overlap_warned && pp.dem().deepest_overlap() > 0.5 * limit {
-            self.overlap_warned = true;
-            self.log(
-                ns,
-                Level::Warning,
-                "dem",
-                format!(
-                    "by step {}: a contact overlap reached {:.1} % of the radius (the run fails at {:.0} %); stiffen the contact",
-                    frame.step,
-                    100.0 * pp.dem().deepest_overlap(),
-                    100.0 * limit
-                ),
-            )?;
-        }
-        if self.ibm_warned > IBM_WARNINGS || frame.step == 0 {
-            return Ok(());
-        }
-        let bad: Vec<(u32, u32, f64)> = pp
-            .ibm_convergence()
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| !c.converged)
-            .map(|(k, c)| (pp.dem().particles().id(k).0, c.iterations, c.residual))
-            .collect();
-        for (id, it, res) in bad {
-            self.ibm_warned += 1;
-            let msg = if self.ibm_warned > IBM_WARNINGS {
-                format!(
-                    "step {}: IBM iteration not converged again; further cases are counted in /solver/stats.ibm_unconverged",
-                    frame.step
-                )
-            } else {
-                format!(
-                    "step {}: IBM iteration for particle {id} stopped at {it} iterations with marker slip {res:.3e} above the tolerance",
-                    frame.step
-                )
-            };
-            self.log(ns, Level::Warning, "ibm", msg)?;
-            if self.ibm_warned > IBM_WARNINGS {
-                break;
-            }
+        for (subsystem, message) in self.run_warnings.observe(frame) {
+            self.log(ns, Level::Warning, subsystem, message)?;
         }
         Ok(())
+    }
+
+    /// The run-time warnings seen so far.
+    pub fn run_warnings(&self) -> &[RunWarning] {
+        self.run_warnings.list()
     }
 }
 
@@ -577,8 +517,9 @@ impl Observer for Recorder {
                 .collect();
             self.write_proto(id, ns, &scene::particles_update(ns, &disks), topic::SCENE_PARTICLES)?;
         }
+        // Every `fields_every` steps, and the final state whatever the interval.
         if let Some(id) = self.ch.grid
-            && frame.step.is_multiple_of(self.plan.fields_every)
+            && (frame.step.is_multiple_of(self.plan.fields_every) || frame.step == self.total_steps)
         {
             let h = self.units.h;
             let shapes = frame.particles.map(|pp| {

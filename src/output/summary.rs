@@ -2,8 +2,9 @@
 
 use serde::Serialize;
 
-use crate::coupling::RunReport;
-use crate::scenario::{Derived, Issue, Validated};
+use crate::coupling::{ParticleState, RunReport};
+use crate::output::RunWarning;
+use crate::scenario::{Derived, Issue, Severity, Validated};
 
 /// Lattice parameters of the run.
 #[derive(Clone, Debug, Serialize)]
@@ -57,6 +58,38 @@ pub struct ParticleSummary {
     pub first_contact: Option<f64>,
 }
 
+/// A fixed particle at the end of the run (SI units).
+#[derive(Clone, Debug, Serialize)]
+pub struct FixedSummary {
+    /// Particle id.
+    pub id: u32,
+    /// Centre [m].
+    pub position: [f64; 2],
+    /// Hydrodynamic force [N/m].
+    pub hydro_force: [f64; 2],
+    /// Hydrodynamic torque [N·m/m].
+    pub hydro_torque: f64,
+}
+
+/// A warning of the run: found at validation, or raised while it ran.
+#[derive(Clone, Debug, Serialize)]
+pub struct WarningSummary {
+    /// `validation` (found before the run) or `run` (raised while it ran).
+    pub origin: &'static str,
+    /// Where, what, and the value (as validation reports issues).
+    #[serde(flatten)]
+    pub issue: Issue,
+    /// Run-time warnings: `mach`, `overlap` or `ibm_unconverged`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kind: Option<&'static str>,
+    /// Run-time warnings: how often it held (see [`RunWarning::count`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub count: Option<u64>,
+    /// Run-time warnings: the step at which it first held.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_step: Option<u64>,
+}
+
 /// The particles at the end of the run.
 #[derive(Clone, Debug, Serialize)]
 pub struct ParticlesSummary {
@@ -75,6 +108,10 @@ pub struct ParticlesSummary {
     pub ibm: Option<IbmSummary>,
     /// Final state of each moving particle.
     pub moving: Vec<ParticleSummary>,
+    /// Final hydrodynamic force on each fixed particle, when there are at most 32 of them
+    /// (absent otherwise: a bed's total is `total_hydro_force`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub fixed: Vec<FixedSummary>,
 }
 
 /// IBM iteration statistics.
@@ -116,8 +153,8 @@ pub struct RunSummary {
     pub stage_times: serde_json::Map<String, serde_json::Value>,
     /// Everything derived at validation.
     pub derived: Derived,
-    /// Validation warnings.
-    pub warnings: Vec<Issue>,
+    /// Validation warnings, then the run-time ones (with their counts and first step).
+    pub warnings: Vec<WarningSummary>,
     /// The particles, when the scene has any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub particles: Option<ParticlesSummary>,
@@ -163,7 +200,17 @@ impl RunSummary {
             },
             stage_times,
             derived: v.derived.clone(),
-            warnings: v.warnings.clone(),
+            warnings: v
+                .warnings
+                .iter()
+                .map(|i| WarningSummary {
+                    origin: "validation",
+                    issue: i.clone(),
+                    kind: None,
+                    count: None,
+                    first_step: None,
+                })
+                .collect(),
             particles: r.particles.as_ref().map(|p| ParticlesSummary {
                 count: p.count,
                 substeps: p.substeps,
@@ -188,7 +235,45 @@ impl RunSummary {
                         first_contact: s.first_contact,
                     })
                     .collect(),
+                fixed: p.fixed.iter().map(fixed_summary).collect(),
             }),
         }
+    }
+
+    /// Adds the run-time warnings `run` after the validation's. An unconverged-IBM warning
+    /// counts every step that missed the tolerance (the run's own count), not only the reported
+    /// ones.
+    pub fn with_run_warnings(mut self, run: &[RunWarning]) -> Self {
+        let ibm_steps =
+            self.particles.as_ref().and_then(|p| p.ibm.as_ref()).map(|b| b.unconverged_steps);
+        for w in run {
+            let count = match (w.kind, ibm_steps) {
+                ("ibm_unconverged", Some(n)) => n.max(w.count),
+                _ => w.count,
+            };
+            self.warnings.push(WarningSummary {
+                origin: "run",
+                issue: Issue {
+                    pointer: w.pointer.into(),
+                    severity: Severity::Warning,
+                    message: w.message.clone(),
+                    value: None,
+                    allowed: None,
+                },
+                kind: Some(w.kind),
+                count: Some(count),
+                first_step: Some(w.first_step),
+            });
+        }
+        self
+    }
+}
+
+fn fixed_summary(s: &ParticleState) -> FixedSummary {
+    FixedSummary {
+        id: s.id,
+        position: [s.position.x, s.position.y],
+        hydro_force: [s.hydro_force.x, s.hydro_force.y],
+        hydro_torque: s.hydro_torque,
     }
 }

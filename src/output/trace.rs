@@ -1,5 +1,6 @@
-//! The particle trace of `slurry run --trace`: every reported frame's moving disks as CSV,
-//! `t,id,x,y,vx,vy,omega,fx,fy` in SI units (s, m, m/s, rad/s, N/m).
+//! The particle trace of `slurry run --trace`: every reported frame's moving disks (and with
+//! `--trace-fixed` the fixed ones) as CSV, `t,id,x,y,vx,vy,omega,fx,fy` in SI units (s, m,
+//! m/s, rad/s, N/m).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -7,20 +8,30 @@ use std::path::Path;
 
 use crate::coupling::{Control, Frame, Observer};
 
-/// An [`Observer`] that writes the moving disks of every `every`-th frame (and the last) as
-/// CSV rows.
+/// Which disks a trace holds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Traced {
+    /// The moving disks (the default).
+    #[default]
+    Moving,
+    /// Every disk, fixed ones too (their hydrodynamic force is the drag a validation reads).
+    All,
+}
+
+/// An [`Observer`] that writes the disks of every `every`-th frame (and the last) as CSV rows.
 pub struct TraceWriter {
     w: BufWriter<File>,
     every: u64,
     total: u64,
+    traced: Traced,
 }
 
 impl TraceWriter {
     /// Creates `path` with its header row, for a run of `total` steps reporting every `every`.
-    pub fn create(path: &Path, every: u64, total: u64) -> std::io::Result<Self> {
+    pub fn create(path: &Path, every: u64, total: u64, traced: Traced) -> std::io::Result<Self> {
         let mut w = BufWriter::new(File::create(path)?);
         writeln!(w, "t,id,x,y,vx,vy,omega,fx,fy")?;
-        Ok(TraceWriter { w, every: every.max(1), total })
+        Ok(TraceWriter { w, every: every.max(1), total, traced })
     }
 
     /// Flushes the rows written.
@@ -36,7 +47,7 @@ impl Observer for TraceWriter {
         let reported = frame.step.is_multiple_of(self.every) || frame.step == self.total;
         let (Some(pp), true) = (frame.particles, reported) else { return Ok(Control::Continue) };
         let p = pp.dem().particles();
-        for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
+        for i in (0..p.len()).filter(|&i| self.traced == Traced::All || !p.is_fixed(i)) {
             let s = pp.state(i);
             writeln!(
                 self.w,

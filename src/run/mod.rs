@@ -19,7 +19,9 @@ use thiserror::Error;
 
 use crate::coupling::{Control, Frame, Observer, RunReport};
 use crate::lbm::LbmError;
-use crate::output::{LogEntry, OutputError, Recorder, RecorderInfo, RunSummary, TraceWriter};
+use crate::output::{
+    LogEntry, OutputError, Recorder, RecorderInfo, RunSummary, RunWarnings, TraceWriter, Traced,
+};
 use crate::scenario::{self, OverrideError, ScenarioError, Validated, ValidationLimits};
 
 /// Why a scenario could not be loaded.
@@ -180,7 +182,7 @@ pub struct Outcome {
 pub struct Pipeline<'v> {
     v: &'v Validated,
     record: Option<(PathBuf, RecorderInfo)>,
-    trace: Option<PathBuf>,
+    trace: Option<(PathBuf, Traced)>,
     every_step_if_moving: bool,
 }
 
@@ -196,9 +198,9 @@ impl<'v> Pipeline<'v> {
         self
     }
 
-    /// Writes the moving disks of every reported frame into the CSV file `path`.
-    pub fn trace(mut self, path: PathBuf) -> Self {
-        self.trace = Some(path);
+    /// Writes the `traced` disks of every reported frame into the CSV file `path`.
+    pub fn trace(mut self, path: PathBuf, traced: Traced) -> Self {
+        self.trace = Some((path, traced));
         self
     }
 
@@ -217,8 +219,8 @@ impl<'v> Pipeline<'v> {
             if self.every_step_if_moving && v.has_moving_particles() { 1 } else { v.observe_every };
         let mut sim = v.build_observed(every)?;
         let trace = match self.trace {
-            Some(path) => Some(
-                TraceWriter::create(&path, v.output.every, v.derived.steps)
+            Some((path, traced)) => Some(
+                TraceWriter::create(&path, v.output.every, v.derived.steps, traced)
                     .map_err(|source| RunError::Trace { path, source })?,
             ),
             None => None,
@@ -230,13 +232,19 @@ impl<'v> Pipeline<'v> {
         let mut obs = Observers {
             recorder,
             trace,
+            warnings: RunWarnings::default(),
             watch,
             total: v.derived.steps,
             cells: (v.derived.nx * v.derived.ny) as f64,
             start: Instant::now(),
         };
         let report = sim.run(&mut obs);
-        let Observers { recorder, trace, watch, .. } = obs;
+        let Observers { recorder, trace, warnings, watch, .. } = obs;
+        // The recording watched the warnings itself; without one they were watched here.
+        let run_warnings = match &recorder {
+            Some(r) => r.run_warnings().to_vec(),
+            None => warnings.list().to_vec(),
+        };
         let recording = recorder.map(|mut r| {
             let logged = r.take_logged();
             if !logged.is_empty() {
@@ -246,7 +254,7 @@ impl<'v> Pipeline<'v> {
         });
         let trace = trace.map(TraceWriter::finish);
         Ok(Outcome {
-            summary: RunSummary::new(v, &report),
+            summary: RunSummary::new(v, &report).with_run_warnings(&run_warnings),
             report,
             recording,
             trace,
@@ -259,6 +267,8 @@ impl<'v> Pipeline<'v> {
 struct Observers<'w, W> {
     recorder: Option<Recorder>,
     trace: Option<TraceWriter>,
+    /// The run-time warnings, when no recording watches them.
+    warnings: RunWarnings,
     watch: &'w mut W,
     total: u64,
     cells: f64,
@@ -275,6 +285,8 @@ impl<W: Watch> Observer for Observers<'_, W> {
             if !logged.is_empty() {
                 self.watch.logged(logged);
             }
+        } else {
+            let _ = self.warnings.observe(frame);
         }
         if let Some(t) = self.trace.as_mut() {
             t.observe(frame)?;

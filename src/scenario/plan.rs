@@ -82,7 +82,9 @@ pub fn recording_bytes(plan: &OutputPlan, nx: usize, ny: usize, steps: u64, disk
         + if plan.particles { 460 * disks } else { 0 }
         + if plan.scene { 280 * disks } else { 0 };
     let (cols, rows) = plan.grid_shape(nx, ny);
-    let grids = if plan.fields.is_empty() { 0 } else { steps / plan.fields_every + 1 };
+    // Every `fields_every` steps from 0, and the last step when it is not one of those.
+    let last = u64::from(!steps.is_multiple_of(plan.fields_every));
+    let grids = if plan.fields.is_empty() { 0 } else { steps / plan.fields_every + 1 + last };
     let grid_bytes = (cols * rows * 4 * plan.fields.len()) as u64;
     frames.saturating_mul(per_frame).saturating_add(grids.saturating_mul(grid_bytes))
 }

@@ -70,6 +70,10 @@ pub struct StatusInfo {
     pub estimate: Value,
     /// self, monitor (events), results.
     pub links: Vec<Link>,
+    /// The warnings the run raised while it ran (Mach, overlap, unconverged IBM steps), each
+    /// with its count and first step, once it has ended (from its summary).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<Value>,
 }
 
 impl StatusInfo {
@@ -107,8 +111,18 @@ impl StatusInfo {
             lattice: d["lattice"].clone(),
             estimate: d["estimate"].clone(),
             links,
+            warnings: run_warnings(row),
         }
     }
+}
+
+/// The run-time warnings in the stored summary of `row` (none before it ends).
+fn run_warnings(row: &JobRow) -> Vec<Value> {
+    let summary: Option<Value> = row.summary.as_deref().and_then(|s| serde_json::from_str(s).ok());
+    let Some(Value::Array(all)) = summary.map(|mut s| s["warnings"].take()) else {
+        return Vec::new();
+    };
+    all.into_iter().filter(|w| w["origin"] == "run").collect()
 }
 
 /// The derived parameters, estimate and warnings of a validated scenario (stored with the job

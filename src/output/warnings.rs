@@ -1,0 +1,142 @@
+//! Warnings a run raises while it goes on (the validation's come before it): the Mach number
+//! above the accuracy limit, a contact overlap past half the depth at which the run fails, and
+//! IBM steps that stopped at the iteration limit. Each kind is counted, with the step it first
+//! held; the recording logs them to `/log` (each kind once, unconverged IBM steps at most 21
+//! times) and the summary lists them with the validation's warnings.
+
+use serde::Serialize;
+
+use crate::coupling::Frame;
+use crate::lbm::MACH_ACCURACY_LIMIT;
+
+/// One kind of run-time warning, as the summary reports it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunWarning {
+    /// `mach`, `overlap` or `ibm_unconverged`.
+    pub kind: &'static str,
+    /// The scenario key that cures it (JSON pointer).
+    pub pointer: &'static str,
+    /// `lbm`, `dem` or `ibm`.
+    pub subsystem: &'static str,
+    /// The first occurrence, as logged.
+    pub message: String,
+    /// Reported frames on which it held (for `mach`, monitor checks; for `ibm_unconverged`,
+    /// steps, when the run reports them all).
+    pub count: u64,
+    /// The step at which it first held.
+    pub first_step: u64,
+}
+
+/// What a frame raised for `/log`: subsystem and message (all at level warning).
+pub type Notice = (&'static str, String);
+
+/// Unconverged IBM steps logged one by one before they are only counted.
+const IBM_NOTICES: u32 = 20;
+
+/// The run-time warnings seen so far.
+#[derive(Clone, Debug, Default)]
+pub struct RunWarnings {
+    list: Vec<RunWarning>,
+    ibm_noticed: u32,
+}
+
+impl RunWarnings {
+    /// The warnings seen, in the order they first held.
+    pub fn list(&self) -> &[RunWarning] {
+        &self.list
+    }
+
+    /// Counts `kind` on this frame; a new kind gets `message()`. Returns whether it is new.
+    fn hold(
+        &mut self,
+        kind: &'static str,
+        pointer: &'static str,
+        subsystem: &'static str,
+        step: u64,
+        message: impl FnOnce() -> String,
+    ) -> Option<String> {
+        if let Some(w) = self.list.iter_mut().find(|w| w.kind == kind) {
+            w.count += 1;
+            return None;
+        }
+        let message = message();
+        self.list.push(RunWarning {
+            kind,
+            pointer,
+            subsystem,
+            message: message.clone(),
+            count: 1,
+            first_step: step,
+        });
+        Some(message)
+    }
+
+    /// Checks a frame; returns what it raises for `/log`.
+    pub fn observe(&mut self, frame: &Frame<'_>) -> Vec<Notice> {
+        let mut out = Vec::new();
+        if let Some(s) = frame.stats
+            && s.max_mach() > MACH_ACCURACY_LIMIT
+            && let Some(m) = self.hold("mach", "/time", "lbm", frame.step, || {
+                format!(
+                    "step {}: Mach {:.3} exceeds the accuracy limit {MACH_ACCURACY_LIMIT} (compressibility error grows as Ma²); lower the time step or raise τ",
+                    frame.step,
+                    s.max_mach()
+                )
+            })
+        {
+            out.push(("lbm", m));
+        }
+        let Some(pp) = frame.particles else { return out };
+        // Half the depth at which the run fails.
+        let limit = pp.dem().params().max_overlap_fraction;
+        let deepest = pp.dem().deepest_overlap();
+        if deepest > 0.5 * limit
+            && let Some(m) = self.hold("overlap", "/contact/stiffness", "dem", frame.step, || {
+                format!(
+                    "by step {}: a contact overlap reached {:.1} % of the radius (the run fails at {:.0} %); stiffen the contact",
+                    frame.step,
+                    100.0 * deepest,
+                    100.0 * limit
+                )
+            })
+        {
+            out.push(("dem", m));
+        }
+        if frame.step == 0 {
+            return out;
+        }
+        let bad: Vec<(u32, u32, f64)> = pp
+            .ibm_convergence()
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !c.converged)
+            .map(|(k, c)| (pp.dem().particles().id(k).0, c.iterations, c.residual))
+            .collect();
+        let Some(&(id, it, res)) = bad.first() else { return out };
+        let first = || {
+            format!(
+                "step {}: IBM iteration for particle {id} stopped at {it} iterations with marker slip {res:.3e} above the tolerance",
+                frame.step
+            )
+        };
+        let _ = self.hold("ibm_unconverged", "/coupling/tolerance", "ibm", frame.step, first);
+        for (id, it, res) in bad {
+            if self.ibm_noticed > IBM_NOTICES {
+                break;
+            }
+            self.ibm_noticed += 1;
+            out.push(("ibm", if self.ibm_noticed > IBM_NOTICES {
+                format!(
+                    "step {}: IBM iteration not converged again; further cases are counted in /solver/stats.ibm_unconverged",
+                    frame.step
+                )
+            } else {
+                format!(
+                    "step {}: IBM iteration for particle {id} stopped at {it} iterations with marker slip {res:.3e} above the tolerance",
+                    frame.step
+                )
+            }));
+        }
+        out
+    }
+}
