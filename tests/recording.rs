@@ -19,6 +19,19 @@ fn scene(name: &str, sets: &[&str]) -> Validated {
     scenario::from_value(v, &ValidationLimits::default()).expect("valid")
 }
 
+/// The settling disk with IMB on a coarse lattice (h = 0.4 mm), 30 steps reported every 7,
+/// with `sets` applied last.
+fn coarse_settling(sets: &[&str]) -> Validated {
+    let base = [
+        "domain.spacing=0.0004",
+        "time.duration=0.048",
+        "coupling.method=\"imb\"",
+        "output.every=7",
+    ];
+    let all: Vec<&str> = base.iter().chain(sets).copied().collect();
+    scene("settling-disk", &all)
+}
+
 fn out_path(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("slurry-recording-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
@@ -272,17 +285,7 @@ fn a_stopped_run_is_valid_up_to_its_last_step_and_unasked_channels_are_absent() 
 
 #[test]
 fn monitor_steps_between_reported_ones_add_statistics_only() {
-    let v = scene(
-        "settling-disk",
-        &[
-            "domain.spacing=0.0004",
-            "time.duration=0.048",
-            "coupling.method=\"imb\"",
-            "output.every=7",
-            "monitor.every=5",
-            "output.fields=[]",
-        ],
-    );
+    let v = coarse_settling(&["monitor.every=5", "output.fields=[]"]);
     assert_eq!(v.derived.steps, 30);
     let path = out_path("monitor");
     let mut rec = Recorder::create(&path, &v, &RecorderInfo::default()).expect("create");
@@ -307,17 +310,7 @@ fn monitor_steps_between_reported_ones_add_statistics_only() {
 #[test]
 fn the_final_state_is_in_the_fluid_grid_whatever_the_interval() {
     // 30 steps with fields every 7: the grids at 0, 7, 14, 21, 28 and the last step, 30.
-    let v = scene(
-        "settling-disk",
-        &[
-            "domain.spacing=0.0004",
-            "time.duration=0.048",
-            "coupling.method=\"imb\"",
-            "output.every=7",
-            "output.fields_every=7",
-            "output.fields=[\"speed\"]",
-        ],
-    );
+    let v = coarse_settling(&["output.fields_every=7", "output.fields=[\"speed\"]"]);
     assert_eq!(v.derived.steps, 30);
     let path = out_path("final-grid");
     let mut rec = Recorder::create(&path, &v, &RecorderInfo::default()).expect("create");

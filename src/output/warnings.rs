@@ -112,15 +112,17 @@ impl RunWarnings {
             .filter(|(_, c)| !c.converged)
             .map(|(k, c)| (pp.dem().particles().id(k).0, c.iterations, c.residual))
             .collect();
-        let Some(&(id, it, res)) = bad.first() else { return out };
-        let first = || {
+        let unconverged = |(id, it, res): (u32, u32, f64)| {
             format!(
                 "step {}: IBM iteration for particle {id} stopped at {it} iterations with marker slip {res:.3e} above the tolerance",
                 frame.step
             )
         };
-        let _ = self.hold("ibm_unconverged", "/coupling/tolerance", "ibm", frame.step, first);
-        for (id, it, res) in bad {
+        let Some(&first) = bad.first() else { return out };
+        let _ = self.hold("ibm_unconverged", "/coupling/tolerance", "ibm", frame.step, || {
+            unconverged(first)
+        });
+        for b in bad {
             if self.ibm_noticed > IBM_NOTICES {
                 break;
             }
@@ -131,10 +133,7 @@ impl RunWarnings {
                     frame.step
                 )
             } else {
-                format!(
-                    "step {}: IBM iteration for particle {id} stopped at {it} iterations with marker slip {res:.3e} above the tolerance",
-                    frame.step
-                )
+                unconverged(b)
             }));
         }
         out
