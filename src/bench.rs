@@ -72,6 +72,76 @@ pub fn kernel(b: &KernelBench) -> Result<Rates, BenchError> {
     }
 }
 
+/// The memory-streaming ceiling of a lattice's sweep on this machine: the rate at which its
+/// populations can merely be read and written once each, by the same threads over the same
+/// bytes (a STREAM-like pass: in place, `a ← s·a` over one buffer of the lattice's size, as the
+/// in-place pattern moves its data; two buffers, `b ← s·a`, as the pull kernel does). No
+/// kernel that reads and writes every population once a step can beat it; the fraction of it
+/// a kernel reaches says how much is left to gain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ceiling {
+    /// Bandwidth of the best pass [GB/s] (bytes read plus bytes written).
+    pub gbs: f64,
+    /// The same as lattice updates [MLUPS] ([`bytes_per_update`] per update).
+    pub mlups: f64,
+}
+
+/// Measures the [`Ceiling`] for an `nx × ny` lattice in `precision` with `streaming`'s buffers
+/// on `threads` workers (default: all cores): the best of `repeat` timed runs of passes after
+/// a warm-up pass.
+pub fn ceiling(
+    nx: usize,
+    ny: usize,
+    precision: Precision,
+    streaming: Streaming,
+    threads: Option<usize>,
+    repeat: usize,
+) -> Result<Ceiling, BenchError> {
+    let (pool, _) = thread_pool(threads)?;
+    let bytes = crate::lbm::distributions::buffer_bytes(nx, ny, precision.bytes()) as usize;
+    // The pass is the same whatever the float: only the bytes moved matter.
+    let n = bytes / 8;
+    let two = streaming == Streaming::Pull;
+    let mut a = vec![1.0f64; n];
+    let mut b = if two { vec![0.0f64; n] } else { Vec::new() };
+    // Enough passes for ~50 ms at 50 GB/s, at least 3.
+    let passes = (2_500_000_000 / (2 * bytes).max(1)).max(3);
+    let chunk = n.div_ceil(pool.current_num_threads().max(1)).max(1);
+    let best = pool.install(|| {
+        use rayon::prelude::*;
+        let pass = |a: &mut Vec<f64>, b: &mut Vec<f64>| {
+            if two {
+                b.par_chunks_mut(chunk).zip(a.par_chunks(chunk)).for_each(|(d, s)| {
+                    for (d, s) in d.iter_mut().zip(s) {
+                        *d = 0.999 * *s;
+                    }
+                });
+                std::mem::swap(a, b);
+            } else {
+                a.par_chunks_mut(chunk).for_each(|c| {
+                    for v in c {
+                        *v *= 0.999;
+                    }
+                });
+            }
+        };
+        pass(&mut a, &mut b);
+        (0..repeat.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                for _ in 0..passes {
+                    pass(&mut a, &mut b);
+                }
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    });
+    // Keep the passes observable.
+    std::hint::black_box(&a);
+    let gbs = 2.0 * bytes as f64 * passes as f64 / best / 1e9;
+    Ok(Ceiling { gbs, mlups: gbs * 1e9 / bytes_per_update(precision) / 1e6 })
+}
+
 /// Bytes of populations one cell update reads and writes (nine each way) in `precision`.
 pub fn bytes_per_update(precision: Precision) -> f64 {
     2.0 * 9.0 * precision.bytes() as f64

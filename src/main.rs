@@ -159,6 +159,10 @@ struct BenchArgs {
     /// Override a key of the --scenario, as `run --set` does (repeatable).
     #[arg(long, value_name = "KEY=JSON", requires = "scenario")]
     set: Vec<String>,
+    /// Skip the streaming-ceiling measurement (a STREAM-like pass over buffers of the
+    /// lattice's size, by the same threads) and the kernel's fraction of it.
+    #[arg(long, conflicts_with = "scenario")]
+    no_ceiling: bool,
     /// Print JSON.
     #[arg(long)]
     json: bool,

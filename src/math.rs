@@ -8,8 +8,10 @@ use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 /// A floating-point type the lattice can be stored in (`f64`, or `f32` in the shifted form:
 /// [`crate::lbm::Precision`]).
 ///
-/// The arithmetic is IEEE-754 without contraction, so results are reproducible bit for bit
-/// whatever the vector width or thread count.
+/// The arithmetic is IEEE-754, contracted only where a kernel asks for it with [`Real::fma`],
+/// so results are reproducible bit for bit whatever the vector width or thread count (a build
+/// for a CPU without fused multiply–add rounds those products separately: the same on every
+/// run of that build, not bit for bit the same as a build with it).
 pub trait Real:
     Copy
     + Send
@@ -44,7 +46,17 @@ pub trait Real:
     fn is_finite(self) -> bool;
     /// Square root.
     fn sqrt(self) -> Self;
+    /// Values in one of the target's vector registers ([`VECTOR_BYTES`] / [`Real::BYTES`]):
+    /// the kernels' block width.
+    const LANES: usize = VECTOR_BYTES / Self::BYTES;
+    /// `self · a + b`, fused (one rounding) where the target has fused multiply–add, else
+    /// `self · a` rounded then `+ b` (a call to a software fma would cost tens of cycles).
+    fn fma(self, a: Self, b: Self) -> Self;
 }
+
+/// Bytes in one vector register of the build's target: 64 with AVX-512, else 32 (AVX2, and
+/// the scalar fallback, whose blocks the compiler unrolls).
+pub const VECTOR_BYTES: usize = if cfg!(target_feature = "avx512f") { 64 } else { 32 };
 
 macro_rules! impl_real {
     ($t:ty, $name:literal) => {
@@ -69,11 +81,79 @@ macro_rules! impl_real {
             fn sqrt(self) -> Self {
                 <$t>::sqrt(self)
             }
+            #[inline(always)]
+            fn fma(self, a: Self, b: Self) -> Self {
+                if cfg!(target_feature = "fma") { self.mul_add(a, b) } else { self * a + b }
+            }
         }
     };
 }
 impl_real!(f64, "f64");
 impl_real!(f32, "f32");
+
+/// `L` values of one float side by side, with the arithmetic applied lane by lane: a block of
+/// `L` lattice cells, one value each. Every operator is a loop over a fixed-size array, which
+/// the compiler turns into one vector instruction when `L` values fill a register
+/// ([`Real::LANES`]); with `L = 1` it is the scalar code, so blocks and single cells execute the
+/// same IEEE operations in the same order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lanes<T, const L: usize>(pub [T; L]);
+
+impl<T: Real, const L: usize> Lanes<T, L> {
+    /// Every lane `v`.
+    #[inline(always)]
+    pub fn splat(v: T) -> Self {
+        Lanes([v; L])
+    }
+
+    /// The constant `v` (rounded to `T`) in every lane.
+    #[inline(always)]
+    pub fn of(v: f64) -> Self {
+        Lanes([T::from_f64(v); L])
+    }
+
+    /// `self · a + b` lane by lane ([`Real::fma`]).
+    #[inline(always)]
+    pub fn fma(self, a: Self, b: Self) -> Self {
+        let mut out = self.0;
+        for l in 0..L {
+            out[l] = self.0[l].fma(a.0[l], b.0[l]);
+        }
+        Lanes(out)
+    }
+}
+
+macro_rules! lanes_op {
+    ($tr:ident, $m:ident, $op:tt) => {
+        impl<T: Real, const L: usize> $tr for Lanes<T, L> {
+            type Output = Self;
+            #[inline(always)]
+            fn $m(self, o: Self) -> Self {
+                let mut out = self.0;
+                for l in 0..L {
+                    out[l] = self.0[l] $op o.0[l];
+                }
+                Lanes(out)
+            }
+        }
+    };
+}
+lanes_op!(Add, add, +);
+lanes_op!(Sub, sub, -);
+lanes_op!(Mul, mul, *);
+lanes_op!(Div, div, /);
+
+impl<T: Real, const L: usize> Neg for Lanes<T, L> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        let mut out = self.0;
+        for v in &mut out {
+            *v = -*v;
+        }
+        Lanes(out)
+    }
+}
 
 /// A 2-vector of `f64` (SI or lattice units, as the holder documents).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -147,6 +227,26 @@ mod tests {
         assert_eq!(a.cross(b), 10.0);
         assert_eq!(a + b, Vec2::new(2.0, 6.0));
         assert_eq!(a - b, Vec2::new(4.0, 2.0));
+    }
+
+    #[test]
+    fn lanes_compute_lane_by_lane() {
+        let a = Lanes([1.0f64, 2.0, 3.0, 4.0]);
+        let b = Lanes([0.5, -1.0, 2.0, 0.25]);
+        assert_eq!(a + b, Lanes([1.5, 1.0, 5.0, 4.25]));
+        assert_eq!(a - b, Lanes([0.5, 3.0, 1.0, 3.75]));
+        assert_eq!(a * b, Lanes([0.5, -2.0, 6.0, 1.0]));
+        assert_eq!(a / b, Lanes([2.0, -2.0, 1.5, 16.0]));
+        assert_eq!(-a, Lanes([-1.0, -2.0, -3.0, -4.0]));
+        assert_eq!(a.fma(b, Lanes::splat(1.0)), Lanes([1.5, -1.0, 7.0, 2.0]));
+        // One rounding where the target fuses: (1 + 2⁻³⁰)² − 1 keeps its 2⁻⁶⁰ term.
+        let x = 1.0 + 2f64.powi(-30);
+        let fused = x.fma(x, -1.0);
+        if cfg!(target_feature = "fma") {
+            assert_eq!(fused, 2f64.powi(-29) + 2f64.powi(-60));
+        } else {
+            assert_eq!(fused, x * x - 1.0);
+        }
     }
 
     #[test]

@@ -83,12 +83,20 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let (nx, ny, name, float) = (b.nx, b.ny, b.collision.name(), b.precision.name());
     let (best, median, threads) = (r.best, r.median, r.threads);
     let gbs = best * 1e6 * bench::bytes_per_update(b.precision) / 1e9;
+    let ceiling = (!a.no_ceiling)
+        .then(|| bench::ceiling(nx, ny, b.precision, b.streaming, b.threads, b.repeat))
+        .transpose()?;
     if a.json {
-        let out = serde_json::json!({
+        let mut out = serde_json::json!({
             "nx": nx, "ny": ny, "steps": b.steps, "repeat": b.repeat, "collision": name,
             "threads": threads, "precision": float, "streaming": b.streaming.name(),
             "mlups_best": best, "mlups_median": median, "bandwidth_gbs_best": gbs,
         });
+        if let Some(c) = ceiling {
+            out["ceiling_mlups"] = c.mlups.into();
+            out["ceiling_gbs"] = c.gbs.into();
+            out["fraction_of_ceiling"] = (median / c.mlups).into();
+        }
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
@@ -96,6 +104,14 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<ExitCode> {
              ({gbs:.1} GB/s of populations)",
             b.streaming.name(),
         );
+        if let Some(c) = ceiling {
+            println!(
+                "streaming ceiling of these buffers: {:.0} MLUPS ({:.1} GB/s); the median is {:.0} % of it",
+                c.mlups,
+                c.gbs,
+                100.0 * median / c.mlups
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -206,6 +206,12 @@ impl<T: Real> Edges<T> {
         (y > 0 || periodic(&self.bottom)) && (y + 1 < self.ny || periodic(&self.top))
     }
 
+    /// `true` when the left and right sides are periodic: every link across them is the
+    /// wrapped neighbour.
+    pub fn periodic_x(&self) -> bool {
+        matches!((&self.left, &self.right), (EdgeRule::Periodic, EdgeRule::Periodic))
+    }
+
     /// Source row of a population with vertical velocity `cy` arriving at row `y`, when it exists.
     #[inline]
     pub fn source_row(&self, y: usize, cy: i32) -> usize {

@@ -8,7 +8,7 @@
 
 use crate::lbm::Representation;
 use crate::lbm::lattice::W;
-use crate::math::Real;
+use crate::math::{Lanes, Real};
 
 /// The collision model of a fluid, chosen once per run.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -238,74 +238,123 @@ pub fn guo_source<T: Real>(ux: T, uy: T, fx: T, fy: T) -> [T; 9] {
     std::array::from_fn(|i| guo_i(i, dot_c(i, ux, uy), dot_c(i, fx, fy), uf))
 }
 
-/// Block moments: the stored density sum `s`, `ρ = ρ_b + s`, and `u = (j + F/2)/ρ` (Guo et
-/// al. 2002, eq. 20), for rest density `base` (`ρ_b`).
+/// The moments of a block of cells that BGK and TRT start from, for rest density `ρ_b` (with
+/// the stored density sum `s = Σ f_i`, `ρ = ρ_b + s`): the momentum `p = Σ f_i c_i + F/2`, the
+/// velocity `u = p/ρ` (Guo et al. 2002, eq. 20), and `a = s − 3/2 ρu²` (from `p·u`).
+///
+/// The sums share their partial sums (the populations moving east, west, north, south), as a
+/// stencil compiler would: 14 additions for `s`, `j_x`, `j_y`.
+#[derive(Clone, Copy)]
+struct Moments<T, const L: usize> {
+    px: Lanes<T, L>,
+    py: Lanes<T, L>,
+    ux: Lanes<T, L>,
+    uy: Lanes<T, L>,
+    a: Lanes<T, L>,
+}
+
 #[inline(always)]
-fn block_velocity<T: Real, const L: usize>(
-    f: &[[T; L]; 9],
+fn block_moments<T: Real, const L: usize>(
+    f: &[Lanes<T, L>; 9],
     force: Option<&[[T; L]; 2]>,
     base: T,
-) -> ([T; L], [T; L], [T; L], [T; L]) {
-    let mut sum = [T::ZERO; L];
-    let mut rho = [T::ZERO; L];
-    let mut ux = [T::ZERO; L];
-    let mut uy = [T::ZERO; L];
-    let half = T::from_f64(0.5);
-    for l in 0..L {
-        let cell: [T; 9] = std::array::from_fn(|i| f[i][l]);
-        let (s, jx, jy) = moments(&cell);
-        let r = base + s;
-        let inv = T::ONE / r;
-        sum[l] = s;
-        rho[l] = r;
-        match force {
-            Some(fc) => {
-                ux[l] = (jx + half * fc[0][l]) * inv;
-                uy[l] = (jy + half * fc[1][l]) * inv;
-            }
-            None => {
-                ux[l] = jx * inv;
-                uy[l] = jy * inv;
-            }
-        }
-    }
-    (sum, rho, ux, uy)
+) -> Moments<T, L> {
+    let east = f[1] + f[5] + f[8];
+    let west = f[3] + f[6] + f[7];
+    let north = f[2] + f[5] + f[6];
+    let south = f[4] + f[7] + f[8];
+    let s = ((f[0] + f[2]) + f[4]) + (east + west);
+    let (jx, jy) = (east - west, north - south);
+    let inv = Lanes::splat(T::ONE) / (Lanes::splat(base) + s);
+    let half = Lanes::of(0.5);
+    let (px, py) = match force {
+        Some(fc) => (half.fma(Lanes(fc[0]), jx), half.fma(Lanes(fc[1]), jy)),
+        None => (jx, jy),
+    };
+    let (ux, uy) = (px * inv, py * inv);
+    let a = Lanes::of(-1.5).fma(px.fma(ux, py * uy), s);
+    Moments { px, py, ux, uy, a }
 }
 
-/// Block `3/2 u²` and `u·F` (zero without force).
+/// A block's nine planes as lanes.
 #[inline(always)]
-fn block_usq_uf<T: Real, const L: usize>(
-    ux: &[T; L],
-    uy: &[T; L],
-    force: Option<&[[T; L]; 2]>,
-) -> ([T; L], [T; L]) {
-    let mut usq15 = [T::ZERO; L];
-    let mut uf = [T::ZERO; L];
-    for l in 0..L {
-        usq15[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
-        if let Some(fc) = force {
-            uf[l] = ux[l] * fc[0][l] + uy[l] * fc[1][l];
-        }
-    }
-    (usq15, uf)
+fn load<T: Real, const L: usize>(f: &[[T; L]; 9]) -> [Lanes<T, L>; 9] {
+    [
+        Lanes(f[0]),
+        Lanes(f[1]),
+        Lanes(f[2]),
+        Lanes(f[3]),
+        Lanes(f[4]),
+        Lanes(f[5]),
+        Lanes(f[6]),
+        Lanes(f[7]),
+        Lanes(f[8]),
+    ]
 }
 
-/// BGK: `f_i ← f_i − ω (f_i − f_i^eq) + (1 − ω/2) S_i`, `ω = 1/τ`.
+/// Runs `$body` for the four pairs `(i, ī)` of the Lallemand–Luo ordering with `$w` their
+/// weight (axis 1/9, diagonal 1/36) and `$cu`, `$cp` the projections `c_i·u`, `c_i·p` (those
+/// of `c_ī` are their negatives); `$fp` is `c_i·F` given `(F_x, F_y)`.
+macro_rules! for_pairs {
+    ($m:expr, |$i:ident, $o:ident, $w:ident, $cu:ident, $cp:ident, $fp:ident| $body:block) => {{
+        let m = $m;
+        {
+            let ($i, $o, $w, $cu, $cp) = (1, 3, W[1], m.ux, m.px);
+            let $fp = |fx: Lanes<T, L>, _fy: Lanes<T, L>| fx;
+            $body
+        }
+        {
+            let ($i, $o, $w, $cu, $cp) = (2, 4, W[2], m.uy, m.py);
+            let $fp = |_fx: Lanes<T, L>, fy: Lanes<T, L>| fy;
+            $body
+        }
+        {
+            let ($i, $o, $w, $cu, $cp) = (5, 7, W[5], m.ux + m.uy, m.px + m.py);
+            let $fp = |fx: Lanes<T, L>, fy: Lanes<T, L>| fx + fy;
+            $body
+        }
+        {
+            let ($i, $o, $w, $cu, $cp) = (6, 8, W[6], m.uy - m.ux, m.py - m.px);
+            let $fp = |fx: Lanes<T, L>, fy: Lanes<T, L>| fy - fx;
+            $body
+        }
+    }};
+}
+
+/// BGK: `f_i ← (1 − ω) f_i + ω f_i^eq + (1 − ω/2) S_i`, `ω = 1/τ` (Qian et al. 1992; Guo et
+/// al. 2002, eq. 19).
+///
+/// Per pair `(i, ī)`, with `c·u` and `c·p` of `c_i` (those of `c_ī` are their negatives) and
+/// `a = s − 3/2 ρu²`, the relaxed equilibrium and source split into the part both members share
+/// and the part whose sign flips: `ω f^eq + G S = w [ωa − 3G u·F + c·u (9/2 ω c·p + 9G c·F)]
+/// ± 3w (ω c·p + G c·F)` with `G = 1 − ω/2`; each population then costs one addition and one
+/// fused multiply–add.
 #[derive(Clone, Copy, Debug)]
 pub struct Bgk<T> {
     omega: T,
+    keep: T,
     force_weight: T,
     base: T,
+    /// `ω w` for the rest, axis and diagonal directions.
+    omega_w: [T; 3],
+    /// `9/2 ω w` and `3 ω w` for the axis and diagonal directions.
+    omega_w45: [T; 2],
+    omega_w3: [T; 2],
 }
 
 impl<T: Real> Bgk<T> {
     /// BGK with relaxation time `τ` (> ½).
     pub fn new(tau: f64) -> Self {
         let omega = 1.0 / tau;
+        let c = T::from_f64;
         Bgk {
-            omega: T::from_f64(omega),
-            force_weight: T::from_f64(1.0 - 0.5 * omega),
+            omega: c(omega),
+            keep: c(1.0 - omega),
+            force_weight: c(1.0 - 0.5 * omega),
             base: T::ZERO,
+            omega_w: [c(omega * W[0]), c(omega * W[1]), c(omega * W[5])],
+            omega_w45: [c(4.5 * omega * W[1]), c(4.5 * omega * W[5])],
+            omega_w3: [c(3.0 * omega * W[1]), c(3.0 * omega * W[5])],
         }
     }
 
@@ -318,39 +367,48 @@ impl<T: Real> Bgk<T> {
 impl<T: Real> Collide<T> for Bgk<T> {
     #[inline(always)]
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
-        let (s, rho, ux, uy) = block_velocity(f, force, self.base);
-        let (usq15, uf) = block_usq_uf(&ux, &uy, force);
-        macro_rules! relax {
-            ($i:literal) => {
-                for l in 0..L {
-                    let cu = dot_c($i, ux[l], uy[l]);
-                    let feq = feq_i($i, s[l], rho[l], cu, usq15[l]);
-                    let relaxed = f[$i][l] + self.omega * (feq - f[$i][l]);
-                    f[$i][l] = match force {
-                        Some(fc) => {
-                            let cf = dot_c($i, fc[0][l], fc[1][l]);
-                            relaxed + self.force_weight * guo_i($i, cu, cf, uf[l])
-                        }
-                        None => relaxed,
-                    };
-                }
-            };
+        let v = load(f);
+        let m = block_moments(&v, force, self.base);
+        let keep = Lanes::splat(self.keep);
+        match force {
+            None => {
+                let [w0, wa, wd] = self.omega_w.map(|c| Lanes::splat(c) * m.a);
+                f[0] = keep.fma(v[0], w0).0;
+                for_pairs!(m, |i, o, w, cu, cp, _fp| {
+                    let class = usize::from(w != W[1]);
+                    let wa = if class == 0 { wa } else { wd };
+                    let shared = Lanes::splat(self.omega_w45[class]).fma(cp * cu, wa);
+                    let flip = Lanes::splat(self.omega_w3[class]) * cp;
+                    f[i] = keep.fma(v[i], shared + flip).0;
+                    f[o] = keep.fma(v[o], shared - flip).0;
+                });
+            }
+            Some(fc) => {
+                let (omega, g) = (Lanes::splat(self.omega), Lanes::splat(self.force_weight));
+                let (fx, fy) = (Lanes(fc[0]), Lanes(fc[1]));
+                let uf = m.ux.fma(fx, m.uy * fy);
+                let base = omega.fma(m.a, Lanes::of(-3.0) * g * uf);
+                f[0] = keep.fma(v[0], Lanes::of(W[0]) * base).0;
+                for_pairs!(m, |i, o, w, cu, cp, fp| {
+                    let gcf = g * fp(fx, fy);
+                    let t = (Lanes::of(4.5) * omega).fma(cp, Lanes::of(9.0) * gcf);
+                    let shared = (Lanes::of(w) * cu).fma(t, Lanes::of(w) * base);
+                    let flip = Lanes::of(3.0 * w) * omega.fma(cp, gcf);
+                    f[i] = keep.fma(v[i], shared + flip).0;
+                    f[o] = keep.fma(v[o], shared - flip).0;
+                });
+            }
         }
-        relax!(0);
-        relax!(1);
-        relax!(2);
-        relax!(3);
-        relax!(4);
-        relax!(5);
-        relax!(6);
-        relax!(7);
-        relax!(8);
     }
 }
 
 /// TRT: the symmetric and antisymmetric parts `f^± = (f_i ± f_ī)/2` relax with `ω⁺ = 1/τ` and
 /// `ω⁻` from the magic parameter; the forcing splits the same way (Ginzburg et al. 2008; Seta
 /// 2013 for the forcing split).
+///
+/// Per pair, `f_i ← f_i + P + M`, `f_ī ← f_ī + P − M` with the symmetric increment `P =
+/// w [ω⁺a − 3G⁺u·F + c·u (9/2 ω⁺ c·p + 9G⁺ c·F)] − ω⁺/2 (f_i + f_ī)` and the antisymmetric one
+/// `M = 3w (ω⁻ c·p + G⁻ c·F) − ω⁻/2 (f_i − f_ī)`, `G^± = 1 − ω^±/2`.
 #[derive(Clone, Copy, Debug)]
 pub struct Trt<T> {
     omega_p: T,
@@ -383,50 +441,37 @@ impl<T: Real> Trt<T> {
 impl<T: Real> Collide<T> for Trt<T> {
     #[inline(always)]
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
-        let (s, rho, ux, uy) = block_velocity(f, force, self.base);
-        let half = T::from_f64(0.5);
-        let (usq15, uf) = block_usq_uf(&ux, &uy, force);
-        for l in 0..L {
-            let feq0 = feq_i(0, s[l], rho[l], T::ZERO, usq15[l]);
-            let mut v = f[0][l] - self.omega_p * (f[0][l] - feq0);
-            if force.is_some() {
-                v += self.weight_p * guo_i(0, T::ZERO, T::ZERO, uf[l]);
+        let v = load(f);
+        let m = block_moments(&v, force, self.base);
+        let (op, om) = (Lanes::splat(self.omega_p), Lanes::splat(self.omega_m));
+        let (gp, gm) = (Lanes::splat(self.weight_p), Lanes::splat(self.weight_m));
+        let (half_p, half_m) = (Lanes::of(-0.5) * op, Lanes::of(-0.5) * om);
+        let keep = Lanes::splat(T::ONE) - op;
+        // `ω⁺a − 3G⁺ u·F`, the part of the symmetric increment every direction shares.
+        let (base, forces) = match force {
+            None => (op * m.a, None),
+            Some(fc) => {
+                let (fx, fy) = (Lanes(fc[0]), Lanes(fc[1]));
+                let uf = m.ux.fma(fx, m.uy * fy);
+                (op.fma(m.a, Lanes::of(-3.0) * gp * uf), Some((fx, fy)))
             }
-            f[0][l] = v;
-        }
-        macro_rules! pair {
-            ($i:literal, $o:literal) => {
-                for l in 0..L {
-                    let cu = dot_c($i, ux[l], uy[l]);
-                    // The even and odd parts of feq_i (w_ī = w_i): w [s + ρ (9/2 (c·u)² −
-                    // 3/2 u²)] and w ρ 3 c·u.
-                    let w = T::from_f64(W[$i]);
-                    let e_p = w * (s[l] + rho[l] * (T::from_f64(4.5) * cu * cu - usq15[l]));
-                    let e_m = w * (rho[l] * (T::from_f64(3.0) * cu));
-                    let (fi, fo) = (f[$i][l], f[$o][l]);
-                    let dp = self.omega_p * (half * (fi + fo) - e_p);
-                    let dm = self.omega_m * (half * (fi - fo) - e_m);
-                    let (mut ai, mut ao) = (fi - dp - dm, fo - dp + dm);
-                    if let Some(fc) = force {
-                        // Guo's term split into its even and odd parts directly: with
-                        // c_ī = −c_i, S^± = (S_i ± S_ī)/2 are w (9 (c·u)(c·F) − 3 u·F) and
-                        // w 3 c·F.
-                        let cf = dot_c($i, fc[0][l], fc[1][l]);
-                        let sp = w * (T::from_f64(9.0) * cu * cf - T::from_f64(3.0) * uf[l]);
-                        let sm = w * (T::from_f64(3.0) * cf);
-                        ai += self.weight_p * sp + self.weight_m * sm;
-                        ao += self.weight_p * sp - self.weight_m * sm;
-                    }
-                    f[$i][l] = ai;
-                    f[$o][l] = ao;
+        };
+        f[0] = keep.fma(v[0], Lanes::of(W[0]) * base).0;
+        for_pairs!(m, |i, o, w, cu, cp, fp| {
+            let (fi, fo) = (v[i], v[o]);
+            let (sym, anti) = match forces {
+                None => ((Lanes::of(4.5) * op).fma(cp * cu, base), om * cp),
+                Some((fx, fy)) => {
+                    let cf = fp(fx, fy);
+                    let t = (Lanes::of(4.5) * op).fma(cp, Lanes::of(9.0) * gp * cf);
+                    (cu.fma(t, base), om.fma(cp, gm * cf))
                 }
             };
-        }
-        // The four pairs (i, ī) of the Lallemand–Luo ordering.
-        pair!(1, 3);
-        pair!(2, 4);
-        pair!(5, 7);
-        pair!(6, 8);
+            let p = half_p.fma(fi + fo, Lanes::of(w) * sym);
+            let mm = half_m.fma(fi - fo, Lanes::of(3.0 * w) * anti);
+            f[i] = (fi + p + mm).0;
+            f[o] = (fo + p - mm).0;
+        });
     }
 }
 
@@ -520,14 +565,14 @@ impl<T: Real> Collide<T> for Mrt<T> {
                 djx = fx;
                 djy = fy;
             }
-            let a_e = de / T::from_f64(36.0);
-            let a_eps = deps / T::from_f64(36.0);
-            let a_jx = djx / T::from_f64(6.0);
-            let a_jy = djy / T::from_f64(6.0);
-            let a_qx = dqx / T::from_f64(12.0);
-            let a_qy = dqy / T::from_f64(12.0);
-            let a_xx = dxx / four;
-            let a_xy = dxy / four;
+            let a_e = de * T::from_f64(1.0 / 36.0);
+            let a_eps = deps * T::from_f64(1.0 / 36.0);
+            let a_jx = djx * T::from_f64(1.0 / 6.0);
+            let a_jy = djy * T::from_f64(1.0 / 6.0);
+            let a_qx = dqx * T::from_f64(1.0 / 12.0);
+            let a_qy = dqy * T::from_f64(1.0 / 12.0);
+            let a_xx = dxx * T::from_f64(0.25);
+            let a_xy = dxy * T::from_f64(0.25);
 
             let axis_c = -a_e - two * a_eps;
             let diag_c = two * a_e + a_eps;
@@ -641,6 +686,54 @@ mod tests {
             for i in 0..9 {
                 assert!((a[i] - b[i]).abs() < 1e-15, "trt dir {i}");
                 assert!((a[i] - c[i]).abs() < 1e-15, "mrt dir {i}: {} vs {}", a[i], c[i]);
+            }
+        }
+    }
+
+    /// The textbook updates, written from the equilibrium and Guo's source directly (Krüger et
+    /// al. 2017, eqs. 3.54, 6.25; Guo et al. 2002, eq. 19; Ginzburg et al. 2008 for TRT's
+    /// split), against which the operators' factored forms are checked.
+    fn textbook(f: [f64; 9], force: (f64, f64), omega_p: f64, omega_m: f64) -> [f64; 9] {
+        let (rho, jx, jy) = moments(&f);
+        let (ux, uy) = ((jx + 0.5 * force.0) / rho, (jy + 0.5 * force.1) / rho);
+        let feq = equilibrium(rho, ux, uy);
+        let src = guo_source(ux, uy, force.0, force.1);
+        std::array::from_fn(|i| {
+            let o = crate::lbm::lattice::OPPOSITE[i];
+            let (fp, fm) = (0.5 * (f[i] + f[o]), 0.5 * (f[i] - f[o]));
+            let (ep, em) = (0.5 * (feq[i] + feq[o]), 0.5 * (feq[i] - feq[o]));
+            let (sp, sm) = (0.5 * (src[i] + src[o]), 0.5 * (src[i] - src[o]));
+            f[i] - omega_p * (fp - ep) - omega_m * (fm - em)
+                + (1.0 - 0.5 * omega_p) * sp
+                + (1.0 - 0.5 * omega_m) * sm
+        })
+    }
+
+    #[test]
+    fn bgk_and_trt_match_the_textbook_update() {
+        let tau = 0.63;
+        let magic = 3.0 / 16.0;
+        let (op, om) = (1.0 / tau, trt_omega_minus(1.0 / tau, magic));
+        for (k, force) in [(0.0, 0.0), (3e-4, -1e-4), (-2e-5, 7e-5)].into_iter().enumerate() {
+            let mut cell = sample();
+            cell[k + 2] += 0.004;
+            let forced = (force != (0.0, 0.0)).then_some(force);
+            let (mut a, mut b) = (cell, cell);
+            Bgk::<f64>::new(tau).collide(&mut a, forced);
+            Trt::<f64>::new(tau, magic).collide(&mut b, forced);
+            let (want_a, want_b) = (textbook(cell, force, op, op), textbook(cell, force, op, om));
+            for i in 0..9 {
+                assert!((a[i] - want_a[i]).abs() < 1e-16, "bgk dir {i}: {} vs {}", a[i], want_a[i]);
+                assert!((b[i] - want_b[i]).abs() < 1e-16, "trt dir {i}: {} vs {}", b[i], want_b[i]);
+            }
+            // The shifted form (`f − w`, rest density 1) relaxes to the same populations.
+            let shifted: [f64; 9] = std::array::from_fn(|i| cell[i] - W[i]);
+            let (mut c, mut d) = (shifted, shifted);
+            Bgk::<f64>::new(tau).stored(Representation::Shifted).collide(&mut c, forced);
+            Trt::<f64>::new(tau, magic).stored(Representation::Shifted).collide(&mut d, forced);
+            for i in 0..9 {
+                assert!((c[i] + W[i] - want_a[i]).abs() < 1e-16, "shifted bgk dir {i}");
+                assert!((d[i] + W[i] - want_b[i]).abs() < 1e-16, "shifted trt dir {i}");
             }
         }
     }

@@ -26,11 +26,11 @@ use rayon::prelude::*;
 use crate::lbm::boundary::{Edges, Link};
 use crate::lbm::collision::Collide;
 use crate::lbm::distributions::Distributions;
-use crate::lbm::kernel::{ForceSource, collide_block_with_solids, rows_per_task};
+use crate::lbm::kernel::{
+    ForceSource, collide_block_with_solids, for_blocks, row_chunks, row_ranges,
+};
 use crate::lbm::lattice::{C, OPPOSITE, Q};
 use crate::math::Real;
-
-const LANES: usize = 8;
 
 /// The buffer `A[x][i]` after streaming the post-collision `f*` once without colliding: the
 /// state an even step expects. Used once, to start from an initial condition.
@@ -89,36 +89,24 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     op: &Op,
     force: &F,
 ) {
-    let (nx, ny) = (a.nx(), a.ny());
-    let rows = rows_per_task(nx, ny);
-    a.as_mut_slice().par_chunks_mut(rows * Q * nx).enumerate().for_each(|(block, chunk)| {
-        for (r, row) in chunk.chunks_exact_mut(Q * nx).enumerate() {
-            let base = (block * rows + r) * nx;
-            let mut k = 0;
-            while k + LANES <= nx {
-                let mut blk = [[T::ZERO; LANES]; Q];
+    let (nx, ny, row_len) = (a.nx(), a.ny(), a.row_len());
+    row_chunks(a.as_mut_slice(), row_len, ny).into_par_iter().for_each(|(y0, chunk)| {
+        for (r, row) in chunk.chunks_exact_mut(row_len).enumerate() {
+            let base = (y0 + r) * nx;
+            // The row's nine planes as disjoint slices of exactly `nx` values: no aliasing
+            // between them, and the blocks' bounds follow from `k + L <= nx`.
+            let mut planes = row.chunks_exact_mut(row_len / Q).map(|p| &mut p[..nx]);
+            let planes: [&mut [T]; Q] = std::array::from_fn(|_| planes.next().unwrap_or_default());
+            for_blocks!(T, nx, |k, L| {
+                let mut blk = [[T::ZERO; L]; Q];
                 for i in 0..Q {
-                    blk[i].copy_from_slice(&row[i * nx + k..i * nx + k + LANES]);
+                    blk[i].copy_from_slice(&planes[i][k..k + L]);
                 }
                 collide_block_with_solids(&mut blk, base + k, op, force);
                 for i in 0..Q {
-                    let o = OPPOSITE[i] * nx + k;
-                    row[o..o + LANES].copy_from_slice(&blk[i]);
+                    planes[OPPOSITE[i]][k..k + L].copy_from_slice(&blk[i]);
                 }
-                k += LANES;
-            }
-            while k < nx {
-                let mut f: [T; Q] = std::array::from_fn(|i| row[i * nx + k]);
-                let pre = (F::SOLIDS && force.solid_row(base + k)).then_some(f);
-                op.collide(&mut f, F::FORCED.then(|| force.at(base + k)));
-                if let Some(pre) = &pre {
-                    force.post(base + k, pre, &mut f);
-                }
-                for i in 0..Q {
-                    row[OPPOSITE[i] * nx + k] = f[i];
-                }
-                k += 1;
-            }
+            });
         }
     });
 }
@@ -146,15 +134,16 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let (nx, ny) = (a.nx(), a.ny());
     let len = a.as_slice().len();
     // The layout's indexing (see `Distributions::index`), on the raw buffer.
-    let idx = |x: usize, y: usize, i: usize| (y * Q + i) * nx + x;
+    let stride = a.stride();
+    let idx = |x: usize, y: usize, i: usize| (y * Q + i) * stride + x;
     let ptr = Shared(a.as_mut_slice().as_mut_ptr());
-    let rows = rows_per_task(nx, ny);
-    let tasks = ny.div_ceil(rows);
-    (0..tasks).into_par_iter().for_each(|task| {
+    let periodic_x = edges.periodic_x();
+    let ranges: Vec<_> = row_ranges(ny).collect();
+    ranges.into_par_iter().for_each(|rows| {
         // Rebind so the closure captures the `Send` wrapper, not its raw-pointer field.
         #[allow(clippy::redundant_locals)]
         let ptr = ptr;
-        for y in task * rows..((task + 1) * rows).min(ny) {
+        for y in rows {
             let full = nx >= 3 && edges.row_has_full_neighbours(y);
             if !full {
                 for x in 0..nx {
@@ -162,68 +151,75 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 }
                 continue;
             }
-            odd_cell(ptr, len, &idx, edges, 0, y, op, force);
+            // Slot offsets of the interior cell x = 1; cell 1 + k adds k. Every block of the
+            // row stays inside the buffer: checked once here for the whole row.
+            let offsets = |x: usize, wrap_x: bool| -> ([usize; Q], [usize; Q]) {
+                let at = |dx: i32| {
+                    let sx = x as i64 + dx as i64;
+                    if wrap_x { sx.rem_euclid(nx as i64) as usize } else { sx as usize }
+                };
+                (
+                    std::array::from_fn(|i| {
+                        idx(at(-C[i][0]), edges.source_row(y, C[i][1]), OPPOSITE[i])
+                    }),
+                    std::array::from_fn(|i| idx(at(C[i][0]), edges.source_row(y, -C[i][1]), i)),
+                )
+            };
+            let (reads, writes) = offsets(1, false);
             let n = nx - 2;
-            let reads: [usize; Q] = std::array::from_fn(|i| {
-                idx((1 - C[i][0]) as usize, edges.source_row(y, C[i][1]), OPPOSITE[i])
-            });
-            let writes: [usize; Q] = std::array::from_fn(|i| {
-                idx((1 + C[i][0]) as usize, edges.source_row(y, -C[i][1]), i)
-            });
+            assert!(reads.iter().chain(&writes).all(|&o| o + n <= len), "row {y} out of bounds");
             let base = y * nx + 1;
-            let mut k = 0;
-            while k + LANES <= n {
-                odd_block::<T, Op, F, LANES>(ptr, len, &reads, &writes, k, base, op, force);
-                k += LANES;
+            // The two edge cells: across a periodic side their links are the wrapped offsets,
+            // through the same block code; across any other side, the generic resolver.
+            if periodic_x {
+                let (r, w) = offsets(0, true);
+                assert!(r.iter().chain(&w).all(|&o| o < len), "row {y} out of bounds");
+                odd_block::<T, Op, F, 1>(ptr, &r, &w, 0, y * nx, op, force);
+            } else {
+                odd_cell(ptr, len, &idx, edges, 0, y, op, force);
             }
-            // The rest in halving blocks (a row of 200 leaves 6 = 4 + 2 interior cells), so at
-            // most one cell goes through the scalar path.
-            if k + LANES / 2 <= n {
-                odd_block::<T, Op, F, { LANES / 2 }>(ptr, len, &reads, &writes, k, base, op, force);
-                k += LANES / 2;
+            for_blocks!(T, n, |k, L| {
+                odd_block::<T, Op, F, L>(ptr, &reads, &writes, k, base, op, force);
+            });
+            if periodic_x {
+                let (r, w) = offsets(nx - 1, true);
+                assert!(r.iter().chain(&w).all(|&o| o < len), "row {y} out of bounds");
+                odd_block::<T, Op, F, 1>(ptr, &r, &w, 0, y * nx + nx - 1, op, force);
+            } else {
+                odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
             }
-            if k + LANES / 4 <= n {
-                odd_block::<T, Op, F, { LANES / 4 }>(ptr, len, &reads, &writes, k, base, op, force);
-                k += LANES / 4;
-            }
-            while k < n {
-                odd_block::<T, Op, F, 1>(ptr, len, &reads, &writes, k, base, op, force);
-                k += 1;
-            }
-            odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
         }
     });
 }
 
-/// `L` interior cells `1 + k ..` of a row whose neighbours all exist: plain offsets, no
-/// boundary resolution.
+/// `L` cells of a row whose links are plain offsets: cell `cell + l` reads slot `reads[i] + k +
+/// l` and writes slot `writes[i] + k + l`, no boundary resolution.
+///
+/// The caller has checked that `reads[i] + k + L` and `writes[i] + k + L` lie inside the buffer
+/// for every `i` (once per row, for the row's last block).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
     ptr: Shared<T>,
-    len: usize,
     reads: &[usize; Q],
     writes: &[usize; Q],
     k: usize,
-    base: usize,
+    cell: usize,
     op: &Op,
     force: &F,
 ) {
     let mut blk = [[T::ZERO; L]; Q];
     for i in 0..Q {
-        assert!(reads[i] + k + L <= len);
-        // SAFETY: `reads[i] + k .. + L` lies inside the buffer (checked), and these slots
-        // `A[x − c_i][ī]` belong to cells `1 + k .. 1 + k + L` of this row (AA exclusivity),
-        // which only this thread updates.
+        // SAFETY: `reads[i] + k .. + L` lies inside the buffer (checked by the caller for the
+        // row), and these slots `A[x − c_i][ī]` belong to cells `cell .. cell + L` (AA
+        // exclusivity), which only this thread updates.
         unsafe {
             std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
         }
     }
-    collide_block_with_solids(&mut blk, base + k, op, force);
+    collide_block_with_solids(&mut blk, cell + k, op, force);
     for i in 0..Q {
-        assert!(writes[i] + k + L <= len);
-        // SAFETY: in bounds (checked); the slots `A[x + c_i][i]` belong to the same cells,
-        // whose reads are all done.
+        // SAFETY: in bounds (checked by the caller); the slots `A[x + c_i][i]` belong to the
+        // same cells, whose reads are all done.
         unsafe {
             std::ptr::copy_nonoverlapping(blk[i].as_ptr(), ptr.0.add(writes[i] + k), L);
         }

@@ -15,8 +15,49 @@ use crate::lbm::distributions::Distributions;
 use crate::lbm::lattice::{C, Q};
 use crate::math::Real;
 
-/// Cells per vector block of the interior path.
-const LANES: usize = 8;
+/// Runs `$body` over the cells `0..$n` of a row in blocks: `$k` is a block's first cell and
+/// `$L` (a `const`) its width, [`Real::LANES`] of the storage float (one vector register) while
+/// they fit, then halving widths, so that at most one cell goes through the width-1 path (a
+/// row of 198 interior cells in f64 on AVX2: 49 blocks of 4 and one of 2). Every width runs
+/// the same per-lane code, so the result does not depend on where a cell falls.
+macro_rules! for_blocks {
+    ($t:ty, $n:expr, |$k:ident, $L:ident| $body:block) => {{
+        let n: usize = $n;
+        let lanes = <$t as $crate::math::Real>::LANES;
+        let mut $k = 0usize;
+        #[cfg(target_feature = "avx512f")]
+        if lanes >= 16 {
+            while $k + 16 <= n {
+                const $L: usize = 16;
+                $body
+                $k += 16;
+            }
+        }
+        if lanes >= 8 {
+            while $k + 8 <= n {
+                const $L: usize = 8;
+                $body
+                $k += 8;
+            }
+        }
+        while $k + 4 <= n {
+            const $L: usize = 4;
+            $body
+            $k += 4;
+        }
+        if $k + 2 <= n {
+            const $L: usize = 2;
+            $body
+            $k += 2;
+        }
+        while $k < n {
+            const $L: usize = 1;
+            $body
+            $k += 1;
+        }
+    }};
+}
+pub(crate) use for_blocks;
 
 /// Where the force density on each cell comes from (lattice units).
 pub(crate) trait ForceSource<T: Real>: Sync {
@@ -113,10 +154,24 @@ impl<T: Real> ForceSource<T> for FieldForce<'_, T> {
     }
 }
 
-/// Rows handed to one rayon task.
-pub(crate) fn rows_per_task(nx: usize, ny: usize) -> usize {
-    // Aim at ~16k cells per task: big enough to amortise scheduling, small enough to balance.
-    (16_384 / nx.max(1)).clamp(1, ny.max(1))
+/// The rows `0..ny` cut into one contiguous range per worker of the current rayon pool, of
+/// sizes differing by at most one row (a static schedule: a sweep's cells all cost the same,
+/// and on a grid of 100 rows blocks of a fixed size leave one worker idle part of the time).
+pub(crate) fn row_ranges(ny: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let tasks = rayon::current_num_threads().clamp(1, ny.max(1));
+    (0..tasks).map(move |t| t * ny / tasks..(t + 1) * ny / tasks)
+}
+
+/// `data`, rows of `row_len` values, split along [`row_ranges`]: each piece with its first row.
+pub(crate) fn row_chunks<T>(data: &mut [T], row_len: usize, ny: usize) -> Vec<(usize, &mut [T])> {
+    let mut out = Vec::new();
+    let mut rest = data;
+    for rows in row_ranges(ny) {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(rows.len() * row_len);
+        out.push((rows.start, head));
+        rest = tail;
+    }
+    out
 }
 
 /// One fused pull stream–collide step from `src` into `dst`.
@@ -127,13 +182,11 @@ pub(crate) fn stream_collide<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     op: &Op,
     force: &F,
 ) {
-    let nx = src.nx();
     let ny = src.ny();
-    let rows = rows_per_task(nx, ny);
-    dst.as_mut_slice().par_chunks_mut(rows * Q * nx).enumerate().for_each(|(block, chunk)| {
-        for (k, row) in chunk.chunks_exact_mut(Q * nx).enumerate() {
-            let y = block * rows + k;
-            sweep_row(src, row, y, edges, op, force);
+    let row_len = dst.row_len();
+    row_chunks(dst.as_mut_slice(), row_len, ny).into_par_iter().for_each(|(y0, chunk)| {
+        for (k, row) in chunk.chunks_exact_mut(row_len).enumerate() {
+            sweep_row(src, row, y0 + k, edges, op, force);
         }
     });
 }
@@ -149,7 +202,8 @@ pub(crate) fn stream_collide_reference<T: Real, Op: Collide<T>, F: ForceSource<T
     force: &F,
 ) {
     let nx = src.nx();
-    for (y, row) in dst.as_mut_slice().chunks_exact_mut(Q * nx).enumerate() {
+    let row_len = dst.row_len();
+    for (y, row) in dst.as_mut_slice().chunks_exact_mut(row_len).enumerate() {
         for x in 0..nx {
             edge_cell(src, row, x, y, edges, op, force);
         }
@@ -195,35 +249,24 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         let start = (1 - C[i][0]) as usize;
         &src.plane(sy, i)[start..start + n]
     });
+    // The destination row's nine planes as disjoint slices of the interior cells: no aliasing
+    // between them, and every block's bounds follow from `k + L <= n`.
+    let stride = src.stride();
+    let mut planes = row.chunks_exact_mut(stride).map(|p| &mut p[1..1 + n]);
+    let mut dsts: [&mut [T]; Q] = std::array::from_fn(|_| planes.next().unwrap_or_default());
     let base = y * nx + 1;
-    let mut k = 0;
-    while k + LANES <= n {
-        interior_block::<T, Op, F, LANES>(&srcs, row, nx, base, k, op, force);
-        k += LANES;
-    }
-    // The rest in halving blocks (a row of 200 leaves 6 = 4 + 2 interior cells), so at most
-    // one cell goes through the scalar path.
-    if k + LANES / 2 <= n {
-        interior_block::<T, Op, F, { LANES / 2 }>(&srcs, row, nx, base, k, op, force);
-        k += LANES / 2;
-    }
-    if k + LANES / 4 <= n {
-        interior_block::<T, Op, F, { LANES / 4 }>(&srcs, row, nx, base, k, op, force);
-        k += LANES / 4;
-    }
-    while k < n {
-        interior_block::<T, Op, F, 1>(&srcs, row, nx, base, k, op, force);
-        k += 1;
-    }
+    for_blocks!(T, n, |k, L| {
+        interior_block::<T, Op, F, L>(&srcs, &mut dsts, base, k, op, force);
+    });
 }
 
 /// `L` interior cells `1 + k ..` of a row: gather from the shifted source slices, collide (and
-/// apply the solid update), write the row's planes.
+/// apply the solid update), write the destination planes (interior cells only, `dsts[i][k]` is
+/// cell `1 + k`).
 #[inline(always)]
 fn interior_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
     srcs: &[&[T]; Q],
-    row: &mut [T],
-    nx: usize,
+    dsts: &mut [&mut [T]; Q],
     base: usize,
     k: usize,
     op: &Op,
@@ -235,8 +278,7 @@ fn interior_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
     }
     collide_block_with_solids(&mut blk, base + k, op, force);
     for i in 0..Q {
-        let start = i * nx + 1 + k;
-        row[start..start + L].copy_from_slice(&blk[i]);
+        dsts[i][k..k + L].copy_from_slice(&blk[i]);
     }
 }
 
@@ -287,7 +329,7 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         force.post(y * nx + x, pre, &mut f);
     }
     for i in 0..Q {
-        row[i * nx + x] = f[i];
+        row[i * src.stride() + x] = f[i];
     }
 }
 

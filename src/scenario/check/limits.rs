@@ -117,7 +117,9 @@ pub(super) fn memory(
 /// `π (r/h + 1)²` cells a disk).
 fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize) -> u64 {
     let cells = (nx as u64) * (ny as u64);
-    let mut bytes = bytes_per_cell(file, precision) * cells;
+    let (buffers, per_cell) = buffers_and_bytes_per_cell(file, precision);
+    let mut bytes = buffers * crate::lbm::distributions::buffer_bytes(nx, ny, precision.bytes())
+        + per_cell * cells;
     if file.coupling.method == CouplingMethodSpec::Imb && file.domain.spacing > 0.0 {
         let h = file.domain.spacing;
         let covered: f64 = file
@@ -140,9 +142,9 @@ fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize
     bytes
 }
 
-/// Bytes per cell of the fluid a scenario builds: one population buffer streamed in place,
-/// two with a pressure outlet, in the storage float; plus IMB's solid map or IBM's force field.
-fn bytes_per_cell(file: &ScenarioFile, precision: Precision) -> u64 {
+/// The population buffers of the fluid a scenario builds (one streamed in place, two with a
+/// pressure outlet), and the bytes per cell of the rest: IMB's solid map or IBM's force field.
+fn buffers_and_bytes_per_cell(file: &ScenarioFile, precision: Precision) -> (u64, u64) {
     let b = &file.domain.boundaries;
     let outlet = [&b.left, &b.right, &b.bottom, &b.top]
         .iter()
@@ -154,5 +156,5 @@ fn bytes_per_cell(file: &ScenarioFile, precision: Precision) -> u64 {
         (_, CouplingMethodSpec::Imb) => crate::lbm::SOLID_MAP_BYTES_PER_CELL as u64,
         (_, CouplingMethodSpec::Ibm) => 2 * float,
     };
-    buffers * 9 * float + coupling
+    (buffers, coupling)
 }
