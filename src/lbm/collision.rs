@@ -406,9 +406,11 @@ impl<T: Real> Collide<T> for Bgk<T> {
 /// `ω⁻` from the magic parameter; the forcing splits the same way (Ginzburg et al. 2008; Seta
 /// 2013 for the forcing split).
 ///
-/// Per pair, `f_i ← f_i + P + M`, `f_ī ← f_ī + P − M` with the symmetric increment `P =
-/// w [ω⁺a − 3G⁺u·F + c·u (9/2 ω⁺ c·p + 9G⁺ c·F)] − ω⁺/2 (f_i + f_ī)` and the antisymmetric one
-/// `M = 3w (ω⁻ c·p + G⁻ c·F) − ω⁻/2 (f_i − f_ī)`, `G^± = 1 − ω^±/2`.
+/// Per pair, `f_i ← A f_i + B f_ī + E_i` and `f_ī ← A f_ī + B f_i + E_ī`, with `A = 1 − (ω⁺ +
+/// ω⁻)/2`, `B = (ω⁻ − ω⁺)/2` and `E = ω⁺ e⁺ + G⁺ S⁺ ± (ω⁻ e⁻ + G⁻ S⁻)`: the symmetric part
+/// `w [ω⁺a − 3G⁺u·F + c·u (9/2 ω⁺ c·p + 9G⁺ c·F)]`, the antisymmetric `3w (ω⁻ c·p + G⁻ c·F)`,
+/// `G^± = 1 − ω^±/2` (the same update as relaxing `f^±` separately, in two fused
+/// multiply–adds a population).
 #[derive(Clone, Copy, Debug)]
 pub struct Trt<T> {
     omega_p: T,
@@ -416,6 +418,14 @@ pub struct Trt<T> {
     weight_p: T,
     weight_m: T,
     base: T,
+    /// `A`, `B`.
+    own: T,
+    mirror: T,
+    /// `ω⁺ w` for the rest, axis and diagonal directions.
+    omega_w: [T; 3],
+    /// `9/2 ω⁺ w` and `3 ω⁻ w` for the axis and diagonal directions.
+    omega_w45: [T; 2],
+    omega_m_w3: [T; 2],
 }
 
 impl<T: Real> Trt<T> {
@@ -423,12 +433,18 @@ impl<T: Real> Trt<T> {
     pub fn new(tau: f64, magic: f64) -> Self {
         let op = 1.0 / tau;
         let om = trt_omega_minus(op, magic);
+        let c = T::from_f64;
         Trt {
-            omega_p: T::from_f64(op),
-            omega_m: T::from_f64(om),
-            weight_p: T::from_f64(1.0 - 0.5 * op),
-            weight_m: T::from_f64(1.0 - 0.5 * om),
+            omega_p: c(op),
+            omega_m: c(om),
+            weight_p: c(1.0 - 0.5 * op),
+            weight_m: c(1.0 - 0.5 * om),
             base: T::ZERO,
+            own: c(1.0 - 0.5 * (op + om)),
+            mirror: c(0.5 * (om - op)),
+            omega_w: [c(op * W[0]), c(op * W[1]), c(op * W[5])],
+            omega_w45: [c(4.5 * op * W[1]), c(4.5 * op * W[5])],
+            omega_m_w3: [c(3.0 * om * W[1]), c(3.0 * om * W[5])],
         }
     }
 
@@ -443,59 +459,79 @@ impl<T: Real> Collide<T> for Trt<T> {
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
         let v = load(f);
         let m = block_moments(&v, force, self.base);
-        let (op, om) = (Lanes::splat(self.omega_p), Lanes::splat(self.omega_m));
-        let (gp, gm) = (Lanes::splat(self.weight_p), Lanes::splat(self.weight_m));
-        let (half_p, half_m) = (Lanes::of(-0.5) * op, Lanes::of(-0.5) * om);
-        let keep = Lanes::splat(T::ONE) - op;
-        // `ω⁺a − 3G⁺ u·F`, the part of the symmetric increment every direction shares.
-        let (base, forces) = match force {
-            None => (op * m.a, None),
+        let (own, mirror) = (Lanes::splat(self.own), Lanes::splat(self.mirror));
+        let keep = Lanes::splat(T::ONE - self.omega_p);
+        match force {
+            None => {
+                let [w0, wa, wd] = self.omega_w.map(|c| Lanes::splat(c) * m.a);
+                f[0] = keep.fma(v[0], w0).0;
+                for_pairs!(m, |i, o, w, cu, cp, _fp| {
+                    let class = usize::from(w != W[1]);
+                    let wa = if class == 0 { wa } else { wd };
+                    let sym = Lanes::splat(self.omega_w45[class]).fma(cp * cu, wa);
+                    let anti = Lanes::splat(self.omega_m_w3[class]) * cp;
+                    f[i] = own.fma(v[i], mirror.fma(v[o], sym + anti)).0;
+                    f[o] = own.fma(v[o], mirror.fma(v[i], sym - anti)).0;
+                });
+            }
             Some(fc) => {
+                let (op, om) = (Lanes::splat(self.omega_p), Lanes::splat(self.omega_m));
+                let (gp, gm) = (Lanes::splat(self.weight_p), Lanes::splat(self.weight_m));
                 let (fx, fy) = (Lanes(fc[0]), Lanes(fc[1]));
                 let uf = m.ux.fma(fx, m.uy * fy);
-                (op.fma(m.a, Lanes::of(-3.0) * gp * uf), Some((fx, fy)))
-            }
-        };
-        f[0] = keep.fma(v[0], Lanes::of(W[0]) * base).0;
-        for_pairs!(m, |i, o, w, cu, cp, fp| {
-            let (fi, fo) = (v[i], v[o]);
-            let (sym, anti) = match forces {
-                None => ((Lanes::of(4.5) * op).fma(cp * cu, base), om * cp),
-                Some((fx, fy)) => {
+                // `ω⁺a − 3G⁺ u·F`, the part of the symmetric increment every direction shares.
+                let base = op.fma(m.a, Lanes::of(-3.0) * gp * uf);
+                f[0] = keep.fma(v[0], Lanes::of(W[0]) * base).0;
+                for_pairs!(m, |i, o, w, cu, cp, fp| {
                     let cf = fp(fx, fy);
                     let t = (Lanes::of(4.5) * op).fma(cp, Lanes::of(9.0) * gp * cf);
-                    (cu.fma(t, base), om.fma(cp, gm * cf))
-                }
-            };
-            let p = half_p.fma(fi + fo, Lanes::of(w) * sym);
-            let mm = half_m.fma(fi - fo, Lanes::of(3.0 * w) * anti);
-            f[i] = (fi + p + mm).0;
-            f[o] = (fo + p - mm).0;
-        });
+                    let sym = (Lanes::of(w) * cu).fma(t, Lanes::of(w) * base);
+                    let anti = Lanes::of(3.0 * w) * om.fma(cp, gm * cf);
+                    f[i] = own.fma(v[i], mirror.fma(v[o], sym + anti)).0;
+                    f[o] = own.fma(v[o], mirror.fma(v[i], sym - anti)).0;
+                });
+            }
+        }
     }
 }
 
 /// MRT in the Lallemand–Luo basis `m = (ρ, e, ε, j_x, q_x, j_y, q_y, p_xx, p_xy)`, with Guo
 /// forcing applied in moment space as `(I − S/2) M S` (Guo & Zheng 2008; Lallemand & Luo 2000).
-/// The inverse transform uses `M⁻¹ = Mᵀ D⁻¹`, `D = diag(9, 36, 36, 6, 12, 6, 12, 4, 4)`.
+/// The inverse transform uses `M⁻¹ = Mᵀ D⁻¹`, `D = diag(9, 36, 36, 6, 12, 6, 12, 4, 4)`, whose
+/// factors are folded into the rates (`−s_e/36`, …) once, at construction.
 #[derive(Clone, Copy, Debug)]
 pub struct Mrt<T> {
-    s_e: T,
-    s_eps: T,
-    s_q: T,
-    s_nu: T,
     base: T,
+    /// `−s_e/36`, `−s_ε/36`, `−s_q/12`, `−s_ν/4`: relaxation and `D⁻¹` together.
+    k_e: T,
+    k_eps: T,
+    k_q: T,
+    k_nu: T,
+    /// Guo's source in moment space with its `(1 − s/2)` weights and `D⁻¹`: `(1 − s_e/2)/6`,
+    /// `(1 − s_ε/2)/6`, `(1 − s_q/2)/12`, `(1 − s_ν/2)/2` and `(1 − s_ν/2)/4`.
+    g_e: T,
+    g_eps: T,
+    g_q: T,
+    g_xx: T,
+    g_xy: T,
 }
 
 impl<T: Real> Mrt<T> {
     /// MRT with shear relaxation `s_ν = 1/τ` and the given non-hydrodynamic rates.
     pub fn new(tau: f64, rates: MrtRates) -> Self {
+        let c = T::from_f64;
+        let s_nu = 1.0 / tau;
         Mrt {
-            s_e: T::from_f64(rates.s_e),
-            s_eps: T::from_f64(rates.s_eps),
-            s_q: T::from_f64(rates.s_q),
-            s_nu: T::from_f64(1.0 / tau),
             base: T::ZERO,
+            k_e: c(-rates.s_e / 36.0),
+            k_eps: c(-rates.s_eps / 36.0),
+            k_q: c(-rates.s_q / 12.0),
+            k_nu: c(-s_nu / 4.0),
+            g_e: c((1.0 - 0.5 * rates.s_e) / 6.0),
+            g_eps: c((1.0 - 0.5 * rates.s_eps) / 6.0),
+            g_q: c((1.0 - 0.5 * rates.s_q) / 12.0),
+            g_xx: c((1.0 - 0.5 * s_nu) / 2.0),
+            g_xy: c((1.0 - 0.5 * s_nu) / 4.0),
         }
     }
 
@@ -508,88 +544,82 @@ impl<T: Real> Mrt<T> {
 impl<T: Real> Collide<T> for Mrt<T> {
     #[inline(always)]
     fn collide_block<const L: usize>(&self, f: &mut [[T; L]; 9], force: Option<&[[T; L]; 2]>) {
-        let two = T::from_f64(2.0);
-        let three = T::from_f64(3.0);
-        let four = T::from_f64(4.0);
-        let half = T::from_f64(0.5);
-        for l in 0..L {
-            let axis = f[1][l] + f[2][l] + f[3][l] + f[4][l];
-            let diag = f[5][l] + f[6][l] + f[7][l] + f[8][l];
-            // Moments of the stored populations; those of the rest state `w_i ρ_b` are
-            // `(ρ_b, −2ρ_b, ρ_b, 0, …)`, so only `e` and `ε` of the equilibrium change.
-            let sum = f[0][l] + axis + diag;
-            let rho = self.base + sum;
-            let e = -four * f[0][l] - axis + two * diag;
-            let eps = four * f[0][l] - two * axis + diag;
-            let dx = f[5][l] - f[6][l] - f[7][l] + f[8][l];
-            let dy = f[5][l] + f[6][l] - f[7][l] - f[8][l];
-            let jx = f[1][l] - f[3][l] + dx;
-            let jy = f[2][l] - f[4][l] + dy;
-            let qx = two * (f[3][l] - f[1][l]) + dx;
-            let qy = two * (f[4][l] - f[2][l]) + dy;
-            let pxx = f[1][l] - f[2][l] + f[3][l] - f[4][l];
-            let pxy = f[5][l] - f[6][l] + f[7][l] - f[8][l];
-
-            let inv = T::ONE / rho;
-            let (ux, uy) = match force {
-                Some(fc) => ((jx + half * fc[0][l]) * inv, (jy + half * fc[1][l]) * inv),
-                None => (jx * inv, jy * inv),
-            };
-            let u2 = ux * ux + uy * uy;
-            let e_eq = three * rho * u2 - two * sum;
-            let eps_eq = sum - three * rho * u2;
-            let qx_eq = -rho * ux;
-            let qy_eq = -rho * uy;
-            let pxx_eq = rho * (ux * ux - uy * uy);
-            let pxy_eq = rho * ux * uy;
-
-            let mut de = -self.s_e * (e - e_eq);
-            let mut deps = -self.s_eps * (eps - eps_eq);
-            let mut dqx = -self.s_q * (qx - qx_eq);
-            let mut dqy = -self.s_q * (qy - qy_eq);
-            let mut dxx = -self.s_nu * (pxx - pxx_eq);
-            let mut dxy = -self.s_nu * (pxy - pxy_eq);
-            let (mut djx, mut djy) = (T::ZERO, T::ZERO);
-            if let Some(fc) = force {
-                // Moments of Guo's source: (0, 6u·F, −6u·F, Fx, −Fx, Fy, −Fy,
-                // 2(uxFx − uyFy), uxFy + uyFx).
-                let (fx, fy) = (fc[0][l], fc[1][l]);
-                let uf = ux * fx + uy * fy;
-                let six = T::from_f64(6.0);
-                de += (T::ONE - half * self.s_e) * six * uf;
-                deps -= (T::ONE - half * self.s_eps) * six * uf;
-                dqx -= (T::ONE - half * self.s_q) * fx;
-                dqy -= (T::ONE - half * self.s_q) * fy;
-                dxx += (T::ONE - half * self.s_nu) * two * (ux * fx - uy * fy);
-                dxy += (T::ONE - half * self.s_nu) * (ux * fy + uy * fx);
-                djx = fx;
-                djy = fy;
-            }
-            let a_e = de * T::from_f64(1.0 / 36.0);
-            let a_eps = deps * T::from_f64(1.0 / 36.0);
-            let a_jx = djx * T::from_f64(1.0 / 6.0);
-            let a_jy = djy * T::from_f64(1.0 / 6.0);
-            let a_qx = dqx * T::from_f64(1.0 / 12.0);
-            let a_qy = dqy * T::from_f64(1.0 / 12.0);
-            let a_xx = dxx * T::from_f64(0.25);
-            let a_xy = dxy * T::from_f64(0.25);
-
-            let axis_c = -a_e - two * a_eps;
-            let diag_c = two * a_e + a_eps;
-            let xs = a_jx - two * a_qx;
-            let ys = a_jy - two * a_qy;
-            let xd = a_jx + a_qx;
-            let yd = a_jy + a_qy;
-            f[0][l] += four * (a_eps - a_e);
-            f[1][l] += axis_c + xs + a_xx;
-            f[2][l] += axis_c + ys - a_xx;
-            f[3][l] += axis_c - xs + a_xx;
-            f[4][l] += axis_c - ys - a_xx;
-            f[5][l] += diag_c + xd + yd + a_xy;
-            f[6][l] += diag_c - xd + yd - a_xy;
-            f[7][l] += diag_c - xd - yd + a_xy;
-            f[8][l] += diag_c + xd - yd - a_xy;
+        let v = load(f);
+        let (two, three, four) = (Lanes::of(2.0), Lanes::of(3.0), Lanes::of(4.0));
+        // Sums shared between the moments: axis pairs, diagonal pairs, their differences.
+        let (a13, a24) = (v[1] + v[3], v[2] + v[4]);
+        let (d57, d68) = (v[5] + v[7], v[6] + v[8]);
+        let (axis, diag) = (a13 + a24, d57 + d68);
+        let (pxx, pxy) = (a13 - a24, d57 - d68);
+        // Moments of the stored populations; those of the rest state `w_i ρ_b` are
+        // `(ρ_b, −2ρ_b, ρ_b, 0, …)`, so only `e` and `ε` of the equilibrium change.
+        let sum = v[0] + axis + diag;
+        let e = two.fma(diag, -axis) - four * v[0];
+        let eps = four.fma(v[0], diag) - two * axis;
+        let dx = (v[5] - v[6]) + (v[8] - v[7]);
+        let dy = (v[5] + v[6]) - (v[7] + v[8]);
+        let (m13, m24) = (v[1] - v[3], v[2] - v[4]);
+        let (jx, jy) = (m13 + dx, m24 + dy);
+        let (qx, qy) = (Lanes::of(-2.0).fma(m13, dx), Lanes::of(-2.0).fma(m24, dy));
+        let inv = Lanes::splat(T::ONE) / (Lanes::splat(self.base) + sum);
+        let half = Lanes::of(0.5);
+        // `p = ρu`: momentum with half the force (Guo et al. 2002, eq. 20).
+        let (px, py) = match force {
+            Some(fc) => (half.fma(Lanes(fc[0]), jx), half.fma(Lanes(fc[1]), jy)),
+            None => (jx, jy),
+        };
+        let (ux, uy) = (px * inv, py * inv);
+        let ru2 = three * px.fma(ux, py * uy);
+        // Departures from equilibrium, relaxed and scaled by D⁻¹: e_eq = 3ρu² − 2s, ε_eq = s −
+        // 3ρu², q_eq = −ρu, p_xx,eq = ρ(u_x² − u_y²), p_xy,eq = ρ u_x u_y.
+        let mut a_e = Lanes::splat(self.k_e) * (e - (ru2 - two * sum));
+        let mut a_eps = Lanes::splat(self.k_eps) * (eps - (sum - ru2));
+        let k_q = Lanes::splat(self.k_q);
+        let mut a_qx = k_q * (qx + px);
+        let mut a_qy = k_q * (qy + py);
+        let k_nu = Lanes::splat(self.k_nu);
+        let mut a_xx = k_nu * (pxx - px.fma(ux, -(py * uy)));
+        let mut a_xy = k_nu * (pxy - px * uy);
+        // `j`'s share, `F/6` (zero without a force, and then left out).
+        let mut a_j = None;
+        if let Some(fc) = force {
+            // Moments of Guo's source: (0, 6u·F, −6u·F, Fx, −Fx, Fy, −Fy, 2(uxFx − uyFy),
+            // uxFy + uyFx), weighted and scaled.
+            let (fx, fy) = (Lanes(fc[0]), Lanes(fc[1]));
+            let uf = ux.fma(fx, uy * fy);
+            a_e = Lanes::splat(self.g_e).fma(uf, a_e);
+            a_eps = a_eps - Lanes::splat(self.g_eps) * uf;
+            let g_q = Lanes::splat(self.g_q);
+            a_qx = a_qx - g_q * fx;
+            a_qy = a_qy - g_q * fy;
+            a_xx = Lanes::splat(self.g_xx).fma(ux.fma(fx, -(uy * fy)), a_xx);
+            a_xy = Lanes::splat(self.g_xy).fma(ux.fma(fy, uy * fx), a_xy);
+            let sixth = Lanes::of(1.0 / 6.0);
+            a_j = Some((sixth * fx, sixth * fy));
         }
+        // Back to populations, `Mᵀ` applied to the scaled changes, sharing the sums of each
+        // pair of opposite directions.
+        let axis_c = -a_e - two * a_eps;
+        let diag_c = two.fma(a_e, a_eps);
+        let minus_two = Lanes::of(-2.0);
+        let (xs, ys, xd, yd) = match a_j {
+            Some((a_jx, a_jy)) => {
+                (minus_two.fma(a_qx, a_jx), minus_two.fma(a_qy, a_jy), a_jx + a_qx, a_jy + a_qy)
+            }
+            None => (minus_two * a_qx, minus_two * a_qy, a_qx, a_qy),
+        };
+        let (t13, t24) = (axis_c + a_xx, axis_c - a_xx);
+        let (t57, t68) = (diag_c + a_xy, diag_c - a_xy);
+        let (p57, p68) = (xd + yd, yd - xd);
+        f[0] = four.fma(a_eps - a_e, v[0]).0;
+        f[1] = (v[1] + (t13 + xs)).0;
+        f[3] = (v[3] + (t13 - xs)).0;
+        f[2] = (v[2] + (t24 + ys)).0;
+        f[4] = (v[4] + (t24 - ys)).0;
+        f[5] = (v[5] + (t57 + p57)).0;
+        f[7] = (v[7] + (t57 - p57)).0;
+        f[6] = (v[6] + (t68 + p68)).0;
+        f[8] = (v[8] + (t68 - p68)).0;
     }
 }
 

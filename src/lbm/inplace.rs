@@ -15,10 +15,13 @@
 //! below). Anti-bounce-back outlets need all of a cell's post-collision populations at once,
 //! which the odd step cannot see; scenes with outlets use the pull kernel.
 //!
-//! The odd step is the only code in the crate that writes through raw pointers: each population
-//! slot `A[z][j]` is read and written during an odd step by exactly one cell, `z − c_j` (the
-//! "AA exclusivity" property), so rows can be updated in parallel without two threads ever
-//! touching the same slot.
+//! This is the crate's one module with `unsafe` code. The odd step writes through raw pointers:
+//! each population slot `A[z][j]` is read and written during an odd step by exactly one cell,
+//! `z − c_j` (the "AA exclusivity" property), so rows can be updated in parallel without two
+//! threads ever touching the same slot. And every sweep moves its blocks through [`PlaneRows`]
+//! and [`PlaneRowsMut`], views of nine plane rows whose ranges are checked once, when the view
+//! is made, and then once a block (`k + L ≤ len`) instead of once a plane and block: the
+//! eighteen checks of nine slices whose common length the compiler cannot see.
 #![allow(unsafe_code)]
 
 use rayon::prelude::*;
@@ -31,6 +34,119 @@ use crate::lbm::kernel::{
 };
 use crate::lbm::lattice::{C, OPPOSITE, Q};
 use crate::math::Real;
+
+/// Nine plane rows of a buffer, read in blocks: plane `i` is `data[offsets[i] .. offsets[i] +
+/// len]`, all ranges checked when the view is made.
+pub(crate) struct PlaneRows<'a, T> {
+    base: *const T,
+    offsets: [usize; Q],
+    len: usize,
+    _data: std::marker::PhantomData<&'a [T]>,
+}
+
+/// Whether `offsets[i] + len` lies inside a buffer of `total` values for every `i`.
+fn in_bounds(offsets: &[usize; Q], len: usize, total: usize) -> bool {
+    offsets.iter().all(|&o| o.checked_add(len).is_some_and(|end| end <= total))
+}
+
+impl<'a, T: Real> PlaneRows<'a, T> {
+    /// The view of `data` at `offsets`, `len` values a plane. Panics if a range lies outside
+    /// `data`.
+    pub(crate) fn new(data: &'a [T], offsets: [usize; Q], len: usize) -> Self {
+        assert!(in_bounds(&offsets, len, data.len()), "plane rows outside the buffer");
+        PlaneRows { base: data.as_ptr(), offsets, len, _data: std::marker::PhantomData }
+    }
+
+    /// Values `k .. k + L` of each plane. Panics if `k + L > len`.
+    #[inline(always)]
+    pub(crate) fn load<const L: usize>(&self, k: usize) -> [[T; L]; Q] {
+        assert!(k + L <= self.len);
+        let mut blk = [[T::ZERO; L]; Q];
+        for i in 0..Q {
+            // SAFETY: `offsets[i] + len` is inside the borrowed buffer (checked in `new`) and
+            // `k + L <= len` (checked above), so the `L` values read are in bounds; the buffer
+            // is borrowed shared for `'a`, so nobody writes it meanwhile.
+            unsafe {
+                std::ptr::copy_nonoverlapping(
+                    self.base.add(self.offsets[i] + k),
+                    blk[i].as_mut_ptr(),
+                    L,
+                );
+            }
+        }
+        blk
+    }
+}
+
+/// Nine plane rows of a buffer borrowed mutably, read at `reads[i]` and written at `writes[i]`
+/// (the same planes, or a permutation of them, as the even AA step writes `f*_i` to `ī`), in
+/// blocks.
+pub(crate) struct PlaneRowsMut<'a, T> {
+    base: *mut T,
+    reads: [usize; Q],
+    writes: [usize; Q],
+    len: usize,
+    _data: std::marker::PhantomData<&'a mut [T]>,
+}
+
+impl<'a, T: Real> PlaneRowsMut<'a, T> {
+    /// The view of `data`; panics if a range lies outside it.
+    pub(crate) fn new(
+        data: &'a mut [T],
+        reads: [usize; Q],
+        writes: [usize; Q],
+        len: usize,
+    ) -> Self {
+        let total = data.len();
+        assert!(
+            in_bounds(&reads, len, total) && in_bounds(&writes, len, total),
+            "plane rows outside the buffer"
+        );
+        PlaneRowsMut {
+            base: data.as_mut_ptr(),
+            reads,
+            writes,
+            len,
+            _data: std::marker::PhantomData,
+        }
+    }
+
+    /// Values `k .. k + L` of each read plane. Panics if `k + L > len`.
+    #[inline(always)]
+    pub(crate) fn load<const L: usize>(&self, k: usize) -> [[T; L]; Q] {
+        assert!(k + L <= self.len);
+        let mut blk = [[T::ZERO; L]; Q];
+        for i in 0..Q {
+            // SAFETY: in bounds as in `PlaneRows::load`; the buffer is borrowed exclusively by
+            // this view, so no other reference reads or writes it.
+            unsafe {
+                std::ptr::copy_nonoverlapping(
+                    self.base.add(self.reads[i] + k),
+                    blk[i].as_mut_ptr(),
+                    L,
+                );
+            }
+        }
+        blk
+    }
+
+    /// Writes `blk[i]` to values `k .. k + L` of write plane `i`. Panics if `k + L > len`.
+    #[inline(always)]
+    pub(crate) fn store<const L: usize>(&mut self, k: usize, blk: &[[T; L]; Q]) {
+        assert!(k + L <= self.len);
+        for i in 0..Q {
+            // SAFETY: in bounds (checked in `new` and above); the buffer is borrowed
+            // exclusively by this view (`&mut self`), and `blk` is a separate local array.
+            unsafe {
+                std::ptr::copy_nonoverlapping(
+                    blk[i].as_ptr(),
+                    self.base.add(self.writes[i] + k),
+                    L,
+                );
+            }
+        }
+    }
+}
 
 /// The buffer `A[x][i]` after streaming the post-collision `f*` once without colliding: the
 /// state an even step expects. Used once, to start from an initial condition.
@@ -93,19 +209,14 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     row_chunks(a.as_mut_slice(), row_len, ny).into_par_iter().for_each(|(y0, chunk)| {
         for (r, row) in chunk.chunks_exact_mut(row_len).enumerate() {
             let base = (y0 + r) * nx;
-            // The row's nine planes as disjoint slices of exactly `nx` values: no aliasing
-            // between them, and the blocks' bounds follow from `k + L <= nx`.
-            let mut planes = row.chunks_exact_mut(row_len / Q).map(|p| &mut p[..nx]);
-            let planes: [&mut [T]; Q] = std::array::from_fn(|_| planes.next().unwrap_or_default());
+            let stride = row_len / Q;
+            let reads: [usize; Q] = std::array::from_fn(|i| i * stride);
+            let writes: [usize; Q] = std::array::from_fn(|i| OPPOSITE[i] * stride);
+            let mut planes = PlaneRowsMut::new(row, reads, writes, nx);
             for_blocks!(T, nx, |k, L| {
-                let mut blk = [[T::ZERO; L]; Q];
-                for i in 0..Q {
-                    blk[i].copy_from_slice(&planes[i][k..k + L]);
-                }
+                let mut blk = planes.load::<L>(k);
                 collide_block_with_solids(&mut blk, base + k, op, force);
-                for i in 0..Q {
-                    planes[OPPOSITE[i]][k..k + L].copy_from_slice(&blk[i]);
-                }
+                planes.store(k, &blk);
             });
         }
     });

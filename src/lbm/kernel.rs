@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use crate::lbm::boundary::Edges;
 use crate::lbm::collision::Collide;
 use crate::lbm::distributions::Distributions;
+use crate::lbm::inplace::{PlaneRows, PlaneRowsMut};
 use crate::lbm::lattice::{C, Q};
 use crate::math::Real;
 
@@ -243,43 +244,22 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 ) {
     let nx = src.nx();
     let n = nx - 2;
-    // Source slices, already shifted: cell x = 1 + k reads source[k].
-    let srcs: [&[T]; Q] = std::array::from_fn(|i| {
+    // Source planes, already shifted: cell x = 1 + k reads value k of plane i.
+    let offsets: [usize; Q] = std::array::from_fn(|i| {
         let sy = edges.source_row(y, C[i][1]);
-        let start = (1 - C[i][0]) as usize;
-        &src.plane(sy, i)[start..start + n]
+        src.index((1 - C[i][0]) as usize, sy, i)
     });
-    // The destination row's nine planes as disjoint slices of the interior cells: no aliasing
-    // between them, and every block's bounds follow from `k + L <= n`.
+    let srcs = PlaneRows::new(src.as_slice(), offsets, n);
+    // The destination row's interior cells, plane by plane.
     let stride = src.stride();
-    let mut planes = row.chunks_exact_mut(stride).map(|p| &mut p[1..1 + n]);
-    let mut dsts: [&mut [T]; Q] = std::array::from_fn(|_| planes.next().unwrap_or_default());
+    let at: [usize; Q] = std::array::from_fn(|i| i * stride + 1);
+    let mut dsts = PlaneRowsMut::new(row, at, at, n);
     let base = y * nx + 1;
     for_blocks!(T, n, |k, L| {
-        interior_block::<T, Op, F, L>(&srcs, &mut dsts, base, k, op, force);
+        let mut blk = srcs.load::<L>(k);
+        collide_block_with_solids(&mut blk, base + k, op, force);
+        dsts.store(k, &blk);
     });
-}
-
-/// `L` interior cells `1 + k ..` of a row: gather from the shifted source slices, collide (and
-/// apply the solid update), write the destination planes (interior cells only, `dsts[i][k]` is
-/// cell `1 + k`).
-#[inline(always)]
-fn interior_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
-    srcs: &[&[T]; Q],
-    dsts: &mut [&mut [T]; Q],
-    base: usize,
-    k: usize,
-    op: &Op,
-    force: &F,
-) {
-    let mut blk = [[T::ZERO; L]; Q];
-    for i in 0..Q {
-        blk[i].copy_from_slice(&srcs[i][k..k + L]);
-    }
-    collide_block_with_solids(&mut blk, base + k, op, force);
-    for i in 0..Q {
-        dsts[i][k..k + L].copy_from_slice(&blk[i]);
-    }
 }
 
 /// Collides the block of `L` cells from linear index `cell` in place and, where the force
