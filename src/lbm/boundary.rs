@@ -212,6 +212,26 @@ impl<T: Real> Edges<T> {
         matches!((&self.left, &self.right), (EdgeRule::Periodic, EdgeRule::Periodic))
     }
 
+    /// For a cell `x` in `1..nx − 1` of row `y` (one that crosses no left or right side): the
+    /// bounce-back terms along the bottom or top side that the population `f_i` arriving there
+    /// crosses (indexed `[x][i]`, the term of [`Link::Bounce`]), or `None` when it comes from a
+    /// cell (inside, or across a periodic side). Anti-bounce-back sides are `None` too: the
+    /// callers (in-place streaming) have none.
+    pub fn vertical_bounce(&self, y: usize, i: usize) -> Option<&[[T; 9]]> {
+        let sy = y as i64 - C[i][1] as i64;
+        let rule = if sy < 0 {
+            &self.bottom
+        } else if sy >= self.ny as i64 {
+            &self.top
+        } else {
+            return None;
+        };
+        match rule {
+            EdgeRule::Bounce(terms) => Some(terms),
+            EdgeRule::Periodic | EdgeRule::AntiBounce(..) => None,
+        }
+    }
+
     /// Source row of a population with vertical velocity `cy` arriving at row `y`, when it exists.
     #[inline]
     pub fn source_row(&self, y: usize, cy: i32) -> usize {

@@ -255,11 +255,19 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         #[allow(clippy::redundant_locals)]
         let ptr = ptr;
         for y in rows {
-            let full = nx >= 3 && edges.row_has_full_neighbours(y);
-            if !full {
+            if nx < 3 {
                 for x in 0..nx {
                     odd_cell(ptr, len, &idx, edges, x, y, op, force);
                 }
+                continue;
+            }
+            if !edges.row_has_full_neighbours(y) {
+                // A row along a wall or inlet: its corners through the generic resolver, the
+                // cells between them in blocks whose links across the side are the cell's own
+                // slots plus the side's terms.
+                odd_cell(ptr, len, &idx, edges, 0, y, op, force);
+                odd_wall_row(ptr, len, &idx, edges, y, op, force);
+                odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
                 continue;
             }
             // Slot offsets of the interior cell x = 1; cell 1 + k adds k. Every block of the
@@ -335,6 +343,68 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
             std::ptr::copy_nonoverlapping(blk[i].as_ptr(), ptr.0.add(writes[i] + k), L);
         }
     }
+}
+
+/// Cells `1..nx − 1` of row `y` whose vertical neighbours do not all exist: per direction, the
+/// population comes from a cell (a plain offset, as in [`odd_block`]) or bounces back from the
+/// bottom or top side (the cell's own slot `A[x][i]` plus the side's term at `x`), and goes to a
+/// cell or back into the cell's own slot `A[x][ī]` plus the term of `ī`: the operations of
+/// [`odd_cell`], on the same values.
+#[allow(clippy::too_many_arguments)]
+fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    ptr: Shared<T>,
+    len: usize,
+    idx: &impl Fn(usize, usize, usize) -> usize,
+    edges: &Edges<T>,
+    y: usize,
+    op: &Op,
+    force: &F,
+) {
+    let nx = edges.nx;
+    let n = nx - 2;
+    let bounce: [Option<&[[T; Q]]>; Q] = std::array::from_fn(|i| edges.vertical_bounce(y, i));
+    // Offsets of cell x = 1; cell 1 + k adds k.
+    let reads: [usize; Q] = std::array::from_fn(|i| match bounce[i] {
+        Some(_) => idx(1, y, i),
+        None => idx((1 - C[i][0]) as usize, edges.source_row(y, C[i][1]), OPPOSITE[i]),
+    });
+    let writes: [usize; Q] = std::array::from_fn(|i| match bounce[OPPOSITE[i]] {
+        Some(_) => idx(1, y, OPPOSITE[i]),
+        None => idx((1 + C[i][0]) as usize, edges.source_row(y, -C[i][1]), i),
+    });
+    assert!(reads.iter().chain(&writes).all(|&o| o + n <= len), "row {y} out of bounds");
+    assert!(bounce.iter().flatten().all(|t| t.len() >= nx), "row {y}: terms shorter than the row");
+    let cell = y * nx + 1;
+    for_blocks!(T, n, |k, L| {
+        let mut blk = [[T::ZERO; L]; Q];
+        for i in 0..Q {
+            // SAFETY: `reads[i] + k + L <= reads[i] + n <= len` (checked above); the slots
+            // `A[x − c_i][ī]` or, across the side, `A[x][i]` belong to cells `1 + k ..` of this
+            // row (AA exclusivity), which only this thread updates.
+            unsafe {
+                std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
+            }
+            if let Some(terms) = bounce[i] {
+                for l in 0..L {
+                    blk[i][l] += terms[1 + k + l][i];
+                }
+            }
+        }
+        collide_block_with_solids(&mut blk, cell + k, op, force);
+        for i in 0..Q {
+            let o = OPPOSITE[i];
+            if let Some(terms) = bounce[o] {
+                for l in 0..L {
+                    blk[i][l] += terms[1 + k + l][o];
+                }
+            }
+            // SAFETY: in bounds (checked above); the slots belong to the same cells, whose
+            // reads are all done.
+            unsafe {
+                std::ptr::copy_nonoverlapping(blk[i].as_ptr(), ptr.0.add(writes[i] + k), L);
+            }
+        }
+    });
 }
 
 /// One cell of the odd step through the generic boundary resolver.
