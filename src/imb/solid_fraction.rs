@@ -31,11 +31,25 @@ pub fn box_area(x0: f64, x1: f64, y0: f64, y1: f64, r: f64) -> f64 {
 }
 
 /// Solid fraction `ε ∈ [0, 1]` of cell `(i, j)` covered by the disk of radius `r` centred at
-/// `c` (lattice units).
+/// `c` (lattice units). A cell whose farthest corner lies inside the circle is covered (`ε =
+/// 1`), one whose nearest point lies outside is not (`ε = 0`), both exactly and without the
+/// integral; only the cells the circle crosses integrate it.
 pub fn cell_fraction(i: i64, j: i64, cx: f64, cy: f64, r: f64) -> f64 {
     let x0 = i as f64 - cx;
     let y0 = j as f64 - cy;
-    box_area(x0, x0 + 1.0, y0, y0 + 1.0, r).clamp(0.0, 1.0)
+    let (x1, y1) = (x0 + 1.0, y0 + 1.0);
+    let far = |a: f64, b: f64| a.abs().max(b.abs());
+    let near = |a: f64, b: f64| if a <= 0.0 && b >= 0.0 { 0.0 } else { a.abs().min(b.abs()) };
+    let r2 = r * r;
+    let (fx, fy) = (far(x0, x1), far(y0, y1));
+    if fx * fx + fy * fy <= r2 {
+        return 1.0;
+    }
+    let (nx, ny) = (near(x0, x1), near(y0, y1));
+    if nx * nx + ny * ny >= r2 {
+        return 0.0;
+    }
+    box_area(x0, x1, y0, y1, r).clamp(0.0, 1.0)
 }
 
 /// Calls `visit(i, j, ε)` for every cell the disk touches (ε > 0), row by row.
@@ -61,6 +75,27 @@ mod tests {
         move || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn covered_and_clear_cells_are_those_the_integral_gives() {
+        // The shortcuts agree with the integral (to its rounding) on every cell of the box.
+        let mut rnd = rng(11);
+        for _ in 0..50 {
+            let r = 0.3 + 15.0 * rnd();
+            let (cx, cy) = (20.0 + rnd(), 20.0 + rnd());
+            for j in (cy - r).floor() as i64 - 1..(cy + r).ceil() as i64 + 1 {
+                for i in (cx - r).floor() as i64 - 1..(cx + r).ceil() as i64 + 1 {
+                    let (x0, y0) = (i as f64 - cx, j as f64 - cy);
+                    let integral = box_area(x0, x0 + 1.0, y0, y0 + 1.0, r).clamp(0.0, 1.0);
+                    let e = cell_fraction(i, j, cx, cy, r);
+                    assert!(
+                        (e - integral).abs() < 1e-12,
+                        "r {r} cell ({i}, {j}): {e} vs {integral}"
+                    );
+                }
+            }
         }
     }
 
