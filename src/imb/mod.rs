@@ -6,8 +6,6 @@ pub mod solid_fraction;
 
 pub use solid_fraction::{cell_fraction, for_each_covered_cell};
 
-use std::collections::HashMap;
-
 use crate::lbm::SolidCell;
 use crate::math::Vec2;
 
@@ -39,6 +37,10 @@ pub struct ImbCoupling {
     area: Vec<f64>,
     /// Each disk's first moment of area about its centre, `Σ ε (x − X)` (cells³).
     moment: Vec<Vec2>,
+    /// Per lattice cell, its index in `cells` when the last mapping covered it, else
+    /// `usize::MAX` (8 bytes a cell, made on the first mapping): cells two disks share are
+    /// found in one look-up, and clearing costs one write per covered cell.
+    slot: Vec<usize>,
 }
 
 impl ImbCoupling {
@@ -54,6 +56,7 @@ impl ImbCoupling {
             owner: Vec::new(),
             area: Vec::new(),
             moment: Vec::new(),
+            slot: Vec::new(),
         }
     }
 
@@ -66,12 +69,20 @@ impl ImbCoupling {
     /// `B(ε, τ)`, and the rigid-body velocity `V + ω × (x − X)` at the cell centre. A cell
     /// covered by two disks (at a contact) goes to the one covering more of it.
     pub fn map(&mut self, disks: &DiskGeometry<'_>) {
+        let nx = self.nx;
+        if self.slot.len() != nx * self.ny {
+            self.slot = vec![usize::MAX; nx * self.ny];
+        }
+        for c in &self.cells {
+            self.slot[c.y * nx + c.x] = usize::MAX;
+        }
         self.cells.clear();
         self.owner.clear();
         let n = disks.centre.len();
-        self.area = vec![0.0; n];
-        self.moment = vec![Vec2::ZERO; n];
-        let mut seen: HashMap<(usize, usize), usize> = HashMap::new();
+        self.area.clear();
+        self.area.resize(n, 0.0);
+        self.moment.clear();
+        self.moment.resize(n, Vec2::ZERO);
         for k in 0..n {
             let c = disks.centre[k];
             let (v, w) = (disks.velocity[k], disks.omega[k]);
@@ -87,16 +98,16 @@ impl ImbCoupling {
                     weight: self.weighting.weight(eps, self.tau),
                     velocity: [v.x - w * ry, v.y + w * rx],
                 };
-                match seen.get(&(x, y)) {
-                    Some(&idx) if self.cells[idx].weight >= cell.weight => {}
-                    Some(&idx) => {
-                        self.cells[idx] = cell;
-                        self.owner[idx] = k;
-                    }
-                    None => {
-                        seen.insert((x, y), self.cells.len());
+                match self.slot[y * nx + x] {
+                    usize::MAX => {
+                        self.slot[y * nx + x] = self.cells.len();
                         self.cells.push(cell);
                         self.owner.push(k);
+                    }
+                    idx if self.cells[idx].weight >= cell.weight => {}
+                    idx => {
+                        self.cells[idx] = cell;
+                        self.owner[idx] = k;
                     }
                 }
             });
