@@ -227,9 +227,38 @@ fn sweep_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         }
         return;
     }
-    edge_cell(src, row, 0, y, edges, op, force);
-    interior_row(src, row, y, edges, op, force);
-    edge_cell(src, row, nx - 1, y, edges, op, force);
+    if edges.periodic_x() {
+        wrapped_cell(src, row, 0, y, edges, op, force);
+        interior_row(src, row, y, edges, op, force);
+        wrapped_cell(src, row, nx - 1, y, edges, op, force);
+    } else {
+        edge_cell(src, row, 0, y, edges, op, force);
+        interior_row(src, row, y, edges, op, force);
+        edge_cell(src, row, nx - 1, y, edges, op, force);
+    }
+}
+
+/// An edge cell of a row whose every link is a cell (vertical neighbours exist, left and right
+/// periodic): the block path of width 1 with the wrapped offsets.
+#[inline(always)]
+fn wrapped_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+    src: &Distributions<T>,
+    row: &mut [T],
+    x: usize,
+    y: usize,
+    edges: &Edges<T>,
+    op: &Op,
+    force: &F,
+) {
+    let nx = src.nx();
+    let offsets: [usize; Q] = std::array::from_fn(|i| {
+        let sx = (x as i64 - C[i][0] as i64).rem_euclid(nx as i64) as usize;
+        src.index(sx, edges.source_row(y, C[i][1]), i)
+    });
+    let at: [usize; Q] = std::array::from_fn(|i| i * src.stride() + x);
+    let mut blk = PlaneRows::new(src.as_slice(), offsets, 1).load::<1>(0);
+    collide_block_with_solids(&mut blk, y * nx + x, op, force);
+    PlaneRowsMut::new(row, at, at, 1).store(0, &blk);
 }
 
 /// Cells `1..nx-1` of a row whose vertical neighbours all exist.
