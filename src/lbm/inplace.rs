@@ -61,21 +61,32 @@ impl<'a, T: Real> PlaneRows<'a, T> {
     #[inline(always)]
     pub(crate) fn load<const L: usize>(&self, k: usize) -> [[T; L]; Q] {
         assert!(k + L <= self.len);
-        let mut blk = [[T::ZERO; L]; Q];
-        for i in 0..Q {
-            // SAFETY: `offsets[i] + len` is inside the borrowed buffer (checked in `new`) and
-            // `k + L <= len` (checked above), so the `L` values read are in bounds; the buffer
-            // is borrowed shared for `'a`, so nobody writes it meanwhile.
-            unsafe {
-                std::ptr::copy_nonoverlapping(
-                    self.base.add(self.offsets[i] + k),
-                    blk[i].as_mut_ptr(),
-                    L,
-                );
-            }
-        }
-        blk
+        // SAFETY: `offsets[i] + len` is inside the borrowed buffer (checked in `new`) and
+        // `k + L <= len` (checked above); the buffer is borrowed shared for `'a`, so nobody
+        // writes it meanwhile.
+        unsafe { gather(self.base, &self.offsets, k) }
     }
+}
+
+/// The `L` values from `base + offsets[i] + k` for each plane `i`.
+///
+/// # Safety
+/// Each range `offsets[i] + k .. offsets[i] + k + L` must lie inside one allocation that
+/// `base` points into, and nothing may write it during the call.
+#[inline(always)]
+unsafe fn gather<T: Real, const L: usize>(
+    base: *const T,
+    offsets: &[usize; Q],
+    k: usize,
+) -> [[T; L]; Q] {
+    let mut blk = [[T::ZERO; L]; Q];
+    for i in 0..Q {
+        // SAFETY: the caller's contract: the range is in bounds and not written meanwhile.
+        unsafe {
+            std::ptr::copy_nonoverlapping(base.add(offsets[i] + k), blk[i].as_mut_ptr(), L);
+        }
+    }
+    blk
 }
 
 /// Nine plane rows of a buffer borrowed mutably, read at `reads[i]` and written at `writes[i]`
@@ -115,19 +126,9 @@ impl<'a, T: Real> PlaneRowsMut<'a, T> {
     #[inline(always)]
     pub(crate) fn load<const L: usize>(&self, k: usize) -> [[T; L]; Q] {
         assert!(k + L <= self.len);
-        let mut blk = [[T::ZERO; L]; Q];
-        for i in 0..Q {
-            // SAFETY: in bounds as in `PlaneRows::load`; the buffer is borrowed exclusively by
-            // this view, so no other reference reads or writes it.
-            unsafe {
-                std::ptr::copy_nonoverlapping(
-                    self.base.add(self.reads[i] + k),
-                    blk[i].as_mut_ptr(),
-                    L,
-                );
-            }
-        }
-        blk
+        // SAFETY: in bounds as in `PlaneRows::load`; the buffer is borrowed exclusively by
+        // this view, so no other reference reads or writes it.
+        unsafe { gather(self.base, &self.reads, k) }
     }
 
     /// Writes `blk[i]` to values `k .. k + L` of write plane `i`. Panics if `k + L > len`.
