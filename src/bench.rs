@@ -75,9 +75,9 @@ pub fn kernel(b: &KernelBench) -> Result<Rates, BenchError> {
 /// The memory-streaming ceiling of a lattice's sweep on this machine: the rate at which its
 /// populations can merely be read and written once each, by the same threads over the same
 /// bytes (a STREAM-like pass: in place, `a ← s·a` over one buffer of the lattice's size, as the
-/// in-place pattern moves its data; two buffers, `b ← s·a`, as the pull kernel does). No
-/// kernel that reads and writes every population once a step can beat it; the fraction of it
-/// a kernel reaches says how much is left to gain.
+/// in-place pattern moves its data; two buffers, `b ← s·a`, as the pull kernel does). A
+/// kernel that reads and writes every population once a step beats it only by the machine's
+/// noise; the fraction of it a kernel reaches says how much is left to gain.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Ceiling {
     /// Bandwidth of the best pass [GB/s] (bytes read plus bytes written).

@@ -71,8 +71,8 @@ impl<'a, T: Real> PlaneRows<'a, T> {
 /// The `L` values from `base + offsets[i] + k` for each plane `i`.
 ///
 /// # Safety
-/// Each range `offsets[i] + k .. offsets[i] + k + L` must lie inside one allocation that
-/// `base` points into, and nothing may write it during the call.
+/// Each range `offsets[i] + k .. offsets[i] + k + L` must lie inside the allocation `base`
+/// points into, and nothing else may write those ranges during the call.
 #[inline(always)]
 unsafe fn gather<T: Real, const L: usize>(
     base: *const T,
@@ -87,6 +87,26 @@ unsafe fn gather<T: Real, const L: usize>(
         }
     }
     blk
+}
+
+/// Writes `blk[i]` to the `L` values from `base + offsets[i] + k` for each plane `i`.
+///
+/// # Safety
+/// Each range must lie inside the allocation `base` points into, and nothing else may read or
+/// write those ranges during the call.
+#[inline(always)]
+unsafe fn scatter<T: Real, const L: usize>(
+    base: *mut T,
+    offsets: &[usize; Q],
+    k: usize,
+    blk: &[[T; L]; Q],
+) {
+    for i in 0..Q {
+        // SAFETY: the caller's contract; `blk` is the caller's own array, apart from the buffer.
+        unsafe {
+            std::ptr::copy_nonoverlapping(blk[i].as_ptr(), base.add(offsets[i] + k), L);
+        }
+    }
 }
 
 /// Nine plane rows of a buffer borrowed mutably, read at `reads[i]` and written at `writes[i]`
@@ -135,17 +155,9 @@ impl<'a, T: Real> PlaneRowsMut<'a, T> {
     #[inline(always)]
     pub(crate) fn store<const L: usize>(&mut self, k: usize, blk: &[[T; L]; Q]) {
         assert!(k + L <= self.len);
-        for i in 0..Q {
-            // SAFETY: in bounds (checked in `new` and above); the buffer is borrowed
-            // exclusively by this view (`&mut self`), and `blk` is a separate local array.
-            unsafe {
-                std::ptr::copy_nonoverlapping(
-                    blk[i].as_ptr(),
-                    self.base.add(self.writes[i] + k),
-                    L,
-                );
-            }
-        }
+        // SAFETY: in bounds (checked in `new` and above); the buffer is borrowed exclusively by
+        // this view (`&mut self`).
+        unsafe { scatter(self.base, &self.writes, k, blk) }
     }
 }
 
@@ -207,12 +219,13 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     force: &F,
 ) {
     let (nx, ny, row_len) = (a.nx(), a.ny(), a.row_len());
+    // Every row reads plane `i` and writes `f*_i` to plane `ī`.
+    let stride = a.stride();
+    let reads: [usize; Q] = std::array::from_fn(|i| i * stride);
+    let writes: [usize; Q] = std::array::from_fn(|i| OPPOSITE[i] * stride);
     row_chunks(a.as_mut_slice(), row_len, ny).into_par_iter().for_each(|(y0, chunk)| {
         for (r, row) in chunk.chunks_exact_mut(row_len).enumerate() {
             let base = (y0 + r) * nx;
-            let stride = row_len / Q;
-            let reads: [usize; Q] = std::array::from_fn(|i| i * stride);
-            let writes: [usize; Q] = std::array::from_fn(|i| OPPOSITE[i] * stride);
             let mut planes = PlaneRowsMut::new(row, reads, writes, nx);
             for_blocks!(T, nx, |k, L| {
                 let mut blk = planes.load::<L>(k);
@@ -327,23 +340,14 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
     op: &Op,
     force: &F,
 ) {
-    let mut blk = [[T::ZERO; L]; Q];
-    for i in 0..Q {
-        // SAFETY: `reads[i] + k .. + L` lies inside the buffer (checked by the caller for the
-        // row), and these slots `A[x − c_i][ī]` belong to cells `cell .. cell + L` (AA
-        // exclusivity), which only this thread updates.
-        unsafe {
-            std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
-        }
-    }
+    // SAFETY: `reads[i] + k .. + L` lies inside the buffer (checked by the caller for the
+    // row), and these slots `A[x − c_i][ī]` belong to cells `cell .. cell + L` (AA
+    // exclusivity), which only this thread updates.
+    let mut blk = unsafe { gather::<T, L>(ptr.0, reads, k) };
     collide_block_with_solids(&mut blk, cell + k, op, force);
-    for i in 0..Q {
-        // SAFETY: in bounds (checked by the caller); the slots `A[x + c_i][i]` belong to the
-        // same cells, whose reads are all done.
-        unsafe {
-            std::ptr::copy_nonoverlapping(blk[i].as_ptr(), ptr.0.add(writes[i] + k), L);
-        }
-    }
+    // SAFETY: in bounds (checked by the caller); the slots `A[x + c_i][i]` belong to the same
+    // cells, whose reads are all done.
+    unsafe { scatter(ptr.0, writes, k, &blk) }
 }
 
 /// Cells `1..nx − 1` of row `y` whose vertical neighbours do not all exist: per direction, the
@@ -377,14 +381,11 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     assert!(bounce.iter().flatten().all(|t| t.len() >= nx), "row {y}: terms shorter than the row");
     let cell = y * nx + 1;
     for_blocks!(T, n, |k, L| {
-        let mut blk = [[T::ZERO; L]; Q];
+        // SAFETY: `reads[i] + k + L <= reads[i] + n <= len` (checked above); the slots
+        // `A[x − c_i][ī]` or, across the side, `A[x][i]` belong to cells `1 + k ..` of this
+        // row (AA exclusivity), which only this thread updates.
+        let mut blk = unsafe { gather::<T, L>(ptr.0, &reads, k) };
         for i in 0..Q {
-            // SAFETY: `reads[i] + k + L <= reads[i] + n <= len` (checked above); the slots
-            // `A[x − c_i][ī]` or, across the side, `A[x][i]` belong to cells `1 + k ..` of this
-            // row (AA exclusivity), which only this thread updates.
-            unsafe {
-                std::ptr::copy_nonoverlapping(ptr.0.add(reads[i] + k), blk[i].as_mut_ptr(), L);
-            }
             if let Some(terms) = bounce[i] {
                 for l in 0..L {
                     blk[i][l] += terms[1 + k + l][i];
@@ -399,12 +400,10 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                     blk[i][l] += terms[1 + k + l][o];
                 }
             }
-            // SAFETY: in bounds (checked above); the slots belong to the same cells, whose
-            // reads are all done.
-            unsafe {
-                std::ptr::copy_nonoverlapping(blk[i].as_ptr(), ptr.0.add(writes[i] + k), L);
-            }
         }
+        // SAFETY: in bounds (checked above); the slots belong to the same cells, whose reads
+        // are all done.
+        unsafe { scatter(ptr.0, &writes, k, &blk) }
     });
 }
 

@@ -227,15 +227,16 @@ fn sweep_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         }
         return;
     }
-    if edges.periodic_x() {
-        wrapped_cell(src, row, 0, y, edges, op, force);
-        interior_row(src, row, y, edges, op, force);
-        wrapped_cell(src, row, nx - 1, y, edges, op, force);
-    } else {
-        edge_cell(src, row, 0, y, edges, op, force);
-        interior_row(src, row, y, edges, op, force);
-        edge_cell(src, row, nx - 1, y, edges, op, force);
-    }
+    // Across a periodic side the edge cells' links are wrapped offsets, through the block
+    // path; across any other side, the generic resolver.
+    let periodic_x = edges.periodic_x();
+    let edge = |row: &mut [T], x: usize| match periodic_x {
+        true => wrapped_cell(src, row, x, y, edges, op, force),
+        false => edge_cell(src, row, x, y, edges, op, force),
+    };
+    edge(row, 0);
+    interior_row(src, row, y, edges, op, force);
+    edge(row, nx - 1);
 }
 
 /// An edge cell of a row whose every link is a cell (vertical neighbours exist, left and right
