@@ -176,7 +176,8 @@ struct SweepArgs {
     /// cartesian product, the last --vary varying fastest).
     #[arg(long = "vary", value_name = "KEY=V1,V2,...", required = true)]
     vary: Vec<String>,
-    /// What errors are measured against: auto, poiseuille, ergun, wan-turek, finest.
+    /// What errors are measured against: auto, poiseuille, sangani-acrivos, ergun, wan-turek,
+    /// finest.
     #[arg(long, default_value = "auto")]
     reference: String,
     /// Directory for the sweep's files.

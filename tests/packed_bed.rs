@@ -1,25 +1,21 @@
-//! Flow through the seed's fixed bed (§3.1) at half resolution (D/h = 8.5), against Ergun.
+//! Flow through the seed's fixed bed (§3.1: 200 disks of radius 0.85 mm on a 2 mm square
+//! pitch, solid fraction 0.5675) against the exact Stokes permeability of a square array
+//! (Sangani & Acrivos 1982, Table 1, interpolated: K = 4.876e-3 a², physics references §5.2).
+//! The body force G = 100 N/m³ on the fluid of the periodic bed is a mean pressure gradient of
+//! the same size, so the superficial velocity is `K G / μ` = 3.52e-4 m/s.
 //!
-//! Ergun (1952), as in physics references §5.1: `Δp/L = 150 μ (1−n)² v/(n³ D²) + 1.75 ρ (1−n)
-//! v²/(n³ D)`, with `D = 2 · 0.85 mm`, porosity `n = 0.4325`. The body force `G` acts on the
-//! fluid only, so the equivalent pressure gradient over the bed is `n G`. The seed found IBM
-//! and IMB on Ergun's curve below 0.01 m/s; at the seed's resolution (D/h = 17) Slurry's IMB
-//! with `B = ε` is 1.5 % below it; at D/h = 8.5, 13 % above (tolerance 20 %).
+//! The seed's lattice puts three cells across the narrowest gap (0.3 mm): IMB with the
+//! Noble–Torczynski weighting is 79 % above the exact velocity at D/h = 8.5 and 23 % at 17, 5 %
+//! at 34 (`docs/convergence.md`): it converges at about second order.
 
 use slurry::coupling::{NullObserver, RunStatus};
 use slurry::scenario::{self, ValidationLimits};
 
-fn ergun_velocity(dp_dl: f64, mu: f64, rho: f64, n: f64, d: f64) -> f64 {
-    let a = 150.0 * mu * (1.0 - n).powi(2) / (n.powi(3) * d * d);
-    let b = 1.75 * rho * (1.0 - n) / (n.powi(3) * d);
-    (-a + (a * a + 4.0 * b * dp_dl).sqrt()) / (2.0 * b)
-}
-
-#[test]
-fn packed_bed_superficial_velocity_follows_ergun() {
+/// The run's signed relative error against the exact velocity, and the run's report.
+fn error(spacing: &str) -> (f64, slurry::coupling::RunReport) {
     let mut v =
         scenario::parse_value(scenario::bundled("packed-bed").expect("bundled")).expect("json");
-    for s in ["domain.spacing=0.0002", "time.duration=0.5"] {
+    for s in [&format!("domain.spacing={spacing}"), "time.duration=0.1"] {
         scenario::apply_override(&mut v, s).expect("override");
     }
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
@@ -28,10 +24,18 @@ fn packed_bed_superficial_velocity_follows_ergun() {
     let report = sim.run(&mut NullObserver);
     assert_eq!(report.status, RunStatus::Completed);
     let vs = valid.units.velocity_to_si(report.final_stats.mean_velocity[0]);
-    let n = 1.0 - 200.0 * std::f64::consts::PI * 0.00085f64.powi(2) / (0.02 * 0.04);
-    assert!((n - 0.4325).abs() < 1e-3);
-    let want = ergun_velocity(n * 100.0, 1e-3, 1000.0, n, 0.0017);
-    assert!((vs / want - 1.0).abs() < 0.2, "superficial velocity {vs:e} m/s vs Ergun {want:e}");
+    let a = 0.00085f64;
+    let exact = 4.876e-3 * a * a * 100.0 / 1e-3;
+    (vs / exact - 1.0, report)
+}
+
+#[test]
+fn packed_bed_superficial_velocity_converges_to_the_exact_square_array() {
+    let (coarse, report) = error("0.0002");
+    let (fine, _) = error("0.0001");
+    assert!(coarse > 0.0 && coarse < 0.9, "D/h = 8.5: {coarse}");
+    assert!(fine > 0.0 && fine < 0.3, "D/h = 17: {fine}");
+    assert!(coarse / fine > 2.5, "error shrinks by {} on halving h", coarse / fine);
     // The fixed bed pays for no DEM: the stage never ran.
     assert_eq!(report.timings.get(slurry::coupling::Stage::Dem).as_nanos(), 0);
     assert!(report.particles.expect("particles").moving.is_empty());

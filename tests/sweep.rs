@@ -92,31 +92,48 @@ fn a_poiseuille_sweep_measures_second_order_bgk_and_exact_trt_and_recommends_the
     assert!(md.contains("slurry sweep poiseuille-channel") && md.contains("within 1 %"));
 }
 
-/// The sweep's Ergun reference is the packed-bed test's (tests/packed_bed.rs): IMB within 20 %
-/// at D/h = 8.5. A value that fails validation becomes an `invalid` run naming the field, not a
-/// failed sweep.
+/// A fixed square bed picks Sangani & Acrivos' exact square array by itself (tests/packed_bed.rs
+/// has the physics: IMB 79 % above it at D/h = 8.5); Ergun, asked for, maps the body force G to
+/// a pressure gradient of the same size. A value that fails validation becomes an `invalid` run
+/// naming the field, not a failed sweep.
 #[test]
-fn a_packed_bed_sweep_compares_with_ergun_and_reports_invalid_settings() {
+fn a_packed_bed_sweep_compares_with_the_square_array_and_reports_invalid_settings() {
+    let bed = || base("packed-bed", &["domain.spacing=0.0002", "time.duration=0.1"]);
     let sweep = Sweep::plan(
-        base("packed-bed", &["domain.spacing=0.0002", "time.duration=0.5"]),
+        bed(),
         axes(&["time.tau=0.6,0.49"]),
-        ReferenceChoice::Ergun,
+        ReferenceChoice::Auto,
         ValidationLimits::default(),
     )
     .expect("plan");
+    assert_eq!(sweep.reference, Reference::SanganiAcrivos);
     let report = sweep.run("x", |_| {});
     let ok = &report.points[0];
     assert_eq!(ok.status, "completed");
     let err = ok.error.expect("error");
-    assert!(err < 0.2, "IMB vs Ergun {err}");
+    assert!(err > 0.6 && err < 0.9, "IMB vs the square array {err}");
     let q = &ok.quantities[0];
     assert_eq!(q.name, "superficial_velocity");
-    let want = slurry::sweep::ergun_velocity(0.4325 * 100.0, 1e-3, 1000.0, 0.4325, 0.0017);
-    assert!((q.expected.expect("Ergun") / want - 1.0).abs() < 1e-3);
+    let exact = 4.876e-3 * 0.00085f64.powi(2) * 100.0 / 1e-3;
+    assert!((q.expected.expect("exact") / exact - 1.0).abs() < 1e-3);
+    let (got, want) = (q.value.expect("measured"), q.expected.expect("exact"));
+    assert!((got / want - 1.0 - err).abs() < 1e-12);
     let bad = &report.points[1];
     assert_eq!(bad.status, "invalid");
     assert!(bad.reason.as_deref().expect("why").contains("/time/tau"), "{:?}", bad.reason);
     assert_eq!(bad.error, None);
+
+    let ergun = Sweep::plan(
+        base("packed-bed", &["domain.spacing=0.0004", "time.duration=0.02"]),
+        axes(&["time.tau=0.6"]),
+        ReferenceChoice::Ergun,
+        ValidationLimits::default(),
+    )
+    .expect("plan")
+    .run("x", |_| {});
+    let want = slurry::sweep::ergun_velocity(100.0, 1e-3, 1000.0, 0.4325, 0.0017);
+    let q = &ergun.points[0].quantities[0];
+    assert!((q.expected.expect("Ergun") / want - 1.0).abs() < 1e-3, "{:?}", q.expected);
 }
 
 /// Settings the chosen coupling ignores do not cost a run: with IMB, `coupling.markers` changes

@@ -107,6 +107,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("packed-bed", include_str!("../../scenarios/packed-bed.json")),
     ("channel-migration", include_str!("../../scenarios/channel-migration.json")),
     ("shear-layer", include_str!("../../scenarios/shear-layer.json")),
+    ("square-array", include_str!("../../scenarios/square-array.json")),
 ];
 
 /// The text of a bundled scenario.

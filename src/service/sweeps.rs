@@ -24,7 +24,8 @@ pub struct SweepRequest {
     pub scenario: Value,
     /// What varies, in order (the last varies fastest).
     pub vary: Vec<VaryRequest>,
-    /// `auto` (default), `poiseuille`, `ergun`, `wan-turek` or `finest`.
+    /// `auto` (default), `poiseuille`, `sangani-acrivos`, `ergun`, `wan-turek` or
+    /// `finest`.
     #[serde(default = "default_reference")]
     pub reference: String,
     /// Target relative errors of the recommendations (default 0.01, 0.05, 0.1).

@@ -23,8 +23,9 @@ use crate::lbm::Precision;
 
 pub use plan::{Axis, MAX_POINTS, Point, product};
 pub use reference::{
-    LANDING_GAP, Probe, Reference, ReferenceChoice, WAN_TUREK_LANDING_TIME,
-    WAN_TUREK_TERMINAL_SPEED, bed_geometry, ergun_velocity, fits,
+    LANDING_GAP, Probe, Reference, ReferenceChoice, SQUARE_ARRAY_MAX_FRACTION, SquareArray,
+    WAN_TUREK_LANDING_TIME, WAN_TUREK_TERMINAL_SPEED, bed_geometry, ergun_velocity, fits,
+    square_array, square_array_drag, square_array_permeability,
 };
 pub use report::{write_all, write_csv, write_map, write_markdown, write_svg, write_views};
 

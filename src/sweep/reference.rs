@@ -1,11 +1,21 @@
 //! What a sweep compares against, and the probe that measures it during a run.
 //!
-//! Each reference names its source. Analytic: plane Poiseuille flow (`u(y) = G y (H − y)/(2μ)`)
-//! and Ergun's correlation for a packed bed (Ergun 1952, `Δp/L = 150 μ (1−n)² v/(n³ D²) +
-//! 1.75 ρ (1−n) v²/(n³ D)`). Published: the settling disk of Wan & Turek (2006, IJNMF 51:531)
-//! as re-plotted by Rezaee (physics references §1.3): terminal speed 5.45–5.50 cm/s (taken as
-//! 5.475), floor reached at 0.79–0.80 s (taken as 0.795 s), read to about ±1 %. Otherwise the
-//! sweep's own most expensive run.
+//! Each reference names its source. Analytic: plane Poiseuille flow (`u(y) = G y (H − y)/(2μ)`).
+//! Exact: Stokes flow through a square array of cylinders (Sangani & Acrivos 1982, Int. J.
+//! Multiphase Flow 8:193, Table 1; physics references §5.2), interpolated in the solid fraction.
+//! A correlation: Ergun's for a packed bed (Ergun 1952, `Δp/L = 150 μ (1−n)² v/(n³ D²) +
+//! 1.75 ρ (1−n) v²/(n³ D)`), a fit for random 3D sphere packs kept as the seed paper's
+//! comparison. Published: the settling disk of Wan & Turek (2006, IJNMF 51:531) as re-plotted by
+//! Rezaee (physics references §1.3): terminal speed 5.45–5.50 cm/s (taken as 5.475), floor
+//! reached at 0.79–0.80 s (taken as 0.795 s), read to about ±1 %. Otherwise the sweep's own most
+//! expensive run.
+//!
+//! A body force `G` on the fluid of a periodic bed stands for a mean pressure gradient of the
+//! same size, `−∂p/∂x = G`: in the pores the body-force-driven flow solves `ρ (u·∇)u = −∇p' +
+//! μ∇²u + G` with a periodic `p'`, which is the pressure-driven problem `ρ (u·∇)u = −∇p + μ∇²u`
+//! with `p = p' − G x`. (The drag on the solids differs between the two by the gradient acting
+//! on the solid area; the velocity field, which permeability and Ergun relate to the gradient,
+//! does not.)
 
 use std::f64::consts::PI;
 
@@ -26,10 +36,14 @@ pub const LANDING_GAP: f64 = 0.1;
 /// What the user asks to compare against (`--reference`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReferenceChoice {
-    /// The first of Wan & Turek, Ergun and Poiseuille that fits the scene, else the finest.
+    /// The first of Wan & Turek, Sangani & Acrivos, Ergun and Poiseuille that fits the scene,
+    /// else the finest.
     Auto,
     /// Plane Poiseuille flow (no particles, walls at bottom and top, periodic along x).
     Poiseuille,
+    /// Sangani & Acrivos' square array (equal fixed disks on a square lattice filling a
+    /// periodic box, body force along x).
+    SanganiAcrivos,
     /// Ergun's correlation (fixed disks, periodic on all sides, body force along x).
     Ergun,
     /// Wan & Turek's settling disk (their 2 cm × 6 cm box).
@@ -39,17 +53,19 @@ pub enum ReferenceChoice {
 }
 
 impl ReferenceChoice {
-    /// Parses `auto`, `poiseuille`, `ergun`, `wan-turek` or `finest`.
+    /// Parses `auto`, `poiseuille`, `sangani-acrivos`, `ergun`, `wan-turek` or `finest`.
     pub fn parse(s: &str) -> Result<Self, SweepError> {
         Ok(match s {
             "auto" => Self::Auto,
             "poiseuille" => Self::Poiseuille,
+            "sangani-acrivos" | "sangani_acrivos" => Self::SanganiAcrivos,
             "ergun" => Self::Ergun,
             "wan-turek" | "wan_turek" => Self::WanTurek,
             "finest" => Self::Finest,
             _ => {
                 return Err(SweepError::Reference(format!(
-                    "unknown reference `{s}` (auto, poiseuille, ergun, wan-turek, finest)"
+                    "unknown reference `{s}` (auto, poiseuille, sangani-acrivos, ergun, wan-turek, \
+                     finest)"
                 )));
             }
         })
@@ -62,6 +78,9 @@ pub enum Reference {
     /// Analytic plane Poiseuille profile; error = relative L2 difference of the x-averaged
     /// profile.
     Poiseuille,
+    /// The square array's exact superficial velocity in Stokes flow; error = relative
+    /// difference.
+    SanganiAcrivos,
     /// Ergun's superficial velocity; error = relative difference.
     Ergun,
     /// Wan & Turek; error = the larger relative difference of terminal speed and landing time.
@@ -75,6 +94,7 @@ impl Reference {
     pub fn name(self) -> &'static str {
         match self {
             Reference::Poiseuille => "poiseuille",
+            Reference::SanganiAcrivos => "sangani-acrivos",
             Reference::Ergun => "ergun",
             Reference::WanTurek => "wan-turek",
             Reference::Finest => "finest",
@@ -89,11 +109,22 @@ impl Reference {
                  walls at the lattice edges; error = relative L2 difference of the x-averaged \
                  u_x profile at the end of the run"
             }
+            Reference::SanganiAcrivos => {
+                "Sangani & Acrivos (1982, Int. J. Multiphase Flow 8:193, Table 1): Stokes flow \
+                 through a square array of cylinders, permeability K = mu v_s / G at the \
+                 array's solid fraction phi (log of the drag over Gebart's close-packing form \
+                 interpolated by cubics between the tabulated 0.05-0.75, within 0.2 % of the \
+                 dilute expansion at 0.15; Hasimoto's dilute expansion below 0.05), the body \
+                 force G standing for a mean pressure gradient of the same size; error = \
+                 |v_s / (K G / mu) - 1|, v_s the volume-mean u_x at the end; a Stokes-flow \
+                 reference, so the Reynolds number rho v_s D / mu is reported beside it"
+            }
             Reference::Ergun => {
                 "Ergun (1952): dp/L = 150 mu (1-n)^2 v/(n^3 D^2) + 1.75 rho (1-n) v^2/(n^3 D) \
-                 with n the fluid area fraction, D the mean disk diameter and dp/L = n G (the \
-                 body force acts on the fluid only); error = |v_s / v_Ergun - 1|, v_s the \
-                 volume-mean u_x at the end"
+                 with n the fluid area fraction, D the mean disk diameter and dp/L = G (a body \
+                 force on the fluid of a periodic bed is a mean pressure gradient of the same \
+                 size); a fit for random 3D sphere packs, not an exact reference for 2D arrays; \
+                 error = |v_s / v_Ergun - 1|, v_s the volume-mean u_x at the end"
             }
             Reference::WanTurek => {
                 "Wan & Turek (2006), as re-plotted by Rezaee (physics references section 1.3): \
@@ -114,13 +145,17 @@ impl Reference {
     pub fn resolve(choice: ReferenceChoice, v: &Validated) -> Result<Reference, SweepError> {
         let fit = |r: Reference| fits(r, v).map(|()| r);
         match choice {
-            ReferenceChoice::Auto => {
-                Ok([Reference::WanTurek, Reference::Ergun, Reference::Poiseuille]
-                    .into_iter()
-                    .find(|&r| fits(r, v).is_ok())
-                    .unwrap_or(Reference::Finest))
-            }
+            ReferenceChoice::Auto => Ok([
+                Reference::WanTurek,
+                Reference::SanganiAcrivos,
+                Reference::Ergun,
+                Reference::Poiseuille,
+            ]
+            .into_iter()
+            .find(|&r| fits(r, v).is_ok())
+            .unwrap_or(Reference::Finest)),
             ReferenceChoice::Poiseuille => fit(Reference::Poiseuille),
+            ReferenceChoice::SanganiAcrivos => fit(Reference::SanganiAcrivos),
             ReferenceChoice::Ergun => fit(Reference::Ergun),
             ReferenceChoice::WanTurek => fit(Reference::WanTurek),
             ReferenceChoice::Finest => Ok(Reference::Finest),
@@ -153,7 +188,7 @@ pub fn fits(r: Reference, v: &Validated) -> Result<(), SweepError> {
             }
             Ok(())
         }
-        Reference::Ergun => {
+        Reference::Ergun | Reference::SanganiAcrivos => {
             let Some(p) = &v.particles else { return why("the scene has no particles") };
             if p.disks.iter().any(|d| !d.fixed) {
                 return why("every disk must be fixed");
@@ -163,6 +198,18 @@ pub fn fits(r: Reference, v: &Validated) -> Result<(), SweepError> {
             }
             if g[0] <= 0.0 || g[1] != 0.0 {
                 return why("needs a positive body force along x only");
+            }
+            if r == Reference::SanganiAcrivos {
+                let a = match square_array(v) {
+                    Ok(a) => a,
+                    Err(m) => return why(&m),
+                };
+                if square_array_permeability(a.solid_fraction).is_none() {
+                    return why(&format!(
+                        "the solid fraction {:.4} is outside the table (up to {})",
+                        a.solid_fraction, SQUARE_ARRAY_MAX_FRACTION
+                    ));
+                }
             }
             Ok(())
         }
@@ -192,6 +239,124 @@ pub fn fits(r: Reference, v: &Validated) -> Result<(), SweepError> {
             }
         }
     }
+}
+
+/// Sangani & Acrivos (1982), Table 1 (physics references §5.2): solid area fraction `φ` and
+/// the drag per unit length on one cylinder of a square array in Stokes flow, `F/(μU)`, with
+/// `U` the superficial velocity.
+const SANGANI_ACRIVOS: [(f64, f64); 9] = [
+    (0.05, 15.56),
+    (0.10, 24.83),
+    (0.20, 51.53),
+    (0.30, 102.90),
+    (0.40, 217.89),
+    (0.50, 532.55),
+    (0.60, 1763.0),
+    (0.70, 13520.0),
+    (0.75, 126300.0),
+];
+
+/// The densest square array the reference covers (the table's last row; touching disks are
+/// at π/4 ≈ 0.785).
+pub const SQUARE_ARRAY_MAX_FRACTION: f64 = 0.75;
+
+/// Gebart's (1992, J. Compos. Mater. 26:1100) near-touching drag `F/(μU)` of a square array at
+/// solid fraction `phi`: `K/a² = 16/(9π√2) (√(φ_max/φ) − 1)^{5/2}`, `φ_max = π/4`. It carries
+/// the table's steep rise, so the interpolation works on the smooth ratio to it.
+fn gebart_drag(phi: f64) -> f64 {
+    let k = 16.0 / (9.0 * PI * 2f64.sqrt()) * ((PI / 4.0 / phi).sqrt() - 1.0).powf(2.5);
+    PI / (phi * k)
+}
+
+/// Hasimoto's (1959, JFM 5:317) dilute expansion as extended by Sangani & Acrivos, `F/(μU) =
+/// 4π / (−½ ln φ − 0.738 + φ − 0.887 φ² + 2.038 φ³)`: within 0.07 % of the table up to 0.1.
+fn dilute_drag(phi: f64) -> f64 {
+    4.0 * PI / (-0.5 * phi.ln() - 0.738 + phi - 0.887 * phi * phi + 2.038 * phi.powi(3))
+}
+
+/// The dimensionless drag `F/(μU)` of a square array at solid fraction `phi` (Sangani &
+/// Acrivos 1982): the dilute expansion below the table's first row, then the four-point cubic
+/// through the nearest rows of `ln(F / F_Gebart)`; `None` outside `(0, 0.75]`.
+pub fn square_array_drag(phi: f64) -> Option<f64> {
+    let t = &SANGANI_ACRIVOS;
+    if !(phi > 0.0 && phi <= SQUARE_ARRAY_MAX_FRACTION) {
+        return None;
+    }
+    if phi < t[0].0 {
+        return Some(dilute_drag(phi));
+    }
+    let k = t.iter().rposition(|&(p, _)| p <= phi).unwrap_or(0).min(t.len() - 2);
+    let first = k.saturating_sub(1).min(t.len() - 4);
+    let nodes = &t[first..first + 4];
+    let y = |(p, f): (f64, f64)| (f / gebart_drag(p)).ln();
+    let mut log_ratio = 0.0;
+    for (i, &ni) in nodes.iter().enumerate() {
+        let w: f64 = nodes
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != i)
+            .map(|(_, nj)| (phi - nj.0) / (ni.0 - nj.0))
+            .product();
+        log_ratio += w * y(ni);
+    }
+    Some(log_ratio.exp() * gebart_drag(phi))
+}
+
+/// The permeability of a square array over the squared disk radius, `K/a² = π/(φ F/(μU))`
+/// (Sangani & Acrivos 1982, with `K = μ U L²/F`); `None` outside `(0, 0.75]`.
+pub fn square_array_permeability(phi: f64) -> Option<f64> {
+    square_array_drag(phi).map(|f| PI / (phi * f))
+}
+
+/// Equal disks on a square lattice that fills the periodic box, one to a lattice site.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SquareArray {
+    /// Disk radius [m].
+    pub radius: f64,
+    /// Lattice pitch [m].
+    pub pitch: f64,
+    /// Solid area fraction `π a²/L²`.
+    pub solid_fraction: f64,
+}
+
+/// The scene's disks as a square array, or why they are not one (different radii, a box that
+/// is not a whole number of square cells, disks off the lattice or two on one site).
+pub fn square_array(v: &Validated) -> Result<SquareArray, String> {
+    let disks = v.particles.as_ref().map_or(&[][..], |p| p.disks.as_slice());
+    let Some(first) = disks.first() else { return Err("the scene has no disks".into()) };
+    let (w, h) = (v.file.domain.width, v.file.domain.height);
+    let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(f64::MIN_POSITIVE);
+    if disks.iter().any(|d| !same(d.radius, first.radius)) {
+        return Err("the disks' radii differ".into());
+    }
+    let n = disks.len();
+    let mx = ((n as f64 * w / h).sqrt().round() as usize).max(1);
+    let my = n / mx;
+    let pitch = w / mx as f64;
+    if mx * my != n || !same(h / my as f64, pitch) {
+        return Err(format!("{n} disks do not fill the {w} m x {h} m box as square cells"));
+    }
+    let mut taken = vec![false; n];
+    for d in disks {
+        let site = |x: f64, x0: f64, m: usize| {
+            let s = (x - x0) / pitch;
+            let r = s.round();
+            ((s - r).abs() <= 1e-6).then(|| r.rem_euclid(m as f64) as usize)
+        };
+        let (Some(i), Some(j)) =
+            (site(d.position.x, first.position.x, mx), site(d.position.y, first.position.y, my))
+        else {
+            return Err(format!(
+                "a disk at ({}, {}) is off the {pitch} m lattice",
+                d.position.x, d.position.y
+            ));
+        };
+        if std::mem::replace(&mut taken[j * mx + i], true) {
+            return Err("two disks share a lattice site".into());
+        }
+    }
+    let solid_fraction = PI * first.radius * first.radius / (pitch * pitch);
+    Ok(SquareArray { radius: first.radius, pitch, solid_fraction })
 }
 
 /// Ergun's superficial velocity [m/s] for pressure gradient `dp_dl` [Pa/m], viscosity `mu`
@@ -341,11 +506,30 @@ pub fn assess(
                 err,
             )
         }
+        Reference::SanganiAcrivos => {
+            let f = &v.file.fluid;
+            let (g, mu) = (f.body_force[0], f.density * f.viscosity);
+            let array = square_array(v).ok();
+            let k = array.and_then(|a| {
+                square_array_permeability(a.solid_fraction).map(|k| k * a.radius * a.radius)
+            });
+            let want = k.map(|k| k * g / mu);
+            let vs = mean_velocity[0];
+            let got = Some(vs);
+            let re = array.map(|a| f.density * vs * 2.0 * a.radius / mu);
+            (
+                vec![
+                    q("superficial_velocity", "m/s", got, want),
+                    q("permeability", "m^2", Some(mu * vs / g), k),
+                    q("reynolds", "1", re, None),
+                ],
+                relative(got, want),
+            )
+        }
         Reference::Ergun => {
             let (n, d) = bed_geometry(v);
             let f = &v.file.fluid;
-            let want =
-                ergun_velocity(n * f.body_force[0], f.density * f.viscosity, f.density, n, d);
+            let want = ergun_velocity(f.body_force[0], f.density * f.viscosity, f.density, n, d);
             let got = Some(mean_velocity[0]);
             (vec![q("superficial_velocity", "m/s", got, Some(want))], relative(got, Some(want)))
         }
@@ -397,6 +581,39 @@ mod tests {
                 + 1.75 * rho * (1.0 - n) * v * v / (n.powi(3) * d);
             assert!((back / dp - 1.0).abs() < 1e-12, "{dp}: {back}");
         }
+    }
+
+    #[test]
+    fn square_array_drag_is_the_table_between_its_limits() {
+        // Through every row of Sangani & Acrivos' table.
+        for (phi, f) in SANGANI_ACRIVOS {
+            let got = square_array_drag(phi).expect("in range");
+            assert!((got / f - 1.0).abs() < 1e-12, "{phi}: {got} vs {f}");
+        }
+        // The dilute expansion, valid to about 0.2 (physics references §5.2: 1.5 % at 0.2).
+        for phi in [0.06, 0.08, 0.12, 0.15] {
+            let (got, dilute) = (square_array_drag(phi).expect("in range"), dilute_drag(phi));
+            assert!((got / dilute - 1.0).abs() < 3e-3, "{phi}: {got} vs {dilute}");
+        }
+        // Continuous at the first row, where the expansion takes over (0.04 % apart there).
+        let (below, at) = (square_array_drag(0.0499999).expect("dilute"), SANGANI_ACRIVOS[0].1);
+        assert!((below / at - 1.0).abs() < 1e-3);
+        // Gebart's form near touching (3 % at 0.7, 0.3 % at 0.75), and monotone throughout.
+        let g = square_array_drag(0.73).expect("in range") / gebart_drag(0.73);
+        assert!(g > 1.0 && g < 1.03, "{g}");
+        let mut last = 0.0;
+        for i in 1..=750 {
+            let f = square_array_drag(i as f64 * 1e-3).expect("in range");
+            assert!(f > last, "not increasing at {i}e-3");
+            last = f;
+        }
+        assert_eq!(square_array_drag(0.76), None);
+        assert_eq!(square_array_drag(0.0), None);
+        // K/a² as tabulated: 1.265 at 0.1, 1.180e-2 at 0.5; the seed's bed (0.5675) 4.88e-3.
+        let k = |phi| square_array_permeability(phi).expect("in range");
+        assert!((k(0.1) / 1.265 - 1.0).abs() < 1e-3);
+        assert!((k(0.5) / 1.180e-2 - 1.0).abs() < 1e-3);
+        assert!((k(0.5675) / 4.876e-3 - 1.0).abs() < 1e-3, "{}", k(0.5675));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{PointResult, SweepError, SweepReport};
+use super::{PointResult, PointStatus, SweepError, SweepReport};
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SweepError + '_ {
     move |source| SweepError::Io { path: path.display().to_string(), source }
@@ -393,6 +393,32 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
             );
         }
     }
+    let series = convergence(r);
+    if series.iter().any(|c| c.order.is_some()) {
+        let _ = writeln!(
+            md,
+            "\nObserved order of convergence: the slope of ln error against ln h over the runs \
+             that differ only in `{SPACING_KEY}` (least squares), and between the two finest.\n"
+        );
+        let _ = writeln!(
+            md,
+            "| series | h [m]: error | order | order, two finest |\n|---|---|---|---|"
+        );
+        for c in series.iter().filter(|c| c.order.is_some()) {
+            let errs: Vec<String> =
+                c.points.iter().map(|(h, e)| format!("{h}: {:.2} %", 100.0 * e)).collect();
+            let o = |x: Option<f64>| x.map_or("–".into(), |x| format!("{x:.2}"));
+            let label = if c.label.is_empty() { "all" } else { c.label.as_str() };
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                md_cell(label),
+                errs.join(", "),
+                o(c.order),
+                o(c.finest_order)
+            );
+        }
+    }
     let _ = writeln!(md, "\n![error against wall time]({svg})\n");
     let _ = writeln!(md, "Cheapest setting (least wall time) within each error:\n");
     for line in r.recommendation_lines() {
@@ -400,6 +426,82 @@ pub fn write_markdown(r: &SweepReport, svg: &str) -> String {
     }
     let _ = writeln!(md, "\nWall times on {} solver threads.", r.threads);
     md
+}
+
+/// The scenario key a resolution study varies.
+pub const SPACING_KEY: &str = "domain.spacing";
+
+/// One series of a resolution study: the runs of a sweep that differ only in
+/// [`SPACING_KEY`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConvergenceSeries {
+    /// The other varied settings, `key=value` joined by spaces (empty if spacing is the only
+    /// axis).
+    pub label: String,
+    /// Lattice spacing [m] and relative error of its completed runs that have an error,
+    /// coarsest first.
+    pub points: Vec<(f64, f64)>,
+    /// The observed order: the least-squares slope of `ln error` against `ln h`, with two or
+    /// more points of positive error.
+    pub order: Option<f64>,
+    /// The order between the two finest of them, `ln(e₁/e₂)/ln(h₁/h₂)`.
+    pub finest_order: Option<f64>,
+}
+
+/// The sweep's runs grouped into resolution series, in the order their first runs appear;
+/// empty unless the sweep varies [`SPACING_KEY`].
+pub fn convergence(r: &SweepReport) -> Vec<ConvergenceSeries> {
+    if !r.axes.iter().any(|a| a.key == SPACING_KEY) {
+        return Vec::new();
+    }
+    let mut out: Vec<ConvergenceSeries> = Vec::new();
+    for p in &r.points {
+        let label: Vec<String> = p
+            .settings
+            .iter()
+            .filter(|(k, _)| k != SPACING_KEY)
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        let label = label.join(" ");
+        let h = p.settings.iter().find(|(k, _)| k == SPACING_KEY).and_then(|(_, v)| v.parse().ok());
+        let at = match out.iter().position(|c| c.label == label) {
+            Some(i) => i,
+            None => {
+                out.push(ConvergenceSeries {
+                    label,
+                    points: Vec::new(),
+                    order: None,
+                    finest_order: None,
+                });
+                out.len() - 1
+            }
+        };
+        if let (Some(h), Some(e), PointStatus::Completed) = (h, p.error, p.status)
+            && h > 0.0
+            && e > 0.0
+            && e.is_finite()
+        {
+            out[at].points.push((h, e));
+        }
+    }
+    for c in &mut out {
+        c.points.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let logs: Vec<(f64, f64)> = c.points.iter().map(|&(h, e)| (h.ln(), e.ln())).collect();
+        let n = logs.len() as f64;
+        if logs.len() >= 2 {
+            let (mx, my) = (
+                logs.iter().map(|p| p.0).sum::<f64>() / n,
+                logs.iter().map(|p| p.1).sum::<f64>() / n,
+            );
+            let sxx: f64 = logs.iter().map(|p| (p.0 - mx).powi(2)).sum();
+            let sxy: f64 = logs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+            c.order = (sxx > 0.0).then(|| sxy / sxx);
+        }
+        if let [.., (h1, e1), (h2, e2)] = logs[..] {
+            c.finest_order = (h1 != h2).then(|| (e1 - e2) / (h1 - h2));
+        }
+    }
+    out
 }
 
 /// The quantity that stopped a run, from its reason (`diverged at step N: mach at cell …`).
@@ -607,4 +709,76 @@ pub fn write_map(
     );
     svg.push_str("</svg>\n");
     Ok((md, svg))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::AxisReport;
+
+    /// A report of `(spacing, weighting, error)` runs, every other field left empty.
+    fn report(runs: &[(&str, &str, Option<f64>)]) -> SweepReport {
+        let axis = |k: &str| AxisReport { key: k.into(), values: Vec::new() };
+        let base: PointResult = serde_json::from_value(serde_json::json!({
+            "index": 0, "settings": [], "series": "", "status": "completed", "reason": null,
+            "warnings": [], "nx": 0, "ny": 0, "tau": 0.6, "dt": 0.0, "mach": 0.0,
+            "cell_reynolds": 0.0, "steps": 0, "cell_updates": 0, "wall_time": 0.0, "mlups": 0.0,
+            "memory_bytes": 0, "stage_times": [], "ibm_iterations_mean": null,
+            "quantities": [], "error": null, "pareto": false
+        }))
+        .expect("a point");
+        let points = runs
+            .iter()
+            .enumerate()
+            .map(|(i, &(h, w, e))| PointResult {
+                index: i,
+                settings: vec![
+                    (SPACING_KEY.into(), h.into()),
+                    ("coupling.weighting".into(), w.into()),
+                ],
+                error: e,
+                ..base.clone()
+            })
+            .collect();
+        SweepReport {
+            scenario: "s".into(),
+            command: String::new(),
+            reference: "r".into(),
+            reference_description: String::new(),
+            reference_point: None,
+            reference_note: None,
+            axes: vec![axis(SPACING_KEY), axis("coupling.weighting")],
+            series_key: String::new(),
+            threads: 1,
+            points,
+            recommendations: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn convergence_orders_are_the_slopes_of_each_series() {
+        // Errors 0.08 h² and 0.3 h (h in units of 1e-4), one run without an error.
+        let r = report(&[
+            ("0.0004", "a", Some(0.08 * 16.0)),
+            ("0.0004", "b", Some(0.3 * 4.0)),
+            ("0.0002", "a", Some(0.08 * 4.0)),
+            ("0.0002", "b", None),
+            ("0.0001", "a", Some(0.08)),
+            ("0.0001", "b", Some(0.3)),
+        ]);
+        let c = convergence(&r);
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0].label, "coupling.weighting=a");
+        assert_eq!(c[0].points.len(), 3);
+        assert!((c[0].order.expect("fit") - 2.0).abs() < 1e-12);
+        assert!((c[0].finest_order.expect("pair") - 2.0).abs() < 1e-12);
+        assert_eq!(c[1].points.len(), 2);
+        assert!((c[1].order.expect("fit") - 1.0).abs() < 1e-12);
+        let md = write_markdown(&r, "t.svg");
+        assert!(md.contains("| coupling.weighting=a | 0.0004: 128.00 %, 0.0002: 32.00 %, 0.0001: 8.00 % | 2.00 | 2.00 |"), "{md}");
+        // No spacing axis, no series.
+        let mut flat = r.clone();
+        flat.axes.remove(0);
+        assert!(convergence(&flat).is_empty());
+    }
 }
