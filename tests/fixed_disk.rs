@@ -9,8 +9,8 @@
 use slurry::coupling::{NullObserver, RunStatus};
 use slurry::scenario::{self, ValidationLimits};
 
-fn drag(method: &str) -> (f64, f64) {
-    let report = fixed_disk_run(method, &[]);
+fn drag(method: &str, sets: &[&str]) -> (f64, f64) {
+    let report = fixed_disk_run(method, sets);
     let f = report.particles.expect("particles").total_hydro_force;
     (f.x, f.y)
 }
@@ -48,8 +48,11 @@ fn a_fixed_disk_is_dragged_downstream_and_balances_the_driving_force() {
     let box_area = 0.004 * 0.004;
     let disk_area = std::f64::consts::PI * 0.0006f64.powi(2);
     assert!(disk_area > 0.07 * box_area, "the disk's share is not negligible");
-    for method in ["imb", "ibm"] {
-        let (fx, fy) = drag(method);
+    // Both IMB weightings: the collision gives a covered cell's fluid `1 − B` of the force and
+    // the disk the other `B`, whatever `B` is.
+    for (method, sets) in [("imb", &[][..]), ("imb", &["coupling.weighting=linear"]), ("ibm", &[])]
+    {
+        let (fx, fy) = drag(method, sets);
         let want = g * box_area;
         assert!(fx > 0.0, "{method}: drag {fx} points upstream");
         assert!(fy.abs() < 1e-3 * fx, "{method}: lift {fy}");

@@ -15,7 +15,7 @@ use slurry::scenario::{self, ValidationLimits};
 fn error(spacing: &str) -> (f64, slurry::coupling::RunReport) {
     let mut v =
         scenario::parse_value(scenario::bundled("packed-bed").expect("bundled")).expect("json");
-    for s in [&format!("domain.spacing={spacing}"), "time.duration=0.1"] {
+    for s in [&format!("domain.spacing={spacing}"), "time.duration=0.3"] {
         scenario::apply_override(&mut v, s).expect("override");
     }
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");

@@ -6,7 +6,8 @@
 //!
 //! Tolerances from `docs/convergence.md` (release runs of the same scenes): IMB with the
 //! Noble–Torczynski weighting is 3.9 % above the exact velocity at a/h = 4.5 and 1.0 % at 8.9
-//! (second order); IBM is below it, 21 % at 4.5 and 12 % at 7.1 (first order).
+//! (second order); IBM (markers retracted 0.3 h, the default) is below it, 12 % at 4.5 and 6.1 %
+//! at 7.1 (order 1.4 over a/h = 4.5–18), and 21 % and 12 % without the retraction.
 
 use slurry::coupling::{NullObserver, RunStatus};
 use slurry::scenario::{self, ValidationLimits};
@@ -46,8 +47,11 @@ fn imb_permeability_of_a_square_array_converges_at_second_order() {
 fn ibm_permeability_of_a_square_array_converges_from_below() {
     let ibm = |h: &str| error(&["coupling.method=ibm", &format!("domain.spacing={h}")]);
     let (coarse, fine) = (ibm("0.00004"), ibm("0.000025"));
-    assert!(coarse < 0.0 && coarse > -0.25, "a/h = 4.5: {coarse}");
-    assert!(fine < 0.0 && fine > -0.14, "a/h = 7.1: {fine}");
+    assert!(coarse < 0.0 && coarse > -0.15, "a/h = 4.5: {coarse}");
+    assert!(fine < 0.0 && fine > -0.08, "a/h = 7.1: {fine}");
     let order = (coarse / fine).ln() / (0.00004f64 / 0.000025).ln();
-    assert!(order > 0.8, "observed order {order} ({coarse}, {fine})");
+    assert!(order > 1.0, "observed order {order} ({coarse}, {fine})");
+    // Without the retraction the diffuse interface is thicker: twice the error.
+    let bare = error(&["coupling.method=ibm", "coupling.retraction=0", "domain.spacing=0.00004"]);
+    assert!(bare < 1.5 * coarse && bare > -0.25, "a/h = 4.5 unretracted: {bare}");
 }

@@ -196,14 +196,15 @@ pub enum ParticleError {
     /// A disk outran the lattice: the coupling has become unstable (its hydrodynamic force
     /// feeds its own acceleration).
     #[error(
-        "particle {particle} ran away at step {step}: speed {speed:.3e} m/s is {lattice_speed:.3} in lattice units, above the Mach limit's {limit:.3}; {hint}"
+        "particle {particle} ran away at step {step}: its surface moves at up to {speed:.3e} m/s (speed plus spin times radius), {lattice_speed:.3} in lattice units, above the Mach limit's {limit:.3}; {hint}"
     )]
     Runaway {
         /// Fluid step.
         step: u64,
         /// Particle id.
         particle: u32,
-        /// Speed [m/s].
+        /// Fastest point of its surface, `|V| + |ω| r` [m/s]: a disk that spins away runs
+        /// away as surely as one that flies off.
         speed: f64,
         /// Speed in lattice units.
         lattice_speed: f64,
@@ -638,7 +639,8 @@ impl Simulation {
             let limit = self.monitor.limits.mach_max * crate::units::CS2.sqrt();
             for i in 0..p.len() {
                 let speed = p.velocity(i).norm();
-                let lattice_speed = speed * self.units.dt / self.units.h;
+                let surface = speed + p.omega(i).abs() * p.radius(i);
+                let lattice_speed = surface * self.units.dt / self.units.h;
                 if lattice_speed > limit {
                     let ratio = p.mass(i)
                         / (pp.dem.params().fluid_density
@@ -648,7 +650,7 @@ impl Simulation {
                     return Err(ParticleError::Runaway {
                         step: self.fluid.steps(),
                         particle: p.id(i).0,
-                        speed,
+                        speed: surface,
                         lattice_speed,
                         limit,
                         hint: runaway_hint(&pp.coupling, ratio),

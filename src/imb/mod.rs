@@ -33,10 +33,6 @@ pub struct ImbCoupling {
     periodic: [bool; 2],
     cells: Vec<SolidCell>,
     owner: Vec<usize>,
-    /// Each disk's area on the lattice, `Σ ε` over the cells it covers (cells²).
-    area: Vec<f64>,
-    /// Each disk's first moment of area about its centre, `Σ ε (x − X)` (cells³).
-    moment: Vec<Vec2>,
     /// Per lattice cell, its index in `cells` when the last mapping covered it, else
     /// `usize::MAX` (8 bytes a cell, made on the first mapping): cells two disks share are
     /// found in one look-up, and clearing costs one write per covered cell.
@@ -54,8 +50,6 @@ impl ImbCoupling {
             periodic,
             cells: Vec::new(),
             owner: Vec::new(),
-            area: Vec::new(),
-            moment: Vec::new(),
             slot: Vec::new(),
         }
     }
@@ -79,10 +73,6 @@ impl ImbCoupling {
         self.cells.clear();
         self.owner.clear();
         let n = disks.centre.len();
-        self.area.clear();
-        self.area.resize(n, 0.0);
-        self.moment.clear();
-        self.moment.resize(n, Vec2::ZERO);
         for k in 0..n {
             let c = disks.centre[k];
             let (v, w) = (disks.velocity[k], disks.omega[k]);
@@ -90,8 +80,6 @@ impl ImbCoupling {
                 let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
                 let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
                 let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
-                self.area[k] += eps;
-                self.moment[k] = self.moment[k] + Vec2::new(rx, ry).scale(eps);
                 let cell = SolidCell {
                     x,
                     y,
@@ -115,13 +103,15 @@ impl ImbCoupling {
     }
 
     /// Sums the per-cell forces on the solid (`exchange`, in the order of [`Self::cells`]) into a
-    /// force and a torque about the centre per disk (lattice units), in cell order, and adds the
-    /// share of the uniform force density `body` (lattice units) that falls on each disk's
-    /// area: `body` stands for a pressure gradient, `−∇p`, which acts on the solid as on the
-    /// fluid (`F = −∇p A`, the Archimedes force of the gradient). The fluid collision applies it
-    /// to the fluid's share of each cell only, so without this term the disk would miss it; the
-    /// immersed boundary method, which forces the fluid inside the disk and holds it there with
-    /// its markers, passes the same force to the disk through them.
+    /// force and a torque about the centre per disk (lattice units), in cell order, each cell
+    /// with its share of the uniform force density `body` (lattice units): `body` stands for a
+    /// pressure gradient, `−∇p`, which acts on the solid as on the fluid (the Archimedes force
+    /// of the gradient). The partially saturated collision applies `(1 − B)` of it to a covered
+    /// cell's fluid (Noble & Torczynski 1998, eq. 8 with the Guo source in the fluid part), so
+    /// the disk takes the other `B`: the box as a whole receives `body` in every cell, whatever
+    /// the weighting (with `B = ε`, the gradient times the disk's area). The immersed boundary
+    /// method, which forces the fluid inside the disk and holds it there with its markers,
+    /// passes the same force to the disk through them.
     pub fn reduce(
         &self,
         exchange: &[[f64; 2]],
@@ -130,12 +120,8 @@ impl ImbCoupling {
         force: &mut [Vec2],
         torque: &mut [f64],
     ) {
-        for (k, (f, t)) in force.iter_mut().zip(torque.iter_mut()).enumerate() {
-            let a = self.area.get(k).copied().unwrap_or(0.0);
-            let m = self.moment.get(k).copied().unwrap_or(Vec2::ZERO);
-            *f = body.scale(a);
-            *t = m.cross(body);
-        }
+        force.fill(Vec2::ZERO);
+        torque.fill(0.0);
         for ((cell, &k), fs) in self.cells.iter().zip(&self.owner).zip(exchange) {
             let c = centres[k];
             let mut r = Vec2::new(cell.x as f64 + 0.5 - c.x, cell.y as f64 + 0.5 - c.y);
@@ -146,7 +132,7 @@ impl ImbCoupling {
             if self.periodic[1] {
                 r.y -= self.ny as f64 * (r.y / self.ny as f64).round();
             }
-            let f = Vec2::new(fs[0], fs[1]);
+            let f = Vec2::new(fs[0], fs[1]) + body.scale(cell.weight);
             force[k] = force[k] + f;
             torque[k] += r.cross(f);
         }

@@ -97,8 +97,10 @@ pub struct CouplingSpec {
     pub relaxation: RelaxationSpec,
     /// IBM markers placed this many lattice spacings inside the disk's surface, so the diffuse
     /// interface's hydrodynamic radius comes closer to the true one (Breugem 2012 suggests
-    /// 0.3 for multi-direct forcing); 0 to 0.5, default 0.
-    #[serde(default)]
+    /// 0.3 for multi-direct forcing); 0 to 0.5, default 0.3, chosen by measurement
+    /// (`docs/convergence.md`: it halves the permeability error of square arrays at every
+    /// resolution and keeps the settling disk within 1.4 % of Wan & Turek from D/h = 12.5 on).
+    #[serde(default = "default_retraction")]
     pub retraction: f64,
 }
 
@@ -127,11 +129,14 @@ impl Default for CouplingSpec {
             max_iterations: default_max_iterations(),
             internal_mass: InternalMassSpec::default(),
             relaxation: RelaxationSpec::default(),
-            retraction: 0.0,
+            retraction: default_retraction(),
         }
     }
 }
 
+fn default_retraction() -> f64 {
+    0.3
+}
 fn default_tolerance() -> f64 {
     1e-5
 }
