@@ -1249,6 +1249,7 @@
             "enum": [
               "auto",
               "poiseuille",
+              "sangani-acrivos",
               "ergun",
               "wan-turek",
               "finest"
