@@ -197,3 +197,71 @@ fn the_shear_layer_map_separates_bgk_from_mrt_near_tau_one_half() {
     assert!(svg.starts_with("<svg") && svg.contains("✓"));
     assert!(slurry::sweep::write_map(&report, "time.tau", "fluid.collision").is_err());
 }
+
+/// The square-array reference recognises a square lattice of equal disks filling the periodic
+/// box, however it is written (one disk per cell, or four at half the pitch off the cell
+/// centres), and refuses anything else with the reason; `auto` then falls back to Ergun.
+#[test]
+fn square_arrays_are_recognised_and_other_beds_are_not() {
+    use slurry::sweep::{fits, square_array};
+    let disk = |x: f64, y: f64, r: f64| {
+        format!(
+            r#"{{"type":"disk","position":[{x},{y}],"radius":{r},"density":3000,"fixed":true}}"#
+        )
+    };
+    let scene = |disks: &[String]| {
+        let set = format!("particles=[{}]", disks.join(","));
+        scenario::from_value(base("square-array", &[&set]), &ValidationLimits::default())
+            .expect("valid")
+    };
+    let one = scene(&[disk(0.0005, 0.0005, 0.0002)]);
+    let a = square_array(&one).expect("one disk per cell");
+    assert!((a.pitch - 0.001).abs() < 1e-15);
+    assert!((a.solid_fraction - std::f64::consts::PI * 0.04).abs() < 1e-12);
+    // Four disks at half the pitch, the lattice shifted off the cell centres (two touch the seam).
+    let four = scene(&[
+        disk(0.0001, 0.0002, 0.0001),
+        disk(0.0006, 0.0002, 0.0001),
+        disk(0.0001, 0.0007, 0.0001),
+        disk(0.0006, 0.0007, 0.0001),
+    ]);
+    let a = square_array(&four).expect("four disks per cell");
+    assert!((a.pitch - 0.0005).abs() < 1e-15 && fits(Reference::SanganiAcrivos, &four).is_ok());
+    for (disks, why) in [
+        (vec![disk(0.0003, 0.0005, 0.0001), disk(0.0007, 0.0005, 0.0001)], "do not fill"),
+        (
+            vec![
+                disk(0.0001, 0.0002, 0.0001),
+                disk(0.0006, 0.0002, 0.0001),
+                disk(0.0001, 0.0007, 0.0001),
+                disk(0.0006, 0.0008, 0.0001),
+            ],
+            "off the",
+        ),
+        (
+            vec![
+                disk(0.00025, 0.00025, 0.0001),
+                disk(0.00075, 0.00025, 0.0001),
+                disk(0.00025, 0.00075, 0.0001),
+                disk(0.00075, 0.00075, 0.00012),
+            ],
+            "radii differ",
+        ),
+    ] {
+        let v = scene(&disks);
+        let err = fits(Reference::SanganiAcrivos, &v).expect_err("not a square array");
+        assert!(err.to_string().contains(why), "{err}");
+        let plan = Sweep::plan(
+            base("square-array", &[&format!("particles=[{}]", disks.join(","))]),
+            axes(&["time.tau=0.6"]),
+            ReferenceChoice::Auto,
+            ValidationLimits::default(),
+        )
+        .expect("plan");
+        assert_eq!(plan.reference, Reference::Ergun);
+    }
+    // Too dense for the table: touching disks (φ = π/4) are refused by name.
+    let dense = scene(&[disk(0.0005, 0.0005, 0.000495)]);
+    let err = fits(Reference::SanganiAcrivos, &dense).expect_err("beyond the table");
+    assert!(err.to_string().contains("outside the table"), "{err}");
+}
