@@ -218,35 +218,22 @@ fn square_arrays_are_recognised_and_other_beds_are_not() {
     let a = square_array(&one).expect("one disk per cell");
     assert!((a.pitch - 0.001).abs() < 1e-15);
     assert!((a.solid_fraction - std::f64::consts::PI * 0.04).abs() < 1e-12);
-    // Four disks at half the pitch, the lattice shifted off the cell centres (two touch the seam).
-    let four = scene(&[
-        disk(0.0001, 0.0002, 0.0001),
-        disk(0.0006, 0.0002, 0.0001),
-        disk(0.0001, 0.0007, 0.0001),
-        disk(0.0006, 0.0007, 0.0001),
-    ]);
+    // Four disks at half the pitch, the lattice shifted off the cell centres (two touch the
+    // seam), the fourth one given.
+    let quad = |x: f64, y: f64, r: f64| {
+        let mut d: Vec<String> = [(0.0001, 0.0002), (0.0006, 0.0002), (0.0001, 0.0007)]
+            .map(|(x, y)| disk(x, y, 0.0001))
+            .into();
+        d.push(disk(x, y, r));
+        d
+    };
+    let four = scene(&quad(0.0006, 0.0007, 0.0001));
     let a = square_array(&four).expect("four disks per cell");
     assert!((a.pitch - 0.0005).abs() < 1e-15 && fits(Reference::SanganiAcrivos, &four).is_ok());
     for (disks, why) in [
         (vec![disk(0.0003, 0.0005, 0.0001), disk(0.0007, 0.0005, 0.0001)], "do not fill"),
-        (
-            vec![
-                disk(0.0001, 0.0002, 0.0001),
-                disk(0.0006, 0.0002, 0.0001),
-                disk(0.0001, 0.0007, 0.0001),
-                disk(0.0006, 0.0008, 0.0001),
-            ],
-            "off the",
-        ),
-        (
-            vec![
-                disk(0.00025, 0.00025, 0.0001),
-                disk(0.00075, 0.00025, 0.0001),
-                disk(0.00025, 0.00075, 0.0001),
-                disk(0.00075, 0.00075, 0.00012),
-            ],
-            "radii differ",
-        ),
+        (quad(0.0006, 0.0008, 0.0001), "off the"),
+        (quad(0.0006, 0.0007, 0.00012), "radii differ"),
     ] {
         let v = scene(&disks);
         let err = fits(Reference::SanganiAcrivos, &v).expect_err("not a square array");
