@@ -51,7 +51,7 @@ fn ibm_permeability_of_a_square_array_converges_from_below() {
     assert!(fine < 0.0 && fine > -0.08, "a/h = 7.1: {fine}");
     let order = (coarse / fine).ln() / (0.00004f64 / 0.000025).ln();
     assert!(order > 1.0, "observed order {order} ({coarse}, {fine})");
-    // Without the retraction the diffuse interface is thicker: twice the error.
+    // Without the retraction the diffuse interface is thicker: 1.7 × the error (21 % vs 12 %).
     let bare = error(&["coupling.method=ibm", "coupling.retraction=0", "domain.spacing=0.00004"]);
     assert!(bare < 1.5 * coarse && bare > -0.25, "a/h = 4.5 unretracted: {bare}");
 }
