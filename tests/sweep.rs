@@ -98,9 +98,8 @@ fn a_poiseuille_sweep_measures_second_order_bgk_and_exact_trt_and_recommends_the
 /// naming the field, not a failed sweep.
 #[test]
 fn a_packed_bed_sweep_compares_with_the_square_array_and_reports_invalid_settings() {
-    let bed = || base("packed-bed", &["domain.spacing=0.0002", "time.duration=0.3"]);
     let sweep = Sweep::plan(
-        bed(),
+        base("packed-bed", &["domain.spacing=0.0002", "time.duration=0.3"]),
         axes(&["time.tau=0.6,0.49"]),
         ReferenceChoice::Auto,
         ValidationLimits::default(),
