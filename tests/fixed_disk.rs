@@ -49,9 +49,15 @@ fn a_fixed_disk_is_dragged_downstream_and_balances_the_driving_force() {
     let disk_area = std::f64::consts::PI * 0.0006f64.powi(2);
     assert!(disk_area > 0.07 * box_area, "the disk's share is not negligible");
     // Both IMB weightings: the collision gives a covered cell's fluid `1 − B` of the force and
-    // the disk the other `B`, whatever `B` is.
-    for (method, sets) in [("imb", &[][..]), ("imb", &["coupling.weighting=linear"]), ("ibm", &[])]
-    {
+    // the disk the other `B`, whatever `B` is. IBM's balance holds to its solve's tolerance:
+    // each step's solve starts from the forcing of two steps back and stops once the slip is
+    // below the tolerance, so at the default 1e-5 the drag is within 7e-6 of G·A (measured);
+    // the test asks for 1e-8, and 1e-6 of the balance.
+    for (method, sets) in [
+        ("imb", &[][..]),
+        ("imb", &["coupling.weighting=linear"]),
+        ("ibm", &["coupling.tolerance=1e-8"]),
+    ] {
         let (fx, fy) = drag(method, sets);
         let want = g * box_area;
         assert!(fx > 0.0, "{method}: drag {fx} points upstream");

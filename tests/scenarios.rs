@@ -366,3 +366,33 @@ fn the_memory_estimate_covers_what_the_fluid_holds() {
         );
     }
 }
+
+#[test]
+fn the_implicit_particle_update_needs_conjugate_gradients() {
+    // By default IBM's particles answer inside the forcing solve with `cg`, a step late with
+    // the fixed-point relaxations; asking for the implicit update with one of those is refused
+    // by name, with what is allowed.
+    let ibm = |sets: &[&str]| {
+        let mut all = vec!["coupling.method=\"ibm\""];
+        all.extend_from_slice(sets);
+        with(bundled("settling-disk"), &all)
+    };
+    let update = |sets: &[&str]| {
+        let v = scenario::from_value(ibm(sets), &ValidationLimits::default()).expect("valid");
+        v.coupling().and_then(|c| c.ibm()).map(|c| c.update)
+    };
+    use slurry::coupling::ParticleUpdate::{Explicit, Implicit};
+    assert_eq!(update(&[]), Some(Implicit));
+    assert_eq!(update(&["coupling.relaxation=\"jacobi\""]), Some(Explicit));
+    assert_eq!(update(&["coupling.particle_update=\"explicit\""]), Some(Explicit));
+    let Err(e) = scenario::from_value(
+        ibm(&["coupling.relaxation=\"none\"", "coupling.particle_update=\"implicit\""]),
+        &ValidationLimits::default(),
+    ) else {
+        panic!("accepted the implicit update without cg");
+    };
+    let issue =
+        e.issues().into_iter().find(|i| i.pointer == "/coupling/particle_update").expect("issue");
+    assert!(issue.message.contains("cg") && issue.message.contains("none"), "{issue}");
+    assert!(issue.allowed.as_deref().is_some_and(|a| a.contains("explicit")), "{issue}");
+}

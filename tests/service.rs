@@ -752,12 +752,13 @@ async fn a_job_status_carries_the_warnings_its_run_raised() {
         (ibm["origin"].as_str(), ibm["pointer"].as_str()),
         (Some("run"), Some("/coupling/tolerance"))
     );
-    // The disk and the fluid start at rest: step 1 has no slip to correct, every later one
-    // stops after its one sweep.
-    assert_eq!(ibm["first_step"], 2, "{ibm}");
-    assert_eq!(ibm["count"], 99, "steps 2 to 100: {ibm}");
+    // The disk and the fluid start at rest, but the markers' target is the disk's velocity at
+    // the end of the step (the implicit particle update), which its weight has already
+    // changed: every step from the first has a slip left after its one sweep.
+    assert_eq!(ibm["first_step"], 1, "{ibm}");
+    assert_eq!(ibm["count"], 100, "steps 1 to 100: {ibm}");
     let res: Value = api.get(&format!("/v1/jobs/{id}/results")).await.json().await.expect("json");
-    assert_eq!(res["summary"]["particles"]["ibm"]["unconverged_steps"], 99);
+    assert_eq!(res["summary"]["particles"]["ibm"]["unconverged_steps"], 100);
     let in_summary = res["summary"]["warnings"].as_array().expect("summary warnings");
     assert!(in_summary.iter().any(|x| x == ibm), "{in_summary:?}");
     s.shutdown().await.expect("shutdown");

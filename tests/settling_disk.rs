@@ -167,17 +167,20 @@ fn a_diverging_ibm_iteration_fails_the_run_with_its_diagnosis() {
 
 #[test]
 fn an_unstable_ibm_coupling_is_stopped_as_a_runaway_disk_with_its_cause() {
-    // At D/h = 6.25 and ρ_s/ρ_f = 1.25 the IBM force on the disk feeds its own acceleration:
-    // within about 70 steps the disk races off. The run must stop when the disk outruns the
-    // lattice (before it crashes into a wall), naming the density ratio and a cure.
-    let mut v =
-        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
-    for s in
-        ["coupling.method=\"ibm\"", "domain.spacing=0.0004", "time.tau=0.6", "time.duration=0.1"]
-    {
-        scenario::apply_override(&mut v, s).expect("override");
-    }
-    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    // At D/h = 6.25 and ρ_s/ρ_f = 1.25 the explicit particle update (the seed paper's) lets the
+    // IBM force on the disk feed its own acceleration: within about 70 steps the disk races
+    // off. The run must stop when the disk outruns the lattice (before it crashes into a
+    // wall), naming the density ratio and a cure.
+    let coarse = ["domain.spacing=0.0004", "time.tau=0.6", "time.duration=0.1"];
+    let scene = |sets: &[&str]| {
+        let mut v = scenario::parse_value(scenario::bundled("settling-disk").expect("bundled"))
+            .expect("json");
+        for s in coarse.iter().chain(sets) {
+            scenario::apply_override(&mut v, s).expect("override");
+        }
+        scenario::from_value(v, &ValidationLimits::default()).expect("valid")
+    };
+    let valid = scene(&["coupling.method=\"ibm\"", "coupling.particle_update=\"explicit\""]);
     let mut sim = valid.build().expect("build");
     let report = sim.run(&mut slurry::coupling::NullObserver);
     match &report.status {
@@ -188,20 +191,21 @@ fn an_unstable_ibm_coupling_is_stopped_as_a_runaway_disk_with_its_cause() {
         ) => {
             assert!(lattice_speed > limit);
             let text = e.to_string();
-            assert!(text.contains("ρ_s/ρ_f = 1.25") && text.contains("imb"), "{text}");
+            assert!(text.contains("ρ_s/ρ_f = 1.25") && text.contains("implicit"), "{text}");
         }
         other => panic!("expected a runaway disk, got {other:?}"),
     }
     assert!(report.steps < valid.derived.steps);
-    // The same scene with IMB settles quietly.
-    let mut v =
-        scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
-    for s in
-        ["coupling.method=\"imb\"", "domain.spacing=0.0004", "time.tau=0.6", "time.duration=0.1"]
-    {
-        scenario::apply_override(&mut v, s).expect("override");
+    // The same scene settles quietly with IMB, and with IBM's implicit update (the default),
+    // both accelerating as they should: at 0.1 s, still short of the terminal 5.5 cm/s, IMB's
+    // disk falls at 3.79 cm/s and IBM's at 3.57 (measured; its diffuse interface is thicker
+    // at D/h = 6.25). Allowed: 3–4.5 cm/s.
+    for method in ["imb", "ibm"] {
+        let valid = scene(&[&format!("coupling.method=\"{method}\"")]);
+        let mut sim = valid.build().expect("build");
+        let report = sim.run(&mut slurry::coupling::NullObserver);
+        assert_eq!(report.status, RunStatus::Completed, "{method}");
+        let v = sim.particles().expect("particles").state(0).velocity.y;
+        assert!((-0.045..-0.03).contains(&v), "{method}: settling at {v} m/s");
     }
-    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
-    let report = valid.build().expect("build").run(&mut slurry::coupling::NullObserver);
-    assert_eq!(report.status, RunStatus::Completed);
 }

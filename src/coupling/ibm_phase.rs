@@ -1,5 +1,6 @@
 //! The immersed boundary coupling of the particles, step by step: markers from the rigid-body
-//! state, the flexible-forcing iteration on the fluid's streamed velocity, the force field for
+//! state, the flexible-forcing iteration on the fluid's streamed velocity (with each particle's
+//! velocity an unknown of the same solve, [`ParticleUpdate::Implicit`]), the force field for
 //! the fluid step, and the hydrodynamic force with the internal-fluid term,
 //!
 //! `F_h = −Σ_l F_l Δs_l + ρ_f d/dt ∫_{V_p} u dV`, `T_h = −Σ_l (X_l − X_c) × F_l Δs_l +
@@ -8,12 +9,35 @@
 //! (Shen, Chan & Lin 2009; Suzuki & Inamuro 2011; physics references §2.5), the integrals
 //! taken on the grid weighted by the exact solid fraction, or in the rigid-body approximation
 //! `∫ u dV ≈ V_p U_p` (Feng & Michaelides 2004), unstable for ρ_s/ρ_f below about 1.2.
+//!
+//! One step, in lattice units (`q = (V, ω)`, `m = diag(m_p, m_p, J_p)`, `F` the markers'
+//! force and torque on the fluid, `I` the internal integrals of the momentum after forcing,
+//! `I*` those of the streamed momentum before it, `L` the particle's other loads: buoyant
+//! weight, last contact force, damping):
+//!
+//! 1. the prediction `q̂ = qⁿ + m⁻¹ (L + I* − Iⁿ − ½ Fⁿ)`;
+//! 2. the forcing solve with the markers' targets `R_l qⁿ⁺¹`, `qⁿ⁺¹ = q̂ − ½ m⁻¹ Fⁿ⁺¹`
+//!    (implicit; the explicit update holds the target at `qⁿ`, the seed paper's scheme);
+//! 3. after the fluid step, `F_h = (Iⁿ⁺¹ − Iⁿ) − ½ (Fⁿ⁺¹ + Fⁿ)`, which the DEM integrates with
+//!    its contacts. The fluid's momentum changes by the same mean `½ (Fⁿ⁺¹ + Fⁿ)` (Guo's
+//!    forcing: half of a step's force is in its velocity, all of it in the next step's
+//!    streamed momentum), so the particle and the fluid outside it exchange momentum exactly.
+//!
+//! With the explicit update the particle answers the force a step late, and the loop
+//! `m Δq = −F(q)` has the gain `A/m`, `A` the fluid mass the markers drag along, comparable to
+//! the disk's own fluid mass: light and neutrally buoyant disks run away (the spin first).
+//! Implicit, the step's denominator is `m + A/2 > 0` whatever ρ_s/ρ_f: the strong coupling of
+//! Tschisgale, Kempe & Fröhlich (2018), here solved inside the forcing iteration (tested from
+//! ρ_s/ρ_f = 0.1, `tests/light_disks.rs`).
 
 use crate::dem::ParticleSet;
-use crate::ibm::{BodyConvergence, ForcingConfig, Grid, MarkerState, Markers, solve};
+use crate::ibm::{
+    BodyConvergence, ForcingConfig, Grid, MarkerState, Markers, Mobility, solve_coupled,
+};
 use crate::imb::for_each_covered_cell;
 use crate::lbm::Fluid;
 use crate::math::Vec2;
+use crate::units::UnitSystem;
 
 /// How the fluid inside a particle enters its hydrodynamic force.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -24,6 +48,20 @@ pub enum InternalMass {
     Rigid,
 }
 
+/// When a particle's velocity answers the markers' force (scenario key
+/// `coupling.particle_update`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParticleUpdate {
+    /// Inside the forcing solve: the markers' target is the velocity at the end of the step,
+    /// which the step's force itself changes (default with `relaxation = "cg"`; light and
+    /// neutrally buoyant disks stay stable, tested from ρ_s/ρ_f = 0.1).
+    Implicit,
+    /// After it: the markers' target is the velocity at the start of the step, as in the seed
+    /// paper (unstable for light and neutrally buoyant disks; the default with the `jacobi` and
+    /// `none` relaxations, which cannot take the implicit update).
+    Explicit,
+}
+
 /// A cell a disk covers: column, row, solid fraction ε, cell centre minus disk centre (cells).
 type CoveredCell = (usize, usize, f64, Vec2);
 
@@ -32,16 +70,21 @@ type CoveredCell = (usize, usize, f64, Vec2);
 pub struct IbmCoupling {
     cfg: ForcingConfig,
     internal: InternalMass,
+    update: ParticleUpdate,
     /// Marker offsets at angle 0 and arc lengths (lattice units), a range per particle.
     layout: Markers,
     grid: Grid,
+    /// The markers' corrections of the last two steps, oldest first.
+    corrections: std::collections::VecDeque<Vec<Vec2>>,
     /// Nodes that received a force last step (zeroed before the next).
     forced: Vec<(usize, usize)>,
-    /// `∫ u dV` and `∫ r × u dV` per particle at the previous step (lattice units).
+    /// `∫ ρu dV` and `∫ r × ρu dV` per particle at the previous step (lattice units).
     previous: Option<Vec<(Vec2, f64)>>,
+    /// The same, of the streamed momentum before forcing (the implicit update's prediction).
+    previous_streamed: Option<Vec<(Vec2, f64)>>,
     /// Covered cells `(x, y, ε, offset from the centre)` of each fixed particle, computed once.
     fixed_cells: Vec<Option<Vec<CoveredCell>>>,
-    /// Marker force and torque of the step before the last.
+    /// Marker force and torque of the step before the current one.
     last_marker: Option<(Vec<Vec2>, Vec<f64>)>,
     /// Marker force on the fluid per particle at the last step.
     pub(crate) marker_force: Vec<Vec2>,
@@ -62,6 +105,7 @@ impl IbmCoupling {
     pub fn new(
         cfg: ForcingConfig,
         internal: InternalMass,
+        update: ParticleUpdate,
         radii: &[f64],
         counts: &[usize],
         grid: Grid,
@@ -70,10 +114,13 @@ impl IbmCoupling {
         IbmCoupling {
             cfg,
             internal,
+            update,
             layout: Markers::on_disks(radii, counts),
             grid,
             forced: Vec::new(),
+            corrections: std::collections::VecDeque::new(),
             previous: None,
+            previous_streamed: None,
             fixed_cells: vec![None; n],
             last_marker: None,
             marker_force: vec![Vec2::ZERO; n],
@@ -92,22 +139,19 @@ impl IbmCoupling {
         self.layout.spacing(k)
     }
 
-    /// Markers of the current rigid-body state (lattice units; `scale` = 1/h, `vscale` =
-    /// Δt/h).
+    /// Markers at the particles' current positions (lattice units; `scale` = 1/h) moving with
+    /// the rigid velocities `q` (lattice units).
     fn markers(
         &self,
         p: &ParticleSet,
         scale: f64,
-        vscale: f64,
-        dt: f64,
+        q: &[(Vec2, f64)],
     ) -> (Vec<MarkerState>, Vec<Vec2>) {
         let mut out = Vec::new();
         let mut centres = Vec::with_capacity(p.len());
-        for i in 0..p.len() {
+        for (i, &(v, w)) in q.iter().enumerate() {
             let c = p.position(i).scale(scale);
             centres.push(c);
-            let v = p.velocity(i).scale(vscale);
-            let w = p.omega(i) * dt;
             let (s, co) = p.angle(i).sin_cos();
             let m = &self.layout;
             for l in m.ranges[i]..m.ranges[i + 1] {
@@ -124,18 +168,90 @@ impl IbmCoupling {
         (out, centres)
     }
 
-    /// Stages 1–2: markers, forcing iteration, and the force field for the coming fluid step.
-    pub(crate) fn force(&mut self, p: &ParticleSet, fluid: &mut Fluid, h: f64, dt: f64) {
+    /// Stages 1–2: the predicted velocities, markers, forcing solve, the force field for the
+    /// coming fluid step, and the particles' hydrodynamic force. `load` is each particle's
+    /// other force and torque over the step (SI: N/m, N·m/m; buoyant weight, last contacts).
+    pub(crate) fn force(
+        &mut self,
+        p: &ParticleSet,
+        fluid: &mut Fluid,
+        units: &UnitSystem,
+        load: &[(Vec2, f64)],
+    ) {
+        let (h, dt) = (units.h, units.dt);
+        let n = p.len();
+        let implicit = self.update == ParticleUpdate::Implicit;
         if self.previous.is_none() {
-            self.previous = Some(self.internal_integrals(p, fluid, h, dt));
+            // Before any forcing, the momentum is the streamed one.
+            let start = self.internal_integrals(p, fluid, h, dt, Moment::Streamed);
+            self.previous = Some(start.iter().map(|s| (s.momentum, s.angular)).collect());
+            // Nothing forced the fluid before the first step: Fⁿ = 0, so that the particle and
+            // the fluid exchange the same momentum, step by step (the fluid's changes by the
+            // mean of two consecutive forces).
+            self.last_marker = Some((vec![Vec2::ZERO; n], vec![0.0; n]));
         }
-        let (markers, centres) = self.markers(p, 1.0 / h, dt / h, dt);
+        let streamed = if implicit {
+            self.internal_integrals(p, fluid, h, dt, Moment::Streamed)
+        } else {
+            Vec::new()
+        };
+        // The last step's streamed integrals: `I* − I*ⁿ` is the internal change with the last
+        // step's deposit (what its force put inside the disk) counted again, as this step's
+        // will be after the fluid step (first step: against the integrals after forcing).
+        let before = match self.previous_streamed.take() {
+            Some(s) if implicit => s,
+            _ => self.previous.clone().unwrap_or_default(),
+        };
+        if implicit {
+            self.previous_streamed =
+                Some(streamed.iter().map(|s| (s.momentum, s.angular)).collect());
+        }
+        // Lattice masses: m / (ρ₀ h²), J / (ρ₀ h⁴) per unit depth.
+        let fscale = units.force_per_depth_to_si(1.0);
+        let mut q = Vec::with_capacity(n);
+        let mut mobility = vec![Mobility::default(); n];
+        for i in 0..n {
+            let v = p.velocity(i).scale(dt / h);
+            let w = p.omega(i) * dt;
+            if p.is_fixed(i) || !implicit {
+                q.push((v, w));
+                continue;
+            }
+            let m = p.mass(i) / (units.rho0 * h * h);
+            let j = p.inertia(i) / (units.rho0 * h.powi(4));
+            let (lf, lt) = load[i];
+            let (mut f, mut t) = (lf.scale(1.0 / fscale), lt / (fscale * h));
+            f = f + (streamed[i].momentum - before[i].0);
+            t += streamed[i].angular - before[i].1;
+            if let Some((pf, pt)) = &self.last_marker {
+                f = f - pf[i].scale(0.5);
+                t -= 0.5 * pt[i];
+            }
+            q.push((v + f.scale(1.0 / m), w + t / j));
+            // The particle answers to half of this step's force: it sees the mean of two steps.
+            // The part of that force the markers' kernels put inside the disk (0.6 of the force
+            // and torque at the default retraction) returns through the internal integrals
+            // after the fluid step; the prediction counts it as the last step's deposit (the
+            // streamed integrals' change, above). Counting this step's own deposit in the
+            // solve instead is unstable below ρ_s/ρ_f ≈ 0.5 for the spin and 0.2 for the
+            // drift: a deposit streams back out of the disk over the next steps.
+            mobility[i] = Mobility { inv_mass: 1.0 / m, inv_inertia: 1.0 / j };
+        }
+        let (markers, centres) = self.markers(p, 1.0 / h, &q);
         let [bx, by] = fluid.params().body_force;
         let moments = |x: usize, y: usize| {
             let (rho, jx, jy) = fluid.streamed_moments(x, y);
             (rho, Vec2::new((jx + 0.5 * bx) / rho, (jy + 0.5 * by) / rho))
         };
-        let result = solve(&self.grid, &self.cfg, &markers, &centres, &moments);
+        // The corrections of two steps back start the solve: the force alternates with a
+        // period of two steps (see `hydro`), so those are nearer this step's than the last's.
+        let start = self.corrections.front().map(Vec::as_slice);
+        let result =
+            solve_coupled(&self.grid, &self.cfg, &markers, &centres, &mobility, start, &moments);
+        if self.corrections.len() == 2 {
+            self.corrections.pop_front();
+        }
+        self.corrections.push_back(result.marker_corrections.clone());
         for &(x, y) in &self.forced {
             let (fx, fy) = fluid.field_force(x, y);
             fluid.add_field_force(x, y, -fx, -fy);
@@ -176,16 +292,18 @@ impl IbmCoupling {
         out
     }
 
-    /// `∫ u dV` and `∫ (x − X_c) × u dV` per particle (lattice units), in parallel over the
-    /// particles (each sum in a fixed cell order, so the result does not depend on threads);
-    /// the covered cells of fixed particles are computed once.
+    /// `∫ ρu dV` and `∫ (x − X_c) × ρu dV` per particle (lattice units) of the momentum
+    /// `moment` names (the rigid approximation: of the particle's own velocity), in parallel
+    /// over the particles (each sum in a fixed cell order, so the result does not depend on
+    /// threads); the covered cells of fixed particles are computed once.
     fn internal_integrals(
         &mut self,
         p: &ParticleSet,
         fluid: &Fluid,
         h: f64,
         dt: f64,
-    ) -> Vec<(Vec2, f64)> {
+        moment: Moment,
+    ) -> Vec<Internal> {
         use rayon::prelude::*;
         let (nx, ny) = (fluid.params().nx as i64, fluid.params().ny as i64);
         if self.internal == InternalMass::Grid {
@@ -195,22 +313,33 @@ impl IbmCoupling {
                 }
             }
         }
-        let fixed = &self.fixed_cells;
-        let internal = self.internal;
+        let this = &*self;
+        let [bx, by] = fluid.params().body_force;
+        let momentum = |x: usize, y: usize| match moment {
+            Moment::Streamed => {
+                let (_, jx, jy) = fluid.streamed_moments(x, y);
+                Vec2::new(jx + 0.5 * bx, jy + 0.5 * by)
+            }
+            Moment::Current => {
+                let (rho, ux, uy) = fluid.macroscopic(x, y);
+                Vec2::new(ux, uy).scale(rho)
+            }
+        };
         (0..p.len())
             .into_par_iter()
-            .map(|i| match internal {
+            .map(|i| match this.internal {
                 InternalMass::Rigid => {
                     let r = p.radius(i) / h;
                     let area = std::f64::consts::PI * r * r;
                     let v = p.velocity(i).scale(dt / h);
                     let w = p.omega(i) * dt;
                     // ∫ r × (ω × r) dA = ω ∫ r² dA = ω π r⁴/2.
-                    (v.scale(area), w * std::f64::consts::PI * r.powi(4) / 2.0)
+                    let angular = w * std::f64::consts::PI * r.powi(4) / 2.0;
+                    Internal { momentum: v.scale(area), angular }
                 }
                 InternalMass::Grid => {
                     let moving;
-                    let cells = match &fixed[i] {
+                    let cells = match &this.fixed_cells[i] {
                         Some(c) => c,
                         None => {
                             moving = Self::covered(p, i, h, nx, ny);
@@ -220,18 +349,18 @@ impl IbmCoupling {
                     let mut m = Vec2::ZERO;
                     let mut l = 0.0;
                     for &(x, y, eps, r) in cells {
-                        let (_, ux, uy) = fluid.macroscopic(x, y);
-                        let u = Vec2::new(ux, uy);
-                        m = m + u.scale(eps);
-                        l += eps * r.cross(u);
+                        let j = momentum(x, y);
+                        m = m + j.scale(eps);
+                        l += eps * r.cross(j);
                     }
-                    (m, l)
+                    Internal { momentum: m, angular: l }
                 }
             })
             .collect()
     }
 
-    /// Stage 3, after the fluid step: force and torque on each particle (lattice units).
+    /// Stage 3, after the fluid step: force and torque on each particle (lattice units), from
+    /// the markers' force of this step and the last and the change of the internal integrals.
     pub(crate) fn hydro(
         &mut self,
         p: &ParticleSet,
@@ -241,7 +370,11 @@ impl IbmCoupling {
         force: &mut [Vec2],
         torque: &mut [f64],
     ) {
-        let now = self.internal_integrals(p, fluid, h, dt);
+        let now: Vec<(Vec2, f64)> = self
+            .internal_integrals(p, fluid, h, dt, Moment::Current)
+            .iter()
+            .map(|s| (s.momentum, s.angular))
+            .collect();
         let before = self.previous.replace(now.clone()).unwrap_or_else(|| now.clone());
         // The marker force alternates with a period of two steps: the correction sets the
         // half-force velocity `(j + F/2)/ρ` to the marker velocity, and the other half of `F`
@@ -251,17 +384,31 @@ impl IbmCoupling {
         // own force).
         let prev =
             self.last_marker.replace((self.marker_force.clone(), self.marker_torque.clone()));
+        let zero = (vec![Vec2::ZERO; p.len()], vec![0.0; p.len()]);
+        let (pf, pt) = prev.as_ref().unwrap_or(&zero);
         for i in 0..p.len() {
             let (m1, l1) = now[i];
             let (m0, l0) = before[i];
-            let (fm, tm) = match &prev {
-                Some((f, t)) => {
-                    ((self.marker_force[i] + f[i]).scale(0.5), 0.5 * (self.marker_torque[i] + t[i]))
-                }
-                None => (self.marker_force[i], self.marker_torque[i]),
-            };
+            let fm = (self.marker_force[i] + pf[i]).scale(0.5);
+            let tm = 0.5 * (self.marker_torque[i] + pt[i]);
             force[i] = (m1 - m0) - fm;
             torque[i] = (l1 - l0) - tm;
         }
     }
+}
+
+/// Which momentum the internal integrals sum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Moment {
+    /// The streamed momentum before forcing, `j* + G/2` (before the forcing solve).
+    Streamed,
+    /// The momentum after forcing, `ρu = j + F/2` (after the fluid step).
+    Current,
+}
+
+/// One particle's internal integrals (lattice units).
+#[derive(Clone, Copy, Debug)]
+struct Internal {
+    momentum: Vec2,
+    angular: f64,
 }

@@ -2,7 +2,7 @@
 //! `coupling.method`) and the state each method carries between steps ([`Method`]), built from
 //! the choice and the lattice it runs on.
 
-use crate::coupling::ibm_phase::{IbmCoupling, InternalMass};
+use crate::coupling::ibm_phase::{IbmCoupling, InternalMass, ParticleUpdate};
 use crate::ibm::ForcingConfig;
 use crate::imb::{ImbCoupling, Weighting};
 use crate::lbm::FluidParams;
@@ -49,6 +49,9 @@ pub struct IbmConfig {
     pub forcing: ForcingConfig,
     /// Internal-fluid treatment (default `grid`).
     pub internal: InternalMass,
+    /// When the particles' velocities answer the markers' force (default implicit with the
+    /// conjugate-gradient relaxation, explicit with the others).
+    pub update: ParticleUpdate,
     /// Markers this many lattice spacings inside the surface (0 to ½, default 0.3).
     pub retraction: f64,
 }
@@ -79,6 +82,7 @@ impl Method {
                 Method::Ibm(Box::new(IbmCoupling::new(
                     ibm.forcing,
                     ibm.internal,
+                    ibm.update,
                     &rings,
                     &ibm.markers,
                     grid,
@@ -91,8 +95,8 @@ impl Method {
 /// What would cure a runaway disk of density ratio `ratio` under `coupling`.
 pub(crate) fn runaway_hint(coupling: &Coupling, ratio: f64) -> String {
     match coupling {
-        Coupling::Ibm(_) if ratio < 1.5 => format!(
-            "with ρ_s/ρ_f = {ratio:.2} the immersed boundary's internal-fluid term nearly cancels the disk's inertia and the explicit coupling is unstable; use coupling.method = \"imb\", or a finer lattice"
+        Coupling::Ibm(c) if ratio < 1.5 && c.update == ParticleUpdate::Explicit => format!(
+            "with ρ_s/ρ_f = {ratio:.2} the immersed boundary's internal-fluid term nearly cancels the disk's inertia and the explicit particle update is unstable; use coupling.particle_update = \"implicit\" (with relaxation = \"cg\"), or coupling.method = \"imb\""
         ),
         Coupling::Ibm(_) => "shorten the time step (τ closer to ½ or a finer lattice), or use coupling.method = \"imb\"".into(),
         Coupling::Imb { .. } => "shorten the time step, or refine the lattice".into(),

@@ -13,7 +13,7 @@ pub use observer::{Control, FnObserver, Frame, NullObserver, Observer, ObserverF
 pub use stage::{Stage, StageTimings};
 
 use crate::dem::{DemError, DemSolver};
-pub use ibm_phase::{IbmCoupling, InternalMass};
+pub use ibm_phase::{IbmCoupling, InternalMass, ParticleUpdate};
 
 use crate::imb::DiskGeometry;
 use crate::lbm::{FieldStats, Fluid, FluidParams, LbmError, MonitorLimits, Solids};
@@ -572,7 +572,6 @@ impl Simulation {
             return Ok(());
         };
         let t0 = Instant::now();
-        let (h, dt) = (self.units.h, self.units.dt);
         match &mut pp.method {
             Method::Imb(_) => {
                 if !(pp.all_fixed() && pp.solid != Solid::Unmapped) {
@@ -580,7 +579,10 @@ impl Simulation {
                 }
             }
             Method::Ibm(ibm) => {
-                ibm.force(pp.dem.particles(), &mut self.fluid, h, dt);
+                let dem = &pp.dem;
+                let load: Vec<(Vec2, f64)> =
+                    (0..dem.particles().len()).map(|i| dem.load(i)).collect();
+                ibm.force(dem.particles(), &mut self.fluid, &self.units, &load);
                 // A slip of the order of the lattice speed means the iteration ran away.
                 if let Some((k, c)) = ibm
                     .convergence
@@ -618,6 +620,7 @@ impl Simulation {
         let t2 = Instant::now();
         self.timings.add(Stage::Fluid, t2 - t1);
         if let Method::Ibm(ibm) = &mut pp.method {
+            let (h, dt) = (self.units.h, self.units.dt);
             ibm.hydro(
                 pp.dem.particles(),
                 &self.fluid,

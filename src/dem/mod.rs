@@ -208,23 +208,27 @@ impl DemSolver {
     }
 
     fn kick(&mut self, h: f64, hydro_force: &[Vec2], hydro_torque: &[f64]) {
-        let g = self.params.gravity;
-        let alpha = self.params.global_damping;
-        let p = &mut self.particles;
-        for i in 0..p.len() {
-            if p.fixed[i] {
+        for i in 0..self.particles.len() {
+            if self.particles.fixed[i] {
                 continue;
             }
-            let m = p.mass(i);
-            let fh = hydro_force.get(i).copied().unwrap_or(Vec2::ZERO);
-            let th = hydro_torque.get(i).copied().unwrap_or(0.0);
-            let buoyant =
-                m - self.params.fluid_density * std::f64::consts::PI * p.radius[i] * p.radius[i];
-            let f = p.contact_force[i] + fh + g.scale(buoyant) - p.velocity[i].scale(alpha * m);
-            p.velocity[i] = p.velocity[i] + f.scale(h / m);
-            let t = p.contact_torque[i] + th - alpha * p.inertia(i) * p.omega[i];
+            let (fl, tl) = load(&self.params, &self.particles, i);
+            let p = &mut self.particles;
+            let f = fl + hydro_force.get(i).copied().unwrap_or(Vec2::ZERO);
+            let t = tl + hydro_torque.get(i).copied().unwrap_or(0.0);
+            p.velocity[i] = p.velocity[i] + f.scale(h / p.mass(i));
             p.omega[i] += h * t / p.inertia(i);
         }
+    }
+
+    /// The force [N/m] and torque [N·m/m] on particle `i` besides the fluid's, as they stand:
+    /// contacts, buoyant weight and global damping (zero for fixed particles). A coupling that
+    /// predicts the particle's velocity within a fluid step reads it.
+    pub fn load(&self, i: usize) -> (Vec2, f64) {
+        if self.particles.fixed[i] {
+            return (Vec2::ZERO, 0.0);
+        }
+        load(&self.params, &self.particles, i)
     }
 
     /// Contact forces and torques for the current positions, in a fixed pair order; the
@@ -325,4 +329,15 @@ impl DemSolver {
         self.deepest_overlap = deepest;
         Ok(())
     }
+}
+
+/// Contact force, buoyant weight `g (m − ρ_f π r²)` and damping `−α m v` on particle `i`, and
+/// the contact and damping torque.
+fn load(params: &DemParams, p: &ParticleSet, i: usize) -> (Vec2, f64) {
+    let m = p.mass(i);
+    let alpha = params.global_damping;
+    let buoyant = m - params.fluid_density * std::f64::consts::PI * p.radius[i] * p.radius[i];
+    let f = p.contact_force[i] + params.gravity.scale(buoyant) - p.velocity[i].scale(alpha * m);
+    let t = p.contact_torque[i] - alpha * p.inertia(i) * p.omega[i];
+    (f, t)
 }

@@ -95,16 +95,60 @@ pub struct ForcingResult {
     pub convergence: Vec<BodyConvergence>,
     /// Iterations of the whole system.
     pub iterations: u32,
+    /// Each marker's correction `h_l` (velocity times arc length, lattice units; the force on
+    /// the fluid is `2 ρ_l h_l`), in marker order: a start for the next step's solve (empty
+    /// for the fixed-point relaxations).
+    pub marker_corrections: Vec<Vec2>,
 }
 
-/// Runs the iteration. `velocity(x, y)` and `density(x, y)` give the fluid's velocity before
-/// forcing and its density at a node; `centres` the bodies' centres (for torques).
-#[allow(clippy::too_many_arguments)]
+/// How a body's rigid velocity answers the force its markers exert within the step (lattice
+/// units): the target velocity of the markers is `R_l (q̂ − c m⁻¹ Σ_k R_kᵀ ρ̄ h_k)`, `q = (V, ω)`,
+/// `R_l q = V + ω × (X_l − X_c)`, so a light body gives way as the fluid is pushed, inside the
+/// same solve. Zero for fixed bodies and for the explicit update (the seed paper's: the target
+/// is the velocity at the start of the step).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Mobility {
+    /// `c / m` (lattice units: mass per unit depth in `ρ₀ h²`), with `c` the share of this
+    /// step's force the body's update takes (1 when it sees the mean of two steps, 2 when this
+    /// step's alone).
+    pub inv_mass: f64,
+    /// `c / J` (moment of inertia per unit depth in `ρ₀ h⁴`).
+    pub inv_inertia: f64,
+}
+
+/// Runs the iteration for bodies held to their markers' velocities. `moments(x, y)` gives the
+/// fluid's density and velocity before forcing at a node; `centres` the bodies' centres (for
+/// torques).
 pub fn solve(
     grid: &Grid,
     cfg: &ForcingConfig,
     markers: &[MarkerState],
     centres: &[Vec2],
+    moments: &(impl Fn(usize, usize) -> (f64, Vec2) + Sync),
+) -> ForcingResult {
+    let still = vec![Mobility::default(); centres.len()];
+    solve_coupled(grid, cfg, markers, centres, &still, None, moments)
+}
+
+/// Runs the iteration with each body's velocity an unknown of the same solve, answering its
+/// markers' force through `mobility` (one a body; see [`Mobility`]): the marker velocities in
+/// `markers` are those of the predicted `q̂`. The system stays symmetric positive
+/// (semi-)definite, `(M + R c m⁻¹ ρ̄ Rᵀ) h = R q̂ − D u*`, so conjugate gradients solve it as
+/// they solve `M h = δU`: the implicit particle–fluid momentum exchange that keeps light and
+/// neutrally buoyant bodies stable (the strong coupling of Tschisgale, Kempe & Fröhlich 2018,
+/// J. Comput. Phys. 339; here inside the multi-direct forcing solve rather than by their
+/// fluid-layer estimate). Only [`Relaxation::ConjugateGradient`] takes a nonzero mobility; the
+/// other relaxations ignore it. `start`, when it holds one value a marker, is where conjugate
+/// gradients begin (a previous step's [`ForcingResult::marker_corrections`]; it costs one
+/// interpolation and spreading more, and saves the sweeps that would rebuild it from zero);
+/// the fixed point does not depend on it.
+pub fn solve_coupled(
+    grid: &Grid,
+    cfg: &ForcingConfig,
+    markers: &[MarkerState],
+    centres: &[Vec2],
+    mobility: &[Mobility],
+    start: Option<&[Vec2]>,
     moments: &(impl Fn(usize, usize) -> (f64, Vec2) + Sync),
 ) -> ForcingResult {
     let n_bodies = centres.len();
@@ -134,14 +178,18 @@ pub fn solve(
     let mut du = vec![Vec2::ZERO; nodes.len()];
     let mut speed_scale = vec![0.0f64; n_bodies];
     if cfg.relaxation == Relaxation::ConjugateGradient {
-        let mut st = CgState { u, force, body_force, body_torque, conv, speed_scale };
-        let iterations = conjugate_gradient(cfg, markers, centres, &stencils, &rho, &mut st);
+        let h = vec![Vec2::ZERO; markers.len()];
+        let mut st = CgState { u, force, body_force, body_torque, conv, speed_scale, h };
+        let start = start.filter(|s| s.len() == markers.len());
+        let iterations =
+            conjugate_gradient(cfg, markers, centres, mobility, start, &stencils, &rho, &mut st);
         return ForcingResult {
             node_force: nodes.into_iter().zip(st.force).collect(),
             body_force: st.body_force,
             body_torque: st.body_torque,
             convergence: st.conv,
             iterations,
+            marker_corrections: st.h,
         };
     }
     // Row sums of A = D E for the Jacobi scaling.
@@ -203,6 +251,7 @@ pub fn solve(
         body_torque,
         convergence: conv,
         iterations,
+        marker_corrections: Vec::new(),
     }
 }
 
@@ -258,6 +307,8 @@ struct CgState {
     body_torque: Vec<f64>,
     conv: Vec<BodyConvergence>,
     speed_scale: Vec<f64>,
+    /// The markers' corrections so far.
+    h: Vec<Vec2>,
 }
 
 /// Interpolates `u` at every marker (a gather, parallel over markers).
@@ -284,22 +335,59 @@ fn spread_all(stencils: &[Vec<(usize, f64)>], p: &[Vec2], out: &mut [Vec2]) {
 
 /// Conjugate gradients for `M h = δU` (see [`Relaxation::ConjugateGradient`]); updates the
 /// velocities, forces and convergence in `st`; returns the sweeps taken.
+#[allow(clippy::too_many_arguments)] // the solve's inputs, each a slice of its own layout
 fn conjugate_gradient(
     cfg: &ForcingConfig,
     markers: &[MarkerState],
     centres: &[Vec2],
+    mobility: &[Mobility],
+    start: Option<&[Vec2]>,
     stencils: &[Vec<(usize, f64)>],
     rho: &[f64],
     st: &mut CgState,
 ) -> u32 {
     let dot = |a: &[Vec2], b: &[Vec2]| a.iter().zip(b).map(|(x, y)| x.dot(*y)).sum::<f64>();
     let rho_l = marker_density(stencils, rho);
-    let interp = interpolate_all(stencils, &st.u);
-    let mut r: Vec<Vec2> = markers.iter().zip(&interp).map(|(m, ui)| m.velocity - *ui).collect();
+    let coupled = mobility.iter().any(|m| m.inv_mass != 0.0 || m.inv_inertia != 0.0);
+    // Each body's mean marker density, the weight of its rigid-mode term (one weight a body
+    // keeps the operator symmetric).
+    let mut rho_body = vec![(0.0, 0usize); centres.len()];
+    for (m, r) in markers.iter().zip(&rho_l) {
+        rho_body[m.body].0 += r;
+        rho_body[m.body].1 += 1;
+    }
+    let rho_body: Vec<f64> =
+        rho_body.iter().map(|&(s, n)| if n > 0 { s / n as f64 } else { 1.0 }).collect();
+    let arm: Vec<Vec2> = markers.iter().map(|m| m.position - centres[m.body]).collect();
     velocity_scale(markers, stencils, &st.u, &mut st.speed_scale);
+    let mut du = vec![Vec2::ZERO; st.u.len()];
+    // The start: its corrections applied as one step of the iteration would apply them.
+    let mut answer = vec![Vec2::ZERO; markers.len()];
+    if let Some(h0) = start {
+        spread_all(stencils, h0, &mut du);
+        for k in 0..du.len() {
+            st.u[k] = st.u[k] + du[k];
+            st.force[k] = st.force[k] + du[k].scale(2.0 * rho[k]);
+        }
+        for (l, m) in markers.iter().enumerate() {
+            let fl = h0[l].scale(2.0 * rho_l[l]);
+            st.body_force[m.body] = st.body_force[m.body] + fl;
+            st.body_torque[m.body] += arm[l].cross(fl);
+        }
+        st.h.copy_from_slice(h0);
+        if coupled {
+            rigid_response(markers, &arm, mobility, &rho_body, h0, &mut answer);
+        }
+    }
+    let interp = interpolate_all(stencils, &st.u);
+    let mut r: Vec<Vec2> = markers
+        .iter()
+        .zip(&interp)
+        .zip(&answer)
+        .map(|((m, ui), a)| m.velocity - *ui - *a)
+        .collect();
     let mut p = r.clone();
     let mut rr = dot(&r, &r);
-    let mut du = vec![Vec2::ZERO; st.u.len()];
     let mut iterations = 0;
     loop {
         let done = record_convergence(cfg, markers, &r, &st.speed_scale, iterations, &mut st.conv);
@@ -309,7 +397,10 @@ fn conjugate_gradient(
         iterations += 1;
         // q = M p: spread p, interpolate back.
         spread_all(stencils, &p, &mut du);
-        let q = interpolate_all(stencils, &du);
+        let mut q = interpolate_all(stencils, &du);
+        if coupled {
+            rigid_response(markers, &arm, mobility, &rho_body, &p, &mut q);
+        }
         let pq = dot(&p, &q);
         if pq.is_nan() || pq <= 0.0 {
             break; // p in the null space of M: nothing more to correct
@@ -323,7 +414,8 @@ fn conjugate_gradient(
         for (l, m) in markers.iter().enumerate() {
             let fl = p[l].scale(2.0 * rho_l[l] * alpha);
             st.body_force[m.body] = st.body_force[m.body] + fl;
-            st.body_torque[m.body] += (m.position - centres[m.body]).cross(fl);
+            st.body_torque[m.body] += arm[l].cross(fl);
+            st.h[l] = st.h[l] + p[l].scale(alpha);
             r[l] = r[l] - q[l].scale(alpha);
         }
         let rr_new = dot(&r, &r);
@@ -337,6 +429,30 @@ fn conjugate_gradient(
         c.iterations = iterations;
     }
     iterations
+}
+
+/// Adds the bodies' rigid answer to the marker values `p` onto `q`: `q_l += R_l c m⁻¹ ρ̄ Σ_k
+/// R_kᵀ p_k` over the markers `k` of `l`'s body, `Rᵀ p = (Σ p, Σ (X − X_c) × p)`.
+fn rigid_response(
+    markers: &[MarkerState],
+    arm: &[Vec2],
+    mobility: &[Mobility],
+    rho_body: &[f64],
+    p: &[Vec2],
+    q: &mut [Vec2],
+) {
+    let mut sum = vec![(Vec2::ZERO, 0.0f64); mobility.len()];
+    for ((m, r), pl) in markers.iter().zip(arm).zip(p) {
+        let s = &mut sum[m.body];
+        s.0 = s.0 + *pl;
+        s.1 += r.cross(*pl);
+    }
+    for ((m, r), ql) in markers.iter().zip(arm).zip(q.iter_mut()) {
+        let (b, mob) = (m.body, mobility[m.body]);
+        let v = sum[b].0.scale(mob.inv_mass * rho_body[b]);
+        let w = sum[b].1 * mob.inv_inertia * rho_body[b];
+        *ql = *ql + v + Vec2::new(-w * r.y, w * r.x);
+    }
 }
 
 #[cfg(test)]
@@ -517,5 +633,85 @@ mod tests {
         let c = second.convergence[0];
         assert!(c.converged && c.iterations == 0, "{c:?}");
         assert!(c.residual <= 1e-5 * stream.norm(), "{c:?}");
+    }
+
+    /// Conjugate gradients with the Peskin kernel.
+    fn cg(tolerance: f64, max_iterations: u32) -> ForcingConfig {
+        let relaxation = Relaxation::ConjugateGradient;
+        ForcingConfig { kernel: DeltaKernel::Peskin4, tolerance, max_iterations, relaxation }
+    }
+
+    #[test]
+    fn a_free_ring_gives_way_as_its_mobility_says_and_the_solve_still_meets_it() {
+        // A ring predicted to move at q̂ = (0.01, 0) with spin 0.002, in fluid at rest, with the
+        // mobility of a light disk: the solution's force must slow the body exactly as its
+        // mobility says (q = q̂ − m⁻¹ ρ̄ Rᵀ h, the force on the fluid 2ρ Rᵀ h), and the fluid at
+        // the markers must move with that q, not with q̂.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let (r, n) = (8.0, 51);
+        let centre = Vec2::new(32.3, 31.8);
+        let (v, w) = (Vec2::new(0.01, 0.0), 0.002);
+        let markers: Vec<MarkerState> = ring(n, r, Vec2::ZERO)
+            .into_iter()
+            .map(|m| {
+                let a = m.position - centre;
+                MarkerState { velocity: v + Vec2::new(-w * a.y, w * a.x), ..m }
+            })
+            .collect();
+        let cfg = cg(1e-9, 1000);
+        let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
+        // A disk of ρ_s/ρ_f = 0.1 in lattice units: m = 0.1 π r², J = m r²/2.
+        let m = 0.1 * std::f64::consts::PI * r * r;
+        let mob = [Mobility { inv_mass: 1.0 / m, inv_inertia: 2.0 / (m * r * r) }];
+        let out = solve_coupled(&grid, &cfg, &markers, &[centre], &mob, None, &rest);
+        assert!(out.convergence[0].converged, "{:?}", out.convergence[0]);
+        let q_v = v - out.body_force[0].scale(0.5 * mob[0].inv_mass);
+        let q_w = w - 0.5 * out.body_torque[0] * mob[0].inv_inertia;
+        // The body gave way (a light disk pushing still fluid is slowed, not held at q̂).
+        assert!(q_v.x > 0.0 && q_v.x < 0.9 * v.x, "{q_v:?}");
+        assert!(q_w > 0.0 && q_w < 0.9 * w, "{q_w}");
+        // The corrected fluid at each marker moves with the body's final rigid velocity.
+        let du: HashMap<(usize, usize), Vec2> =
+            out.node_force.iter().map(|(k, f)| (*k, f.scale(0.5))).collect();
+        for m in &markers {
+            let mut u = Vec2::ZERO;
+            grid.for_each_node(cfg.kernel, m.position, |x, y, wt| {
+                u = u + du.get(&(x, y)).copied().unwrap_or(Vec2::ZERO).scale(wt);
+            });
+            let a = m.position - centre;
+            let target = q_v + Vec2::new(-q_w * a.y, q_w * a.x);
+            assert!((u - target).norm() < 1e-7, "{u:?} vs {target:?}");
+        }
+        // Without mobility the same solve holds the ring at q̂ and needs a larger force.
+        let held = solve(&grid, &cfg, &markers, &[centre], &rest);
+        assert!(held.body_force[0].x > out.body_force[0].x);
+    }
+
+    #[test]
+    fn a_start_from_a_previous_solution_reaches_the_same_force_in_fewer_sweeps() {
+        // The ring of the dense-marker case, solved once; a second solve started from the
+        // first one's corrections, with the fluid as the first left it minus its correction
+        // (the same problem), must land on the same force and take almost no sweep.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let markers = ring(79, 12.5, Vec2::new(0.0, -0.005));
+        let centre = [Vec2::new(32.3, 31.8)];
+        let rest = |_: usize, _: usize| (1.0, Vec2::new(0.001, 0.0));
+        let cfg = cg(1e-5, 100);
+        let still = [Mobility::default()];
+        let cold = solve_coupled(&grid, &cfg, &markers, &centre, &still, None, &rest);
+        let start = Some(cold.marker_corrections.as_slice());
+        let warm = solve_coupled(&grid, &cfg, &markers, &centre, &still, start, &rest);
+        assert!(cold.convergence[0].converged && warm.convergence[0].converged);
+        assert!(
+            warm.iterations <= 1 && cold.iterations > 10,
+            "{} {}",
+            warm.iterations,
+            cold.iterations
+        );
+        let (a, b) = (cold.body_force[0], warm.body_force[0]);
+        assert!((a - b).norm() < 1e-4 * a.norm(), "{a:?} vs {b:?}");
+        // Corrections and force agree: F = 2ρ Σ h at uniform density.
+        let sum = cold.marker_corrections.iter().fold(Vec2::ZERO, |s, h| s + *h);
+        assert!((sum.scale(2.0) - a).norm() < 1e-12 * a.norm());
     }
 }

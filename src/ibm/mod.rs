@@ -9,6 +9,9 @@ pub mod markers;
 pub mod transfer;
 
 pub use delta::DeltaKernel;
-pub use forcing::{BodyConvergence, ForcingConfig, ForcingResult, MarkerState, Relaxation, solve};
+pub use forcing::{
+    BodyConvergence, ForcingConfig, ForcingResult, MarkerState, Mobility, Relaxation, solve,
+    solve_coupled,
+};
 pub use markers::Markers;
 pub use transfer::{Grid, interpolate, spread};

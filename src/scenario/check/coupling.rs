@@ -4,13 +4,14 @@
 
 use serde_json::json;
 
-use crate::coupling::{Coupling, IbmConfig, InternalMass};
+use crate::coupling::{Coupling, IbmConfig, InternalMass, ParticleUpdate};
 use crate::dem::Disk;
 use crate::ibm::{DeltaKernel, ForcingConfig, Relaxation};
 use crate::imb::Weighting;
 use crate::scenario::issue::Collector;
 use crate::scenario::schema::{
-    CouplingMethodSpec, CouplingSpec, InternalMassSpec, KernelSpec, RelaxationSpec, WeightingSpec,
+    CouplingMethodSpec, CouplingSpec, InternalMassSpec, KernelSpec, ParticleUpdateSpec,
+    RelaxationSpec, WeightingSpec,
 };
 
 /// IBM settings before the markers of each disk are counted.
@@ -19,6 +20,7 @@ pub(super) struct IbmSettings {
     markers: Option<usize>,
     forcing: ForcingConfig,
     internal: InternalMass,
+    update: ParticleUpdate,
     /// Lattice spacings inside the surface (0 to ½).
     retraction: f64,
 }
@@ -52,7 +54,32 @@ pub(super) fn ibm_settings(c: &mut Collector, cp: &CouplingSpec) -> Option<IbmSe
             "0 ≤ retraction ≤ 0.5 (lattice spacings)",
         );
     }
+    // The implicit update is a term of the conjugate-gradient system; the fixed-point
+    // relaxations would need a step size of their own for it.
+    let update = match (cp.particle_update, cp.relaxation) {
+        (Some(ParticleUpdateSpec::Explicit), _) => ParticleUpdate::Explicit,
+        (None, RelaxationSpec::Cg) | (Some(ParticleUpdateSpec::Implicit), RelaxationSpec::Cg) => {
+            ParticleUpdate::Implicit
+        }
+        (None, _) => ParticleUpdate::Explicit,
+        (Some(ParticleUpdateSpec::Implicit), r) => {
+            c.error(
+                "/coupling/particle_update",
+                format!(
+                    "the implicit update needs relaxation = \"cg\" (here \"{}\")",
+                    match r {
+                        RelaxationSpec::Jacobi => "jacobi",
+                        _ => "none",
+                    }
+                ),
+                json!("implicit"),
+                "\"explicit\" with relaxation \"jacobi\" or \"none\"; \"implicit\" or \"explicit\" with \"cg\"",
+            );
+            ParticleUpdate::Explicit
+        }
+    };
     Some(IbmSettings {
+        update,
         markers: cp.markers,
         forcing: ForcingConfig {
             kernel: match cp.kernel {
@@ -139,6 +166,7 @@ pub(super) fn coupling(
             markers,
             forcing: s.forcing,
             internal: s.internal,
+            update: s.update,
             retraction: s.retraction,
         }),
         None => Coupling::Imb {

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 pub use particles::{
     ContactSpec, CouplingMethodSpec, CouplingSpec, InternalMassSpec, KernelSpec, ParticleSpec,
-    RelaxationSpec, WeightingSpec,
+    ParticleUpdateSpec, RelaxationSpec, WeightingSpec,
 };
 
 /// Current scenario format version.

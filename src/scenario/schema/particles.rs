@@ -95,6 +95,12 @@ pub struct CouplingSpec {
     /// paper's).
     #[serde(default)]
     pub relaxation: RelaxationSpec,
+    /// When an IBM particle's velocity answers its markers' force: `implicit`, inside the
+    /// forcing solve (light and neutrally buoyant disks stay stable: tested from ρ_s/ρ_f = 0.1;
+    /// needs `relaxation = "cg"`), or `explicit`, a step late (the seed paper's; such disks run
+    /// away). Default `implicit` with `cg`, `explicit` with `jacobi` and `none`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particle_update: Option<ParticleUpdateSpec>,
     /// IBM markers placed this many lattice spacings inside the disk's surface, so the diffuse
     /// interface's hydrodynamic radius comes closer to the true one (Breugem 2012 suggests
     /// 0.3 for multi-direct forcing); 0 to 0.5, default 0.3, chosen by measurement
@@ -102,6 +108,16 @@ pub struct CouplingSpec {
     /// resolution and keeps the settling disk within 1.4 % of Wan & Turek from D/h = 12.5 on).
     #[serde(default = "default_retraction")]
     pub retraction: f64,
+}
+
+/// When an IBM particle's velocity answers its markers' force.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ParticleUpdateSpec {
+    /// Inside the forcing solve.
+    Implicit,
+    /// After it, a step late.
+    Explicit,
 }
 
 /// Scaling of the IBM corrections.
@@ -129,6 +145,7 @@ impl Default for CouplingSpec {
             max_iterations: default_max_iterations(),
             internal_mass: InternalMassSpec::default(),
             relaxation: RelaxationSpec::default(),
+            particle_update: None,
             retraction: default_retraction(),
         }
     }
