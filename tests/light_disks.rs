@@ -11,7 +11,7 @@
 //! spin decays to 5e-6 of its start (measured). The test allows 1e-4 of `U_f`, for the
 //! transient left after ten of the box's slowest viscous decay times and the disk's area as the
 //! cells' solid fractions sum it, and a spin below 1e-4 of the initial one. Densities 0.1, 0.5
-//! and 1 × the fluid's, where the seed paper's explicit particle update runs away within 25
+//! and 1 × the fluid's, where the seed paper's explicit particle update runs away within 15
 //! steps (at D/h = 6; at D/h = 12 it holds at ρ_s/ρ_f = 1 and runs away below).
 
 use slurry::coupling::{NullObserver, ParticleError, RunStatus};
@@ -23,7 +23,9 @@ const U: f64 = 0.001;
 const R: f64 = 0.0006;
 const OMEGA: f64 = 1.6;
 
-fn scene(density: f64, update: &str, spacing: f64, duration: f64) -> String {
+/// The scene, run for 6 s: with ν = 1e-6 m²/s in the 4.8 mm box the slowest viscous mode
+/// decays as exp(−ν (2π/L)² t), 0.58 s, so 6 s is ten of those.
+fn scene(density: f64, update: &str, spacing: f64) -> String {
     format!(
         r#"{{
   "version": 1,
@@ -39,7 +41,7 @@ fn scene(density: f64, update: &str, spacing: f64, duration: f64) -> String {
     "density": 1000.0, "viscosity": 1e-6, "collision": "trt",
     "initial": {{ "type": "uniform", "velocity": [{U}, 0.0] }}
   }},
-  "time": {{ "tau": 0.8, "duration": {duration} }},
+  "time": {{ "tau": 0.8, "duration": 6.0 }},
   "particles": [
     {{ "type": "disk", "position": [0.00243, 0.00237], "radius": {R}, "density": {density},
        "omega": {OMEGA} }}
@@ -53,9 +55,7 @@ fn scene(density: f64, update: &str, spacing: f64, duration: f64) -> String {
 }
 
 fn run(density: f64, update: &str, spacing: f64) -> slurry::coupling::RunReport {
-    // ν = 1e-6 m²/s, box 4.8 mm: the slowest viscous mode decays as exp(−ν (2π/L)² t), 0.58 s;
-    // 6 s is ten of those.
-    let v = scenario::parse_value(&scene(density, update, spacing, 6.0)).expect("json");
+    let v = scenario::parse_value(&scene(density, update, spacing)).expect("json");
     let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
     let mut sim = valid.build().expect("build");
     sim.run(&mut NullObserver)
@@ -90,7 +90,7 @@ fn a_free_disk_of_any_density_ends_at_the_stream_speed_momentum_allows() {
 fn the_explicit_update_runs_away_with_a_neutrally_buoyant_disk() {
     // The same scene at D/h = 6 with the seed paper's explicit update: the disk's answer to
     // the fluid lags a step and overshoots, and the run stops as a runaway, naming the cure
-    // (measured: at step 2, 17 and 14 for ρ_s/ρ_f = 0.1, 0.5, 1).
+    // (measured: at step 1, 4 and 14 for ρ_s/ρ_f = 0.1, 0.5, 1).
     for ratio in [0.1, 0.5, 1.0] {
         let report = run(1000.0 * ratio, "explicit", 0.0002);
         match &report.status {

@@ -30,7 +30,7 @@
 //! Tschisgale, Kempe & Fröhlich (2018), here solved inside the forcing iteration (tested from
 //! ρ_s/ρ_f = 0.1, `tests/light_disks.rs`).
 
-use crate::dem::ParticleSet;
+use crate::dem::{DemSolver, ParticleSet};
 use crate::ibm::{
     BodyConvergence, ForcingConfig, Grid, MarkerState, Markers, Mobility, solve_coupled,
 };
@@ -84,8 +84,10 @@ pub struct IbmCoupling {
     previous_streamed: Option<Vec<(Vec2, f64)>>,
     /// Covered cells `(x, y, ε, offset from the centre)` of each fixed particle, computed once.
     fixed_cells: Vec<Option<Vec<CoveredCell>>>,
-    /// Marker force and torque of the step before the current one.
-    last_marker: Option<(Vec<Vec2>, Vec<f64>)>,
+    /// Marker force and torque of the step before the current one; zero before the first
+    /// step (nothing forced the fluid before it, so the particle and the fluid, whose momentum
+    /// changes by the mean of two consecutive forces, exchange the same momentum every step).
+    last_marker: (Vec<Vec2>, Vec<f64>),
     /// Marker force on the fluid per particle at the last step.
     pub(crate) marker_force: Vec<Vec2>,
     pub(crate) marker_torque: Vec<f64>,
@@ -122,7 +124,7 @@ impl IbmCoupling {
             previous: None,
             previous_streamed: None,
             fixed_cells: vec![None; n],
-            last_marker: None,
+            last_marker: (vec![Vec2::ZERO; n], vec![0.0; n]),
             marker_force: vec![Vec2::ZERO; n],
             marker_torque: vec![0.0; n],
             convergence: vec![BodyConvergence::default(); n],
@@ -168,44 +170,30 @@ impl IbmCoupling {
         (out, centres)
     }
 
-    /// Stages 1–2: the predicted velocities, markers, forcing solve, the force field for the
-    /// coming fluid step, and the particles' hydrodynamic force. `load` is each particle's
-    /// other force and torque over the step (SI: N/m, N·m/m; buoyant weight, last contacts).
-    pub(crate) fn force(
-        &mut self,
-        p: &ParticleSet,
-        fluid: &mut Fluid,
-        units: &UnitSystem,
-        load: &[(Vec2, f64)],
-    ) {
+    /// Stages 1–2: the predicted velocities, markers, forcing solve, and the force field for
+    /// the coming fluid step. The prediction reads each particle's other loads from `dem`
+    /// (buoyant weight, last contacts, damping).
+    pub(crate) fn force(&mut self, dem: &DemSolver, fluid: &mut Fluid, units: &UnitSystem) {
+        let p = dem.particles();
         let (h, dt) = (units.h, units.dt);
         let n = p.len();
-        let implicit = self.update == ParticleUpdate::Implicit;
+        // A scene of fixed disks has nothing to predict.
+        let implicit = self.update == ParticleUpdate::Implicit && (0..n).any(|i| !p.is_fixed(i));
         if self.previous.is_none() {
             // Before any forcing, the momentum is the streamed one.
-            let start = self.internal_integrals(p, fluid, h, dt, Moment::Streamed);
-            self.previous = Some(start.iter().map(|s| (s.momentum, s.angular)).collect());
-            // Nothing forced the fluid before the first step: Fⁿ = 0, so that the particle and
-            // the fluid exchange the same momentum, step by step (the fluid's changes by the
-            // mean of two consecutive forces).
-            self.last_marker = Some((vec![Vec2::ZERO; n], vec![0.0; n]));
+            self.previous = Some(self.internal_integrals(p, fluid, h, dt, Moment::Streamed));
         }
-        let streamed = if implicit {
-            self.internal_integrals(p, fluid, h, dt, Moment::Streamed)
+        // `I* − I*ⁿ` against the last step's streamed integrals: the internal change with the
+        // last step's deposit (what its force put inside the disk) counted again, as this
+        // step's will be after the fluid step (first step: against the integrals after
+        // forcing).
+        let (streamed, before) = if implicit {
+            let now = self.internal_integrals(p, fluid, h, dt, Moment::Streamed);
+            let last = self.previous_streamed.replace(now.clone());
+            (now, last.or_else(|| self.previous.clone()).unwrap_or_default())
         } else {
-            Vec::new()
+            (Vec::new(), Vec::new())
         };
-        // The last step's streamed integrals: `I* − I*ⁿ` is the internal change with the last
-        // step's deposit (what its force put inside the disk) counted again, as this step's
-        // will be after the fluid step (first step: against the integrals after forcing).
-        let before = match self.previous_streamed.take() {
-            Some(s) if implicit => s,
-            _ => self.previous.clone().unwrap_or_default(),
-        };
-        if implicit {
-            self.previous_streamed =
-                Some(streamed.iter().map(|s| (s.momentum, s.angular)).collect());
-        }
         // Lattice masses: m / (ρ₀ h²), J / (ρ₀ h⁴) per unit depth.
         let fscale = units.force_per_depth_to_si(1.0);
         let mut q = Vec::with_capacity(n);
@@ -219,14 +207,10 @@ impl IbmCoupling {
             }
             let m = p.mass(i) / (units.rho0 * h * h);
             let j = p.inertia(i) / (units.rho0 * h.powi(4));
-            let (lf, lt) = load[i];
-            let (mut f, mut t) = (lf.scale(1.0 / fscale), lt / (fscale * h));
-            f = f + (streamed[i].momentum - before[i].0);
-            t += streamed[i].angular - before[i].1;
-            if let Some((pf, pt)) = &self.last_marker {
-                f = f - pf[i].scale(0.5);
-                t -= 0.5 * pt[i];
-            }
+            let (lf, lt) = dem.load(i);
+            let (pf, pt) = (self.last_marker.0[i], self.last_marker.1[i]);
+            let f = lf.scale(1.0 / fscale) + (streamed[i].0 - before[i].0) - pf.scale(0.5);
+            let t = lt / (fscale * h) + (streamed[i].1 - before[i].1) - 0.5 * pt;
             q.push((v + f.scale(1.0 / m), w + t / j));
             // The particle answers to half of this step's force: it sees the mean of two steps.
             // The part of that force the markers' kernels put inside the disk (0.6 of the force
@@ -246,12 +230,12 @@ impl IbmCoupling {
         // The corrections of two steps back start the solve: the force alternates with a
         // period of two steps (see `hydro`), so those are nearer this step's than the last's.
         let start = self.corrections.front().map(Vec::as_slice);
-        let result =
+        let mut result =
             solve_coupled(&self.grid, &self.cfg, &markers, &centres, &mobility, start, &moments);
         if self.corrections.len() == 2 {
             self.corrections.pop_front();
         }
-        self.corrections.push_back(result.marker_corrections.clone());
+        self.corrections.push_back(std::mem::take(&mut result.marker_corrections));
         for &(x, y) in &self.forced {
             let (fx, fy) = fluid.field_force(x, y);
             fluid.add_field_force(x, y, -fx, -fy);
@@ -303,7 +287,7 @@ impl IbmCoupling {
         h: f64,
         dt: f64,
         moment: Moment,
-    ) -> Vec<Internal> {
+    ) -> Vec<(Vec2, f64)> {
         use rayon::prelude::*;
         let (nx, ny) = (fluid.params().nx as i64, fluid.params().ny as i64);
         if self.internal == InternalMass::Grid {
@@ -335,7 +319,7 @@ impl IbmCoupling {
                     let w = p.omega(i) * dt;
                     // ∫ r × (ω × r) dA = ω ∫ r² dA = ω π r⁴/2.
                     let angular = w * std::f64::consts::PI * r.powi(4) / 2.0;
-                    Internal { momentum: v.scale(area), angular }
+                    (v.scale(area), angular)
                 }
                 InternalMass::Grid => {
                     let moving;
@@ -353,7 +337,7 @@ impl IbmCoupling {
                         m = m + j.scale(eps);
                         l += eps * r.cross(j);
                     }
-                    Internal { momentum: m, angular: l }
+                    (m, l)
                 }
             })
             .collect()
@@ -370,11 +354,7 @@ impl IbmCoupling {
         force: &mut [Vec2],
         torque: &mut [f64],
     ) {
-        let now: Vec<(Vec2, f64)> = self
-            .internal_integrals(p, fluid, h, dt, Moment::Current)
-            .iter()
-            .map(|s| (s.momentum, s.angular))
-            .collect();
+        let now = self.internal_integrals(p, fluid, h, dt, Moment::Current);
         let before = self.previous.replace(now.clone()).unwrap_or_else(|| now.clone());
         // The marker force alternates with a period of two steps: the correction sets the
         // half-force velocity `(j + F/2)/ρ` to the marker velocity, and the other half of `F`
@@ -382,10 +362,10 @@ impl IbmCoupling {
         // (`F_{n+1} ≈ 2ρ ΔU − F_n` for a steady body). The physical drag is the mean of two
         // consecutive steps; the particle sees that mean (the fluid still receives each step's
         // own force).
-        let prev =
-            self.last_marker.replace((self.marker_force.clone(), self.marker_torque.clone()));
-        let zero = (vec![Vec2::ZERO; p.len()], vec![0.0; p.len()]);
-        let (pf, pt) = prev.as_ref().unwrap_or(&zero);
+        let (pf, pt) = std::mem::replace(
+            &mut self.last_marker,
+            (self.marker_force.clone(), self.marker_torque.clone()),
+        );
         for i in 0..p.len() {
             let (m1, l1) = now[i];
             let (m0, l0) = before[i];
@@ -404,11 +384,4 @@ enum Moment {
     Streamed,
     /// The momentum after forcing, `ρu = j + F/2` (after the fluid step).
     Current,
-}
-
-/// One particle's internal integrals (lattice units).
-#[derive(Clone, Copy, Debug)]
-struct Internal {
-    momentum: Vec2,
-    angular: f64,
 }

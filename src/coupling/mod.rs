@@ -579,10 +579,7 @@ impl Simulation {
                 }
             }
             Method::Ibm(ibm) => {
-                let dem = &pp.dem;
-                let load: Vec<(Vec2, f64)> =
-                    (0..dem.particles().len()).map(|i| dem.load(i)).collect();
-                ibm.force(dem.particles(), &mut self.fluid, &self.units, &load);
+                ibm.force(&pp.dem, &mut self.fluid, &self.units);
                 // A slip of the order of the lattice speed means the iteration ran away.
                 if let Some((k, c)) = ibm
                     .convergence

@@ -102,17 +102,16 @@ pub struct ForcingResult {
 }
 
 /// How a body's rigid velocity answers the force its markers exert within the step (lattice
-/// units): the target velocity of the markers is `R_l (q̂ − c m⁻¹ Σ_k R_kᵀ ρ̄ h_k)`, `q = (V, ω)`,
-/// `R_l q = V + ω × (X_l − X_c)`, so a light body gives way as the fluid is pushed, inside the
-/// same solve. Zero for fixed bodies and for the explicit update (the seed paper's: the target
-/// is the velocity at the start of the step).
+/// units): the target velocity of the markers is `R_l (q̂ − m⁻¹ Σ_k R_kᵀ ρ̄ h_k)`, `q = (V, ω)`,
+/// `R_l q = V + ω × (X_l − X_c)`, that is `q̂ − ½ m⁻¹ F` with `F = 2ρ Σ Rᵀ h` the step's force
+/// on the fluid (the body sees the mean of two steps' forces), so a light body gives way as
+/// the fluid is pushed, inside the same solve. Zero for fixed bodies and for the explicit
+/// update (the seed paper's: the target is the velocity at the start of the step).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Mobility {
-    /// `c / m` (lattice units: mass per unit depth in `ρ₀ h²`), with `c` the share of this
-    /// step's force the body's update takes (1 when it sees the mean of two steps, 2 when this
-    /// step's alone).
+    /// `1 / m` (lattice units: mass per unit depth in `ρ₀ h²`).
     pub inv_mass: f64,
-    /// `c / J` (moment of inertia per unit depth in `ρ₀ h⁴`).
+    /// `1 / J` (moment of inertia per unit depth in `ρ₀ h⁴`).
     pub inv_inertia: f64,
 }
 
@@ -133,7 +132,7 @@ pub fn solve(
 /// Runs the iteration with each body's velocity an unknown of the same solve, answering its
 /// markers' force through `mobility` (one a body; see [`Mobility`]): the marker velocities in
 /// `markers` are those of the predicted `q̂`. The system stays symmetric positive
-/// (semi-)definite, `(M + R c m⁻¹ ρ̄ Rᵀ) h = R q̂ − D u*`, so conjugate gradients solve it as
+/// (semi-)definite, `(M + R m⁻¹ ρ̄ Rᵀ) h = R q̂ − D u*`, so conjugate gradients solve it as
 /// they solve `M h = δU`: the implicit particle–fluid momentum exchange that keeps light and
 /// neutrally buoyant bodies stable (the strong coupling of Tschisgale, Kempe & Fröhlich 2018,
 /// J. Comput. Phys. 339; here inside the multi-direct forcing solve rather than by their
@@ -311,6 +310,35 @@ struct CgState {
     h: Vec<Vec2>,
 }
 
+impl CgState {
+    /// Applies the corrections `alpha p` (spread onto the nodes as `du = E p`): the nodes'
+    /// velocities and forces, the bodies' forces and torques (levers `arm`), the markers'
+    /// corrections.
+    #[allow(clippy::too_many_arguments)] // the layouts the update touches, each its own slice
+    fn apply(
+        &mut self,
+        markers: &[MarkerState],
+        arm: &[Vec2],
+        rho: &[f64],
+        rho_l: &[f64],
+        du: &[Vec2],
+        p: &[Vec2],
+        alpha: f64,
+    ) {
+        for k in 0..du.len() {
+            let d = du[k].scale(alpha);
+            self.u[k] = self.u[k] + d;
+            self.force[k] = self.force[k] + d.scale(2.0 * rho[k]);
+        }
+        for (l, m) in markers.iter().enumerate() {
+            let fl = p[l].scale(2.0 * rho_l[l] * alpha);
+            self.body_force[m.body] = self.body_force[m.body] + fl;
+            self.body_torque[m.body] += arm[l].cross(fl);
+            self.h[l] = self.h[l] + p[l].scale(alpha);
+        }
+    }
+}
+
 /// Interpolates `u` at every marker (a gather, parallel over markers).
 fn interpolate_all(stencils: &[Vec<(usize, f64)>], u: &[Vec2]) -> Vec<Vec2> {
     let one = |st: &Vec<(usize, f64)>| st.iter().fold(Vec2::ZERO, |a, &(k, w)| a + u[k].scale(w));
@@ -365,16 +393,7 @@ fn conjugate_gradient(
     let mut answer = vec![Vec2::ZERO; markers.len()];
     if let Some(h0) = start {
         spread_all(stencils, h0, &mut du);
-        for k in 0..du.len() {
-            st.u[k] = st.u[k] + du[k];
-            st.force[k] = st.force[k] + du[k].scale(2.0 * rho[k]);
-        }
-        for (l, m) in markers.iter().enumerate() {
-            let fl = h0[l].scale(2.0 * rho_l[l]);
-            st.body_force[m.body] = st.body_force[m.body] + fl;
-            st.body_torque[m.body] += arm[l].cross(fl);
-        }
-        st.h.copy_from_slice(h0);
+        st.apply(markers, &arm, rho, &rho_l, &du, h0, 1.0);
         if coupled {
             rigid_response(markers, &arm, mobility, &rho_body, h0, &mut answer);
         }
@@ -406,17 +425,9 @@ fn conjugate_gradient(
             break; // p in the null space of M: nothing more to correct
         }
         let alpha = rr / pq;
-        for k in 0..du.len() {
-            let d = du[k].scale(alpha);
-            st.u[k] = st.u[k] + d;
-            st.force[k] = st.force[k] + d.scale(2.0 * rho[k]);
-        }
-        for (l, m) in markers.iter().enumerate() {
-            let fl = p[l].scale(2.0 * rho_l[l] * alpha);
-            st.body_force[m.body] = st.body_force[m.body] + fl;
-            st.body_torque[m.body] += arm[l].cross(fl);
-            st.h[l] = st.h[l] + p[l].scale(alpha);
-            r[l] = r[l] - q[l].scale(alpha);
+        st.apply(markers, &arm, rho, &rho_l, &du, &p, alpha);
+        for (rl, ql) in r.iter_mut().zip(&q) {
+            *rl = *rl - ql.scale(alpha);
         }
         let rr_new = dot(&r, &r);
         let beta = rr_new / rr;
@@ -431,7 +442,7 @@ fn conjugate_gradient(
     iterations
 }
 
-/// Adds the bodies' rigid answer to the marker values `p` onto `q`: `q_l += R_l c m⁻¹ ρ̄ Σ_k
+/// Adds the bodies' rigid answer to the marker values `p` onto `q`: `q_l += R_l m⁻¹ ρ̄ Σ_k
 /// R_kᵀ p_k` over the markers `k` of `l`'s body, `Rᵀ p = (Σ p, Σ (X − X_c) × p)`.
 fn rigid_response(
     markers: &[MarkerState],
