@@ -336,6 +336,8 @@ pub struct ParticleReport {
     pub count: usize,
     /// DEM sub-steps per fluid step.
     pub substeps: u32,
+    /// Fluid steps whose DEM searched contacts every sub-step ([`DemSolver::full_search_steps`]).
+    pub full_search_steps: u64,
     /// Lattice cells covered at the last step.
     pub covered_cells: usize,
     /// IBM iteration statistics (IBM runs only).
@@ -378,6 +380,7 @@ impl ParticlePhase {
         ParticleReport {
             count: p.len(),
             substeps: self.substeps,
+            full_search_steps: self.dem.full_search_steps(),
             covered_cells: self.covered_cells(),
             ibm: match &self.method {
                 Method::Ibm(ibm) => Some(IbmReport {

@@ -6,6 +6,7 @@
 //! solver knows nothing of the fluid: hydrodynamic forces arrive as plain slices.
 
 pub mod contact;
+pub mod fill;
 pub mod neighbors;
 pub mod particles;
 
@@ -86,8 +87,18 @@ pub struct DemSolver {
     forces_ready: bool,
     /// Scratch: velocities at the start of the current sub-step.
     start_velocity: Vec<Vec2>,
+    /// Scratch: velocities extrapolated to the end of the sub-step.
+    end_velocity: Vec<Vec2>,
+    /// Scratch: positions at the start of the fluid step.
+    step_start: Vec<Vec2>,
+    /// The particles at the start of the fluid step, to go back to.
+    saved: ParticleSet,
     /// Deepest overlap seen so far, as a fraction of the smaller radius.
     deepest_overlap: f64,
+    /// Fluid steps redone with a search every sub-step.
+    full_search_steps: u64,
+    /// Scale of the contact skin (1; the tests shrink it to exercise the redone steps).
+    skin_scale: f64,
 }
 
 /// Key offset for wall contacts in the history map.
@@ -105,7 +116,12 @@ impl DemSolver {
             time: 0.0,
             forces_ready: false,
             start_velocity: Vec::new(),
+            end_velocity: Vec::new(),
+            step_start: Vec::new(),
+            saved: ParticleSet::default(),
             deepest_overlap: 0.0,
+            full_search_steps: 0,
+            skin_scale: 1.0,
         }
     }
 
@@ -164,6 +180,18 @@ impl DemSolver {
 
     /// Advances by `dt` [s] in `n` velocity-Verlet sub-steps with the hydrodynamic force and
     /// torque per particle held fixed (N/m, N·m/m).
+    ///
+    /// The contact candidates are found once for the whole step: every pair (and wall) closer
+    /// than a skin `s` at its start, `s` four times the farthest any disk would travel in `dt`
+    /// under its present velocity and load (Verlet lists; Allen & Tildesley 1987, §5.3.1).
+    /// While no disk has moved more than `s/2` from where the step began, no other pair can
+    /// touch. The disks of no candidate pair or wall fly free: each takes its `n` sub-steps on
+    /// its own, in parallel, with no contact search; the others sub-step together over the
+    /// candidates. Every disk goes through the same arithmetic as with a search every
+    /// sub-step, so the result is the same bit for bit. A disk that outruns the bound (a
+    /// collision that speeds it up more than the estimate allows) sends the step back to its
+    /// start, to be redone with a search every sub-step ([`DemSolver::full_search_steps`]
+    /// counts those).
     pub fn advance(
         &mut self,
         dt: f64,
@@ -171,44 +199,280 @@ impl DemSolver {
         hydro_force: &[Vec2],
         hydro_torque: &[f64],
     ) -> Result<(), DemError> {
-        let h = dt / n.max(1) as f64;
-        for _ in 0..n.max(1) {
-            self.substep(h, hydro_force, hydro_torque)?;
+        let n = n.max(1);
+        let h = dt / n as f64;
+        self.prepare()?;
+        let skin = self.skin(dt, hydro_force);
+        let mut contacts = self.candidates(skin);
+        self.saved.copy_from(&self.particles);
+        let (time, deepest) = (self.time, self.deepest_overlap);
+        self.step_start.clone_from(&self.particles.position);
+        let bound = 0.5 * skin;
+        let mut ok = self.free_flight(&contacts.active, n, h, hydro_force, hydro_torque, bound)?;
+        for _ in 0..n {
+            if !ok {
+                break;
+            }
+            ok = self.substep_with(h, hydro_force, hydro_torque, &mut contacts, Some(bound))?;
         }
+        if !ok {
+            // Back to the step's start, and every sub-step searched.
+            self.particles.copy_from(&self.saved);
+            (self.time, self.deepest_overlap) = (time, deepest);
+            self.full_search_steps += 1;
+            for _ in 0..n {
+                self.substep(h, hydro_force, hydro_torque)?;
+            }
+            return Ok(());
+        }
+        self.history = contacts.into_history(&self.particles);
         Ok(())
+    }
+
+    /// Fluid steps whose DEM sub-steps had to search for contacts every sub-step, because a
+    /// disk moved farther than the step's contact skin allowed (see [`DemSolver::advance`]).
+    pub fn full_search_steps(&self) -> u64 {
+        self.full_search_steps
     }
 
     /// One velocity-Verlet step of `h` [s]: half kick, drift, forces, half kick. The contact
     /// dashpots see the velocity extrapolated to the end of the step, `2 v_{n+½} − v_n`, which
     /// removes most of the O(h) lag of a half-step velocity: with 50 steps per contact the
     /// realised restitution is within 0.2 %, 1.3 % and 0.8 % of e = 0.9, 0.5, 0.1 (2.3 % low at
-    /// e = 0.1 without it); with 20 steps, 0.5 %, 2.5 % and 6.6 %.
+    /// e = 0.1 without it); with 20 steps, 0.5 %, 2.5 % and 6.6 %. Contacts are searched
+    /// among all disks.
     pub fn substep(
         &mut self,
         h: f64,
         hydro_force: &[Vec2],
         hydro_torque: &[f64],
     ) -> Result<(), DemError> {
+        self.prepare()?;
+        // The search happens after the drift, on the positions the forces are computed at.
+        let mut contacts =
+            Contacts { active: (0..self.particles.len()).collect(), ..Contacts::default() };
+        let stepped = self.substep_with(h, hydro_force, hydro_torque, &mut contacts, None)?;
+        debug_assert!(stepped);
+        Ok(())
+    }
+
+    /// The initial contact forces, once.
+    fn prepare(&mut self) -> Result<(), DemError> {
         if !self.forces_ready {
-            self.compute_forces(0.0)?;
+            let mut contacts = self.candidates(0.0);
+            self.compute_forces(0.0, &mut contacts)?;
+            self.history = contacts.into_history(&self.particles);
             self.forces_ready = true;
         }
-        self.start_velocity.clone_from(&self.particles.velocity);
-        self.kick(0.5 * h, hydro_force, hydro_torque);
-        self.particles.drift(h, self.params.periodic);
-        self.compute_forces(h)?;
-        self.kick(0.5 * h, hydro_force, hydro_torque);
-        self.time += h;
-        for i in 0..self.particles.len() {
-            if !self.particles.is_finite(i) {
-                return Err(DemError::NonFinite { id: self.particles.id(i).0, time: self.time });
-            }
+        let n = self.particles.len();
+        if self.start_velocity.len() != n {
+            self.start_velocity = vec![Vec2::ZERO; n];
+            self.end_velocity = vec![Vec2::ZERO; n];
         }
         Ok(())
     }
 
-    fn kick(&mut self, h: f64, hydro_force: &[Vec2], hydro_torque: &[f64]) {
-        for i in 0..self.particles.len() {
+    /// The contact skin of a step `dt` [s]: four times the largest `|v| dt + ½ |a| dt²` of the
+    /// moving disks (their acceleration under their present load and `hydro_force`), and at
+    /// least 1 % of the smallest radius.
+    fn skin(&self, dt: f64, hydro_force: &[Vec2]) -> f64 {
+        let p = &self.particles;
+        let mut reach = 0.0f64;
+        let mut r_min = f64::INFINITY;
+        for i in 0..p.len() {
+            r_min = r_min.min(p.radius[i]);
+            if p.fixed[i] {
+                continue;
+            }
+            let (fl, _) = load(&self.params, p, i);
+            let f = fl + hydro_force.get(i).copied().unwrap_or(Vec2::ZERO);
+            let a = f.norm() / p.mass(i);
+            reach = reach.max(p.velocity[i].norm() * dt + 0.5 * a * dt * dt);
+        }
+        let s = (4.0 * reach).max(0.01 * r_min) * self.skin_scale;
+        if s.is_finite() { s } else { f64::INFINITY }
+    }
+
+    /// The pairs closer than `skin` [m] (touching or overlapping for 0), with their tangential
+    /// springs from the history, and the disks that take part in them or come within `skin` of
+    /// a wall (every disk for 0).
+    fn candidates(&self, skin: f64) -> Contacts {
+        let p = &self.particles;
+        let n = p.len();
+        let pairs = if skin == 0.0 {
+            self.grid.pairs(&p.position, &p.radius, self.params.periodic)
+        } else {
+            let grown: Vec<f64> = p.radius.iter().map(|r| r + 0.5 * skin).collect();
+            let cell = 2.0 * p.max_radius() + skin;
+            CellList::new(cell).pairs(&p.position, &grown, self.params.periodic)
+        };
+        let xi = pairs
+            .iter()
+            .map(|&(i, j)| self.history.get(&pair_key(p, i, j)).copied().unwrap_or(0.0))
+            .collect();
+        let mut wall_xi = vec![[0.0; 4]; n];
+        for (&(a, b), &x) in self.history.range((0, WALL)..) {
+            // Wall keys are (id, WALL + k); ids are indices at creation.
+            if b >= WALL && (a as usize) < n {
+                wall_xi[a as usize][(b - WALL) as usize] = x;
+            }
+        }
+        let active = if skin == 0.0 {
+            (0..n).collect()
+        } else {
+            let mut near = vec![false; n];
+            for &(i, j) in &pairs {
+                near[i] = true;
+                near[j] = true;
+            }
+            for (i, flag) in near.iter_mut().enumerate() {
+                if !*flag && !p.fixed[i] {
+                    *flag =
+                        !self.params.walls.overlaps(p.position[i], p.radius[i] + skin).is_empty();
+                }
+            }
+            (0..n).filter(|&i| near[i]).collect()
+        };
+        Contacts {
+            touching: vec![false; pairs.len()],
+            pairs,
+            xi,
+            wall_xi,
+            wall_touching: vec![0; n],
+            active,
+        }
+    }
+
+    /// The `n` sub-steps of `h` [s] of every moving disk not in `active` (sorted), each on its
+    /// own and in parallel: no contact can reach it while it stays within `bound` [m] of the
+    /// step's start, which it returns `false` for leaving (the state then half stepped).
+    fn free_flight(
+        &mut self,
+        active: &[usize],
+        n: u32,
+        h: f64,
+        hydro_force: &[Vec2],
+        hydro_torque: &[f64],
+        bound: f64,
+    ) -> Result<bool, DemError> {
+        use rayon::prelude::*;
+        let p = &self.particles;
+        let mut free: Vec<usize> = Vec::with_capacity(p.len() - active.len().min(p.len()));
+        let mut a = active.iter().peekable();
+        for i in 0..p.len() {
+            if a.peek() == Some(&&i) {
+                a.next();
+            } else if !p.fixed[i] {
+                free.push(i);
+            }
+        }
+        if free.is_empty() {
+            return Ok(true);
+        }
+        let (params, periodic) = (&self.params, self.params.periodic);
+        let start = &self.step_start;
+        // Each disk's state through its own sub-steps: the kick, drift, kick of `substep`.
+        let flown: Vec<(Vec2, Vec2, f64, f64, bool)> = free
+            .par_iter()
+            .with_min_len(64)
+            .map(|&i| {
+                let mut one = Flight {
+                    p,
+                    params,
+                    i,
+                    pos: p.position[i],
+                    vel: p.velocity[i],
+                    angle: p.angle[i],
+                    omega: p.omega[i],
+                };
+                let (f_h, t_h) = (
+                    hydro_force.get(i).copied().unwrap_or(Vec2::ZERO),
+                    hydro_torque.get(i).copied().unwrap_or(0.0),
+                );
+                let mut within = true;
+                for _ in 0..n {
+                    one.kick(0.5 * h, f_h, t_h);
+                    one.drift(h, periodic);
+                    if neighbors::separation(start[i], one.pos, periodic).norm() > bound {
+                        within = false;
+                        break;
+                    }
+                    one.kick(0.5 * h, f_h, t_h);
+                }
+                (one.pos, one.vel, one.angle, one.omega, within)
+            })
+            .collect();
+        let p = &mut self.particles;
+        let mut within = true;
+        for (&i, &(pos, vel, angle, omega, ok)) in free.iter().zip(&flown) {
+            (p.position[i], p.velocity[i], p.angle[i], p.omega[i]) = (pos, vel, angle, omega);
+            within &= ok;
+        }
+        if !within {
+            return Ok(false);
+        }
+        for &i in &free {
+            if !p.is_finite(i) {
+                return Err(DemError::NonFinite { id: p.id(i).0, time: self.time + n as f64 * h });
+            }
+        }
+        Ok(true)
+    }
+
+    /// One sub-step of the disks `contacts.active` over the candidate `contacts`. With
+    /// `bound`, it first checks that none of them has moved more than `bound` [m] from the
+    /// step's start and returns `false`, with the state half stepped, when one has; without,
+    /// every disk takes part and the contacts are searched after the drift.
+    fn substep_with(
+        &mut self,
+        h: f64,
+        hydro_force: &[Vec2],
+        hydro_torque: &[f64],
+        contacts: &mut Contacts,
+        bound: Option<f64>,
+    ) -> Result<bool, DemError> {
+        let active = std::mem::take(&mut contacts.active);
+        for &i in &active {
+            self.start_velocity[i] = self.particles.velocity[i];
+        }
+        self.kick(&active, 0.5 * h, hydro_force, hydro_torque);
+        let periodic = self.params.periodic;
+        for &i in &active {
+            self.particles.drift_one(i, h, periodic);
+        }
+        match bound {
+            Some(b) => {
+                let p = &self.particles;
+                let outran = active.iter().any(|&i| {
+                    !p.fixed[i]
+                        && neighbors::separation(self.step_start[i], p.position[i], periodic).norm()
+                            > b
+                });
+                if outran {
+                    return Ok(false);
+                }
+                contacts.active = active;
+            }
+            None => *contacts = self.candidates(0.0),
+        }
+        self.compute_forces(h, contacts)?;
+        if bound.is_none() {
+            self.history = std::mem::take(contacts).into_history(&self.particles);
+        }
+        let active =
+            if bound.is_some() { &contacts.active } else { &(0..self.particles.len()).collect() };
+        self.kick(active, 0.5 * h, hydro_force, hydro_torque);
+        self.time += h;
+        for &i in active {
+            if !self.particles.is_finite(i) {
+                return Err(DemError::NonFinite { id: self.particles.id(i).0, time: self.time });
+            }
+        }
+        Ok(true)
+    }
+
+    fn kick(&mut self, set: &[usize], h: f64, hydro_force: &[Vec2], hydro_torque: &[f64]) {
+        for &i in set {
             if self.particles.fixed[i] {
                 continue;
             }
@@ -231,36 +495,36 @@ impl DemSolver {
         load(&self.params, &self.particles, i)
     }
 
-    /// Contact forces and torques for the current positions, in a fixed pair order; the
-    /// tangential springs stretch by `v_t h`.
-    fn compute_forces(&mut self, h: f64) -> Result<(), DemError> {
+    /// Contact forces and torques for the current positions over the candidate `contacts`, in
+    /// their pair order; the tangential springs stretch by `v_t h`.
+    fn compute_forces(&mut self, h: f64, contacts: &mut Contacts) -> Result<(), DemError> {
         let n_p = self.particles.len();
         let extrapolate = self.start_velocity.len() == n_p && h > 0.0;
-        let vel: Vec<Vec2> = (0..n_p)
-            .map(|i| {
-                let v = self.particles.velocity[i];
-                if extrapolate { v.scale(2.0) - self.start_velocity[i] } else { v }
-            })
-            .collect();
         let p = &mut self.particles;
-        for i in 0..p.len() {
+        if self.end_velocity.len() != n_p {
+            self.end_velocity = vec![Vec2::ZERO; n_p];
+        }
+        for &i in &contacts.active {
+            let v = p.velocity[i];
+            self.end_velocity[i] =
+                if extrapolate { v.scale(2.0) - self.start_velocity[i] } else { v };
             p.contact_force[i] = Vec2::ZERO;
             p.contact_torque[i] = 0.0;
         }
-        let pairs = self.grid.pairs(&p.position, &p.radius, self.params.periodic);
+        let vel = &self.end_velocity;
         let model = &self.params.contact;
         let limit = self.params.max_overlap_fraction;
-        let mut seen = BTreeMap::new();
         let mut deepest = self.deepest_overlap;
-        for (i, j) in pairs {
+        for (c, &(i, j)) in contacts.pairs.iter().enumerate() {
+            contacts.touching[c] = false;
             if p.fixed[i] && p.fixed[j] {
                 continue;
             }
-            let key = (p.id(i).0.min(p.id(j).0), p.id(i).0.max(p.id(j).0));
             let d = neighbors::separation(p.position[i], p.position[j], self.params.periodic);
             let dist = d.norm();
             let overlap = p.radius[i] + p.radius[j] - dist;
             if overlap <= 0.0 {
+                contacts.xi[c] = 0.0;
                 continue;
             }
             let rmin = p.radius[i].min(p.radius[j]);
@@ -285,9 +549,9 @@ impl DemSolver {
             // with the half-step velocity the positions moved with.
             let vn = (vel[j] - vel[i]).dot(n);
             let vt = (p.velocity[j] - p.velocity[i]).dot(t) - (p.omega[i] * li + p.omega[j] * lj);
-            let xi = self.history.get(&key).copied().unwrap_or(0.0);
-            let (fn_mag, ft, xi_new) = model.force(overlap, vn, vt, xi, m_star, h);
-            seen.insert(key, xi_new);
+            let (fn_mag, ft, xi_new) = model.force(overlap, vn, vt, contacts.xi[c], m_star, h);
+            contacts.xi[c] = xi_new;
+            contacts.touching[c] = true;
             let f = n.scale(-fn_mag) + t.scale(ft); // force on i
             p.contact_force[i] = p.contact_force[i] + f;
             p.contact_force[j] = p.contact_force[j] - f;
@@ -295,7 +559,10 @@ impl DemSolver {
             p.contact_torque[j] += lj * ft;
         }
         // Walls.
-        for i in 0..p.len() {
+        for &i in &contacts.active {
+            let old = contacts.wall_xi[i];
+            contacts.wall_xi[i] = [0.0; 4];
+            contacts.wall_touching[i] = 0;
             if p.fixed[i] {
                 continue;
             }
@@ -317,27 +584,108 @@ impl DemSolver {
                 let lever = p.radius[i] - 0.5 * overlap;
                 let vn = -vel[i].dot(n);
                 let vt = -p.velocity[i].dot(t) - p.omega[i] * lever;
-                let key = (p.id(i).0, WALL + k as u32);
-                let xi = self.history.get(&key).copied().unwrap_or(0.0);
-                let (fn_mag, ft, xi_new) = model.force(overlap, vn, vt, xi, p.mass(i), h);
-                seen.insert(key, xi_new);
+                let (fn_mag, ft, xi_new) = model.force(overlap, vn, vt, old[k], p.mass(i), h);
+                contacts.wall_xi[i][k] = xi_new;
+                contacts.wall_touching[i] |= 1 << k;
                 p.contact_force[i] = p.contact_force[i] + n.scale(-fn_mag) + t.scale(ft);
                 p.contact_torque[i] += lever * ft;
             }
         }
-        self.history = seen;
         self.deepest_overlap = deepest;
         Ok(())
+    }
+}
+
+/// History key of the pair `(i, j)`: the smaller id first.
+fn pair_key(p: &ParticleSet, i: usize, j: usize) -> (u32, u32) {
+    let (a, b) = (p.id(i).0, p.id(j).0);
+    (a.min(b), a.max(b))
+}
+
+/// The contact candidates of a step and their tangential springs: pairs in sorted order
+/// (the order contact forces are summed in, whatever the search found), and four walls a disk.
+#[derive(Clone, Debug, Default)]
+struct Contacts {
+    pairs: Vec<(usize, usize)>,
+    /// Tangential spring elongation [m] per pair (0 when apart).
+    xi: Vec<f64>,
+    /// Whether the pair touched at the last force evaluation.
+    touching: Vec<bool>,
+    /// Spring elongation per disk and wall (left, right, bottom, top).
+    wall_xi: Vec<[f64; 4]>,
+    /// Walls touched at the last evaluation, one bit each.
+    wall_touching: Vec<u8>,
+    /// The disks the candidates involve, in increasing order (every disk when searched each
+    /// sub-step).
+    active: Vec<usize>,
+}
+
+/// One disk on its own through a step's sub-steps, with no contact: the arithmetic of
+/// [`DemSolver::substep`]'s kicks and drift, term for term.
+struct Flight<'a> {
+    p: &'a ParticleSet,
+    params: &'a DemParams,
+    i: usize,
+    pos: Vec2,
+    vel: Vec2,
+    angle: f64,
+    omega: f64,
+}
+
+impl Flight<'_> {
+    fn kick(&mut self, h: f64, hydro_force: Vec2, hydro_torque: f64) {
+        let (p, i) = (self.p, self.i);
+        let (fl, tl) = load_at(self.params, p, i, self.vel, self.omega);
+        let f = fl + hydro_force;
+        let t = tl + hydro_torque;
+        self.vel = self.vel + f.scale(h / p.mass(i));
+        self.omega += h * t / p.inertia(i);
+    }
+
+    fn drift(&mut self, h: f64, periodic: [Option<f64>; 2]) {
+        self.pos = particles::drifted(self.pos, self.vel, h, periodic);
+        self.angle += self.omega * h;
+    }
+}
+
+impl Contacts {
+    /// The springs of the contacts that touch, keyed for the next search.
+    fn into_history(self, p: &ParticleSet) -> BTreeMap<(u32, u32), f64> {
+        let mut out = BTreeMap::new();
+        for (c, &(i, j)) in self.pairs.iter().enumerate() {
+            if self.touching[c] {
+                out.insert(pair_key(p, i, j), self.xi[c]);
+            }
+        }
+        for (i, (&bits, xi)) in self.wall_touching.iter().zip(&self.wall_xi).enumerate() {
+            for (k, &x) in xi.iter().enumerate() {
+                if bits & (1 << k) != 0 {
+                    out.insert((p.id(i).0, WALL + k as u32), x);
+                }
+            }
+        }
+        out
     }
 }
 
 /// Contact force, buoyant weight `g (m − ρ_f π r²)` and damping `−α m v` on particle `i`, and
 /// the contact and damping torque.
 fn load(params: &DemParams, p: &ParticleSet, i: usize) -> (Vec2, f64) {
+    load_at(params, p, i, p.velocity[i], p.omega[i])
+}
+
+/// [`load`] with the disk moving at `velocity` and `omega` instead of its stored ones.
+fn load_at(
+    params: &DemParams,
+    p: &ParticleSet,
+    i: usize,
+    velocity: Vec2,
+    omega: f64,
+) -> (Vec2, f64) {
     let m = p.mass(i);
     let alpha = params.global_damping;
     let buoyant = m - params.fluid_density * std::f64::consts::PI * p.radius[i] * p.radius[i];
-    let f = p.contact_force[i] + params.gravity.scale(buoyant) - p.velocity[i].scale(alpha * m);
-    let t = p.contact_torque[i] - alpha * p.inertia(i) * p.omega[i];
+    let f = p.contact_force[i] + params.gravity.scale(buoyant) - velocity.scale(alpha * m);
+    let t = p.contact_torque[i] - alpha * p.inertia(i) * omega;
     (f, t)
 }

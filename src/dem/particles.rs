@@ -151,21 +151,38 @@ impl ParticleSet {
             && self.omega[i].is_finite()
     }
 
-    /// Moves every free disk by `v h` and turns it by `ω h`, wrapping periodic axes.
-    pub(crate) fn drift(&mut self, h: f64, periodic: [Option<f64>; 2]) {
-        for i in 0..self.len() {
-            if self.fixed[i] {
-                continue;
-            }
-            let mut p = self.position[i] + self.velocity[i].scale(h);
-            if let Some(l) = periodic[0] {
-                p.x = p.x.rem_euclid(l);
-            }
-            if let Some(l) = periodic[1] {
-                p.y = p.y.rem_euclid(l);
-            }
-            self.position[i] = p;
-            self.angle[i] += self.omega[i] * h;
-        }
+    /// Makes `self` a copy of `other`, reusing its arrays.
+    pub(crate) fn copy_from(&mut self, other: &ParticleSet) {
+        self.id.clone_from(&other.id);
+        self.radius.clone_from(&other.radius);
+        self.density.clone_from(&other.density);
+        self.position.clone_from(&other.position);
+        self.velocity.clone_from(&other.velocity);
+        self.angle.clone_from(&other.angle);
+        self.omega.clone_from(&other.omega);
+        self.fixed.clone_from(&other.fixed);
+        self.contact_force.clone_from(&other.contact_force);
+        self.contact_torque.clone_from(&other.contact_torque);
     }
+
+    /// Moves disk `i`, unless fixed, by `v h` and turns it by `ω h`, wrapping periodic axes.
+    pub(crate) fn drift_one(&mut self, i: usize, h: f64, periodic: [Option<f64>; 2]) {
+        if self.fixed[i] {
+            return;
+        }
+        self.position[i] = drifted(self.position[i], self.velocity[i], h, periodic);
+        self.angle[i] += self.omega[i] * h;
+    }
+}
+
+/// `p + v h`, wrapped onto periodic axes.
+pub(crate) fn drifted(p: Vec2, v: Vec2, h: f64, periodic: [Option<f64>; 2]) -> Vec2 {
+    let mut p = p + v.scale(h);
+    if let Some(l) = periodic[0] {
+        p.x = p.x.rem_euclid(l);
+    }
+    if let Some(l) = periodic[1] {
+        p.y = p.y.rem_euclid(l);
+    }
+    p
 }

@@ -167,3 +167,75 @@ fn coincident_centres_are_an_error() {
     let mut dem = DemSolver::new(params(0.5, 0.0, WallSet::default()), set);
     assert!(matches!(dem.substep(1e-7, &[], &[]), Err(DemError::OverlapTooDeep { .. })));
 }
+
+/// `count` disks of radius 0.4–0.7 mm placed without overlap in the box `[0, w]²`, moving at
+/// up to `speed` [m/s] and spinning, from a fixed seed.
+fn crowd(count: usize, w: f64, speed: f64, seed: u64) -> ParticleSet {
+    let mut s = seed;
+    let mut rnd = move || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut set = ParticleSet::default();
+    let mut placed: Vec<(Vec2, f64)> = Vec::new();
+    while placed.len() < count {
+        let r = 4e-4 + 3e-4 * rnd();
+        let c = Vec2::new(r + (w - 2.0 * r) * rnd(), r + (w - 2.0 * r) * rnd());
+        if placed.iter().any(|&(q, rq)| (q - c).norm() < r + rq) {
+            continue;
+        }
+        placed.push((c, r));
+        let v = Vec2::new(speed * (2.0 * rnd() - 1.0), speed * (2.0 * rnd() - 1.0));
+        set.push(Disk { radius: r, omega: 50.0 * (2.0 * rnd() - 1.0), ..disk(c.x, c.y, v.x, v.y) });
+    }
+    set
+}
+
+#[test]
+fn contacts_found_once_a_step_give_the_same_motion_bit_for_bit_as_a_search_every_substep() {
+    // 80 disks colliding with each other and the walls (closed box, then periodic in x) under
+    // gravity and a fixed hydrodynamic load, 150 steps of 0.1 ms: the candidate lists of
+    // `advance` against a search every sub-step. With the skin shrunk ten-thousandfold the
+    // disks outrun it and the steps are redone: the same motion again.
+    let w = 0.02;
+    for periodic in [None, Some(w)] {
+        for scale in [1.0, 1e-4] {
+            let walls = WallSet {
+                left: periodic.is_none().then_some(0.0),
+                right: periodic.is_none().then_some(w),
+                bottom: Some(0.0),
+                top: Some(w),
+            };
+            let mut p = params(0.5, 0.3, walls);
+            p.gravity = Vec2::new(0.0, -9.81);
+            p.periodic = [periodic, None];
+            let set = crowd(80, w, 0.3, 5);
+            let hydro: Vec<Vec2> =
+                (0..set.len()).map(|i| Vec2::new(1e-3 * (i % 7) as f64, 2e-3)).collect();
+            let spin: Vec<f64> = (0..set.len()).map(|i| 1e-7 * (i % 3) as f64).collect();
+            let mut fast = DemSolver::new(p.clone(), set.clone());
+            fast.skin_scale = scale;
+            let mut plain = DemSolver::new(p, set);
+            let dt = 1e-4;
+            let n = fast.substeps_for(dt, 50.0);
+            let mut touching = 0;
+            for step in 0..150 {
+                fast.advance(dt, n, &hydro, &spin).expect("advance");
+                for _ in 0..n {
+                    plain.substep(dt / n as f64, &hydro, &spin).expect("substep");
+                }
+                assert_eq!(fast.particles(), plain.particles(), "step {step}, {periodic:?}");
+                assert_eq!(fast.history, plain.history, "step {step}");
+                touching += fast.history.len();
+            }
+            assert_eq!(fast.time(), plain.time());
+            assert_eq!(fast.deepest_overlap(), plain.deepest_overlap());
+            assert!(touching > 50, "too few contacts to tell: {touching}");
+            if scale == 1.0 {
+                assert!(fast.full_search_steps() < 15, "redone {}", fast.full_search_steps());
+            } else {
+                assert!(fast.full_search_steps() > 100, "redone {}", fast.full_search_steps());
+            }
+        }
+    }
+}

@@ -97,6 +97,9 @@ pub struct ParticlesSummary {
     pub count: usize,
     /// DEM sub-steps per fluid step.
     pub substeps: u32,
+    /// Fluid steps whose DEM had to search contacts every sub-step (a disk outran the step's
+    /// contact skin; normally 0).
+    pub full_search_steps: u64,
     /// Lattice cells covered at the last step.
     pub covered_cells: usize,
     /// Largest particle speed seen [m/s].
@@ -214,6 +217,7 @@ impl RunSummary {
             particles: r.particles.as_ref().map(|p| ParticlesSummary {
                 count: p.count,
                 substeps: p.substeps,
+                full_search_steps: p.full_search_steps,
                 covered_cells: p.covered_cells,
                 peak_speed: p.peak_speed,
                 total_hydro_force: [p.total_hydro_force.x, p.total_hydro_force.y],
