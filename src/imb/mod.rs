@@ -61,8 +61,11 @@ impl ImbCoupling {
 
     /// Maps the disks onto the lattice: exact solid fraction `ε` of each covered cell, weight
     /// `B(ε, τ)`, and the rigid-body velocity `V + ω × (x − X)` at the cell centre. A cell
-    /// covered by two disks (at a contact) goes to the one covering more of it.
+    /// covered by two disks (at a contact) goes to the one covering more of it (the first of
+    /// them on a tie). The disks' cells are computed in parallel and merged in disk order, so
+    /// the map does not depend on the thread count.
     pub fn map(&mut self, disks: &DiskGeometry<'_>) {
+        use rayon::prelude::*;
         let nx = self.nx;
         if self.slot.len() != nx * self.ny {
             self.slot = vec![usize::MAX; nx * self.ny];
@@ -72,23 +75,18 @@ impl ImbCoupling {
         }
         self.cells.clear();
         self.owner.clear();
-        let n = disks.centre.len();
-        for k in 0..n {
-            let c = disks.centre[k];
-            let (v, w) = (disks.velocity[k], disks.omega[k]);
-            for_each_covered_cell(c.x, c.y, disks.radius[k], |i, j, eps| {
-                let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
-                let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
-                let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
-                let cell = SolidCell {
-                    x,
-                    y,
-                    weight: self.weighting.weight(eps, self.tau),
-                    velocity: [v.x - w * ry, v.y + w * rx],
-                };
-                match self.slot[y * nx + x] {
+        let this = &*self;
+        let per_disk: Vec<Vec<SolidCell>> = (0..disks.centre.len())
+            .into_par_iter()
+            .with_min_len(8)
+            .map(|k| this.disk_cells(disks, k))
+            .collect();
+        for (k, cells) in per_disk.into_iter().enumerate() {
+            for cell in cells {
+                let at = cell.y * nx + cell.x;
+                match self.slot[at] {
                     usize::MAX => {
-                        self.slot[y * nx + x] = self.cells.len();
+                        self.slot[at] = self.cells.len();
                         self.cells.push(cell);
                         self.owner.push(k);
                     }
@@ -98,8 +96,28 @@ impl ImbCoupling {
                         self.owner[idx] = k;
                     }
                 }
-            });
+            }
         }
+    }
+
+    /// The cells disk `k` covers, row by row.
+    fn disk_cells(&self, disks: &DiskGeometry<'_>, k: usize) -> Vec<SolidCell> {
+        let c = disks.centre[k];
+        let r = disks.radius[k];
+        let (v, w) = (disks.velocity[k], disks.omega[k]);
+        let mut out = Vec::with_capacity((std::f64::consts::PI * (r + 1.5) * (r + 1.5)) as usize);
+        for_each_covered_cell(c.x, c.y, r, |i, j, eps| {
+            let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
+            let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
+            let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
+            out.push(SolidCell {
+                x,
+                y,
+                weight: self.weighting.weight(eps, self.tau),
+                velocity: [v.x - w * ry, v.y + w * rx],
+            });
+        });
+        out
     }
 
     /// Sums the per-cell forces on the solid (`exchange`, in the order of [`Self::cells`]) into a

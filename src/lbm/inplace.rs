@@ -223,7 +223,8 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let stride = a.stride();
     let reads: [usize; Q] = std::array::from_fn(|i| i * stride);
     let writes: [usize; Q] = std::array::from_fn(|i| OPPOSITE[i] * stride);
-    row_chunks(a.as_mut_slice(), row_len, ny).into_par_iter().for_each(|(y0, chunk)| {
+    let ranges = row_ranges(ny, nx, force.covered_rows());
+    row_chunks(a.as_mut_slice(), row_len, &ranges).into_par_iter().for_each(|(y0, chunk)| {
         for (r, row) in chunk.chunks_exact_mut(row_len).enumerate() {
             let base = (y0 + r) * nx;
             let mut planes = PlaneRowsMut::new(row, reads, writes, nx);
@@ -263,7 +264,7 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let idx = |x: usize, y: usize, i: usize| (y * Q + i) * stride + x;
     let ptr = Shared(a.as_mut_slice().as_mut_ptr());
     let periodic_x = edges.periodic_x();
-    let ranges: Vec<_> = row_ranges(ny).collect();
+    let ranges = row_ranges(ny, nx, force.covered_rows());
     ranges.into_par_iter().for_each(|rows| {
         // Rebind so the closure captures the `Send` wrapper, not its raw-pointer field.
         #[allow(clippy::redundant_locals)]

@@ -67,6 +67,12 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     /// Force density on the cell with linear index `y·nx + x`.
     fn at(&self, cell: usize) -> (T, T);
 
+    /// Covered cells per row, where the source has solids (for balancing the rows between
+    /// workers). Default: none.
+    fn covered_rows(&self) -> Option<&[u32]> {
+        None
+    }
+
     /// Whether [`ForceSource::post`] may change a cell (partially saturated cells); kernels
     /// skip the hook, and the copy of the pre-collision populations it needs, when not.
     const SOLIDS: bool = false;
@@ -155,19 +161,53 @@ impl<T: Real> ForceSource<T> for FieldForce<'_, T> {
     }
 }
 
-/// The rows `0..ny` cut into one contiguous range per worker of the current rayon pool, of
-/// sizes differing by at most one row (a static schedule: a sweep's cells all cost the same,
-/// and on a grid of 100 rows blocks of a fixed size leave one worker idle part of the time).
-pub(crate) fn row_ranges(ny: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+/// The rows `0..ny` cut into one contiguous range per worker of the current rayon pool (a
+/// static schedule: on a grid of 100 rows blocks of a fixed size leave one worker idle part of
+/// the time). Without `covered` the ranges differ by at most one row; with the covered cells
+/// per row (rows of `nx` cells), each range holds about the same cost, a covered cell counted
+/// as [`COVERED_CELL_COST`] fluid cells: a scene whose disks crowd one part of the box would
+/// otherwise leave the workers of the other parts waiting. Each cell's update is the same
+/// whichever range holds it, so the result does not depend on the cut.
+pub(crate) fn row_ranges(
+    ny: usize,
+    nx: usize,
+    covered: Option<&[u32]>,
+) -> Vec<std::ops::Range<usize>> {
     let tasks = rayon::current_num_threads().clamp(1, ny.max(1));
-    (0..tasks).map(move |t| t * ny / tasks..(t + 1) * ny / tasks)
+    let Some(covered) = covered.filter(|c| c.len() == ny && tasks > 1) else {
+        return (0..tasks).map(move |t| t * ny / tasks..(t + 1) * ny / tasks).collect();
+    };
+    let cost = |y: usize| nx as f64 + (COVERED_CELL_COST - 1.0) * covered[y] as f64;
+    let total: f64 = (0..ny).map(cost).sum();
+    let mut out = Vec::with_capacity(tasks);
+    let (mut start, mut acc) = (0, 0.0);
+    for y in 0..ny {
+        acc += cost(y);
+        let t = out.len() + 1;
+        // Close range t at the first row whose running cost reaches its share, leaving at
+        // least one row for each range still to come.
+        if t < tasks && acc >= total * t as f64 / tasks as f64 && ny - (y + 1) >= tasks - t {
+            out.push(start..y + 1);
+            start = y + 1;
+        }
+    }
+    out.push(start..ny);
+    out
 }
 
-/// `data`, rows of `row_len` values, split along [`row_ranges`]: each piece with its first row.
-pub(crate) fn row_chunks<T>(data: &mut [T], row_len: usize, ny: usize) -> Vec<(usize, &mut [T])> {
+/// Cost of a covered cell's update in fluid cells (the partially saturated collision after the
+/// fluid's, measured on the moving-disk scenes of `docs/many-particles.md`).
+pub(crate) const COVERED_CELL_COST: f64 = 3.0;
+
+/// `data`, rows of `row_len` values, split along `ranges`: each piece with its first row.
+pub(crate) fn row_chunks<'a, T>(
+    data: &'a mut [T],
+    row_len: usize,
+    ranges: &[std::ops::Range<usize>],
+) -> Vec<(usize, &'a mut [T])> {
     let mut out = Vec::new();
     let mut rest = data;
-    for rows in row_ranges(ny) {
+    for rows in ranges {
         let (head, tail) = std::mem::take(&mut rest).split_at_mut(rows.len() * row_len);
         out.push((rows.start, head));
         rest = tail;
@@ -185,7 +225,8 @@ pub(crate) fn stream_collide<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 ) {
     let ny = src.ny();
     let row_len = dst.row_len();
-    row_chunks(dst.as_mut_slice(), row_len, ny).into_par_iter().for_each(|(y0, chunk)| {
+    let ranges = row_ranges(ny, src.nx(), force.covered_rows());
+    row_chunks(dst.as_mut_slice(), row_len, &ranges).into_par_iter().for_each(|(y0, chunk)| {
         for (k, row) in chunk.chunks_exact_mut(row_len).enumerate() {
             sweep_row(src, row, y0 + k, edges, op, force);
         }

@@ -359,6 +359,10 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         self.map.rows[cell / self.map.nx] > 0
     }
 
+    fn covered_rows(&self) -> Option<&[u32]> {
+        Some(&self.map.rows)
+    }
+
     #[inline(always)]
     fn block<const L: usize>(&self, cell: usize) -> [[T; L]; 2] {
         self.inner.block::<L>(cell)
