@@ -141,7 +141,226 @@ pub fn solve(
 /// gradients begin (a previous step's [`ForcingResult::marker_corrections`]; it costs one
 /// interpolation and spreading more, and saves the sweeps that would rebuild it from zero);
 /// the fixed point does not depend on it.
+///
+/// Bodies whose kernels reach no common node do not interact within the step: the system is
+/// block diagonal, one block per cluster of bodies linked by shared nodes, and each block is
+/// solved on its own, the blocks in parallel (each to its own tolerance, so a cluster that
+/// converges early stops sweeping). One cluster is the whole system, solved as such. The
+/// clusters and their order depend only on the markers, so the result does not depend on the
+/// thread count.
 pub fn solve_coupled(
+    grid: &Grid,
+    cfg: &ForcingConfig,
+    markers: &[MarkerState],
+    centres: &[Vec2],
+    mobility: &[Mobility],
+    start: Option<&[Vec2]>,
+    moments: &(impl Fn(usize, usize) -> (f64, Vec2) + Sync),
+) -> ForcingResult {
+    let clusters = clusters(grid, cfg.kernel, markers, centres.len());
+    if clusters.len() <= 1 {
+        return solve_system(grid, cfg, markers, centres, mobility, start, moments);
+    }
+    let start = start.filter(|s| s.len() == markers.len());
+    // Each body's markers, and its index within its cluster.
+    let mut of_body: Vec<Vec<usize>> = vec![Vec::new(); centres.len()];
+    for (l, m) in markers.iter().enumerate() {
+        of_body[m.body].push(l);
+    }
+    let mut local = vec![0usize; centres.len()];
+    for bodies in &clusters {
+        for (k, &b) in bodies.iter().enumerate() {
+            local[b] = k;
+        }
+    }
+    // Each cluster's markers (their bodies renumbered from zero), body by body.
+    let picked: Vec<Vec<usize>> = clusters
+        .iter()
+        .map(|bodies| bodies.iter().flat_map(|&b| of_body[b].iter().copied()).collect())
+        .collect();
+    let parts: Vec<ForcingResult> = clusters
+        .par_iter()
+        .zip(&picked)
+        .map(|(bodies, picked)| {
+            let ms: Vec<MarkerState> = picked
+                .iter()
+                .map(|&l| MarkerState { body: local[markers[l].body], ..markers[l] })
+                .collect();
+            let cs: Vec<Vec2> = bodies.iter().map(|&b| centres[b]).collect();
+            let mob: Vec<Mobility> = bodies.iter().map(|&b| mobility[b]).collect();
+            let st: Option<Vec<Vec2>> = start.map(|s| picked.iter().map(|&l| s[l]).collect());
+            solve_system(grid, cfg, &ms, &cs, &mob, st.as_deref(), moments)
+        })
+        .collect();
+    let n_bodies = centres.len();
+    let mut out = ForcingResult {
+        body_force: vec![Vec2::ZERO; n_bodies],
+        body_torque: vec![0.0; n_bodies],
+        convergence: vec![BodyConvergence::default(); n_bodies],
+        ..ForcingResult::default()
+    };
+    let mut corrections = vec![Vec2::ZERO; markers.len()];
+    let mut any_corrections = false;
+    for ((bodies, part), picked) in clusters.iter().zip(parts).zip(&picked) {
+        out.node_force.extend(part.node_force);
+        out.iterations = out.iterations.max(part.iterations);
+        for (k, &b) in bodies.iter().enumerate() {
+            out.body_force[b] = part.body_force[k];
+            out.body_torque[b] = part.body_torque[k];
+            out.convergence[b] = part.convergence[k];
+        }
+        if !part.marker_corrections.is_empty() {
+            any_corrections = true;
+            for (&l, c) in picked.iter().zip(part.marker_corrections) {
+                corrections[l] = c;
+            }
+        }
+    }
+    if any_corrections {
+        out.marker_corrections = corrections;
+    }
+    out
+}
+
+/// The bodies in clusters that share no kernel node with one another, each cluster's bodies in
+/// increasing order and the clusters by their first body. Two bodies are joined when the boxes
+/// of nodes their markers' kernels reach overlap (on a periodic axis, overlap across it too):
+/// a box holds every node a body touches, so bodies in different clusters touch none in
+/// common.
+fn clusters(
+    grid: &Grid,
+    kernel: DeltaKernel,
+    markers: &[MarkerState],
+    n_bodies: usize,
+) -> Vec<Vec<usize>> {
+    if n_bodies <= 1 {
+        return vec![(0..n_bodies).collect()];
+    }
+    // Node boxes `[lo, hi)` per body and axis, in unwrapped node indices.
+    let w = kernel.width() as i64;
+    let mut lo = vec![[i64::MAX; 2]; n_bodies];
+    let mut hi = vec![[i64::MIN; 2]; n_bodies];
+    for m in markers {
+        let first = [kernel.stencil(m.position.x - 0.5).0, kernel.stencil(m.position.y - 0.5).0];
+        for a in 0..2 {
+            lo[m.body][a] = lo[m.body][a].min(first[a]);
+            hi[m.body][a] = hi[m.body][a].max(first[a] + w);
+        }
+    }
+    let len = [grid.nx as i64, grid.ny as i64];
+    let overlap = |a: usize, b: usize| {
+        (0..2).all(|ax| {
+            let shifts: &[i64] = if grid.periodic[ax] { &[-1, 0, 1] } else { &[0] };
+            // A box as long as the period touches everything along it.
+            let whole = grid.periodic[ax]
+                && (hi[a][ax] - lo[a][ax] >= len[ax] || hi[b][ax] - lo[b][ax] >= len[ax]);
+            whole
+                || shifts.iter().any(|k| {
+                    lo[a][ax] < hi[b][ax] + k * len[ax] && lo[b][ax] + k * len[ax] < hi[a][ax]
+                })
+        })
+    };
+    // Union–find over the pairs whose boxes share a bin (a bin is as wide as the widest box,
+    // so overlapping boxes start in neighbouring bins).
+    let has = |b: usize| lo[b][0] <= hi[b][0];
+    let size = (0..n_bodies)
+        .filter(|&b| has(b))
+        .map(|b| (hi[b][0] - lo[b][0]).max(hi[b][1] - lo[b][1]))
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let bins = [(len[0] + size - 1) / size, (len[1] + size - 1) / size];
+    let bin_of = |b: usize, ax: usize| lo[b][ax].div_euclid(size);
+    let mut table: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    for b in (0..n_bodies).filter(|&b| has(b)) {
+        let key = |ax: usize| {
+            let k = bin_of(b, ax);
+            if grid.periodic[ax] { k.rem_euclid(bins[ax].max(1)) } else { k }
+        };
+        table.entry((key(0), key(1))).or_default().push(b);
+    }
+    let mut parent: Vec<usize> = (0..n_bodies).collect();
+    fn find(parent: &mut [usize], mut a: usize) -> usize {
+        while parent[a] != a {
+            parent[a] = parent[parent[a]];
+            a = parent[a];
+        }
+        a
+    }
+    let few_bins = (0..2).any(|ax| grid.periodic[ax] && bins[ax] < 3);
+    for a in (0..n_bodies).filter(|&b| has(b)) {
+        let mut near = Vec::new();
+        if few_bins {
+            near.extend((0..n_bodies).filter(|&b| has(b) && b > a));
+        } else {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let key = |ax: usize, d: i64| {
+                        let k = bin_of(a, ax) + d;
+                        if grid.periodic[ax] { k.rem_euclid(bins[ax].max(1)) } else { k }
+                    };
+                    if let Some(list) = table.get(&(key(0, dx), key(1, dy))) {
+                        near.extend(list.iter().copied().filter(|&b| b > a));
+                    }
+                }
+            }
+        }
+        for b in near {
+            if overlap(a, b) {
+                let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+                if ra != rb {
+                    parent[ra.max(rb)] = ra.min(rb);
+                }
+            }
+        }
+    }
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut slot = vec![usize::MAX; n_bodies];
+    for b in 0..n_bodies {
+        let r = find(&mut parent, b);
+        if slot[r] == usize::MAX {
+            slot[r] = groups.len();
+            groups.push(Vec::new());
+        }
+        groups[slot[r]].push(b);
+    }
+    groups
+}
+
+/// A hasher for node coordinates: a multiply and a rotate a word (after the Fx hash of the
+/// Rust compiler). The map's iteration order is never used, only its look-ups, so the hash
+/// cannot change a result; the keys are lattice nodes, not input anyone can choose.
+#[derive(Clone, Copy, Default)]
+struct NodeHash;
+
+impl std::hash::BuildHasher for NodeHash {
+    type Hasher = NodeHasher;
+    fn build_hasher(&self) -> NodeHasher {
+        NodeHasher(0)
+    }
+}
+
+struct NodeHasher(u64);
+
+impl std::hash::Hasher for NodeHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
+/// [`solve_coupled`] on one system, whatever its bodies' links.
+fn solve_system(
     grid: &Grid,
     cfg: &ForcingConfig,
     markers: &[MarkerState],
@@ -152,7 +371,7 @@ pub fn solve_coupled(
 ) -> ForcingResult {
     let n_bodies = centres.len();
     // Compact node list and stencils.
-    let mut index: HashMap<(usize, usize), usize> = HashMap::new();
+    let mut index: HashMap<(usize, usize), usize, NodeHash> = HashMap::default();
     let mut nodes: Vec<(usize, usize)> = Vec::new();
     let mut stencils: Vec<Vec<(usize, f64)>> = Vec::with_capacity(markers.len());
     for m in markers {
@@ -268,9 +487,15 @@ fn velocity_scale(
     u: &[Vec2],
     scale: &mut [f64],
 ) {
+    // Squared speeds compared, one root a body (a root a node was a fifth of a solve).
+    let sq = |v: Vec2| v.x * v.x + v.y * v.y;
+    let mut s2 = vec![0.0f64; scale.len()];
     for (m, st) in markers.iter().zip(stencils) {
-        let near = st.iter().fold(0.0f64, |a, &(k, _)| a.max(u[k].norm()));
-        scale[m.body] = scale[m.body].max(m.velocity.norm()).max(near);
+        let near = st.iter().fold(0.0f64, |a, &(k, _)| a.max(sq(u[k])));
+        s2[m.body] = s2[m.body].max(sq(m.velocity)).max(near);
+    }
+    for (s, q) in scale.iter_mut().zip(s2) {
+        *s = s.max(q.sqrt());
     }
 }
 
@@ -286,12 +511,12 @@ fn record_convergence(
 ) -> bool {
     let mut residual = vec![0.0f64; conv.len()];
     for (m, s) in markers.iter().zip(slip) {
-        residual[m.body] = residual[m.body].max(s.norm());
+        residual[m.body] = residual[m.body].max(s.x * s.x + s.y * s.y);
     }
     for (b, c) in conv.iter_mut().enumerate() {
-        c.residual = residual[b];
+        c.residual = residual[b].sqrt();
         let limit = (cfg.tolerance * speed_scale[b]).max(1e-15);
-        if !c.converged && residual[b] <= limit {
+        if !c.converged && c.residual <= limit {
             c.converged = true;
             c.iterations = iterations;
         }
@@ -498,7 +723,7 @@ mod tests {
         let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
         let out = solve(&grid, &cfg, &markers, &[Vec2::new(32.0, 32.0)], &rest);
         assert!(out.convergence[0].converged, "{:?}", out.convergence[0]);
-        assert!(out.convergence[0].residual < 1e-5);
+        assert!(out.convergence[0].residual < 1e-5, "{:?}", out.convergence[0]);
         assert!(out.convergence[0].iterations > 1 && out.convergence[0].iterations < 500);
         assert!(out.body_force[0].x > 0.0 && out.body_force[0].y.abs() < 1e-12);
         assert!(out.body_torque[0].abs() < 1e-12);
@@ -724,5 +949,74 @@ mod tests {
         // Corrections and force agree: F = 2ρ Σ h at uniform density.
         let sum = cold.marker_corrections.iter().fold(Vec2::ZERO, |s, h| s + *h);
         assert!((sum.scale(2.0) - a).norm() < 1e-12 * a.norm());
+    }
+
+    /// A ring of `n` markers of radius `r` about `c` moving with `v`, owned by `body`.
+    fn ring_at(c: Vec2, n: usize, r: f64, v: Vec2, body: usize) -> Vec<MarkerState> {
+        ring(n, r, v)
+            .into_iter()
+            .map(|m| {
+                let off = m.position - Vec2::new(32.3, 31.8);
+                MarkerState { position: c + off, body, ..m }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bodies_that_share_no_node_are_solved_apart_exactly_as_alone() {
+        // Four rings in a shear flow on a box periodic in x: two touching (their kernels share
+        // nodes: one cluster), one far, one across the periodic side from the first pair's
+        // neighbour (its kernel wraps onto the same columns: joined to it). The clustered solve
+        // gives each lone ring exactly (bit for bit) what solving it alone gives; the pair and
+        // the wrapped ring are solved as the systems they are.
+        let grid = Grid { nx: 96, ny: 64, periodic: [true, false] };
+        let cfg = cg(1e-9, 1000);
+        let flow = |x: usize, y: usize| (1.0 + 1e-3 * x as f64, Vec2::new(0.002 * y as f64, 0.0));
+        let centres = [
+            Vec2::new(20.0, 22.0),
+            Vec2::new(37.5, 22.0),
+            Vec2::new(60.0, 20.0),
+            Vec2::new(90.5, 48.0),
+        ];
+        let mut markers = Vec::new();
+        let velocity = [Vec2::new(0.01, 0.0), Vec2::ZERO, Vec2::new(0.0, -0.01), Vec2::ZERO];
+        for (b, (&c, &v)) in centres.iter().zip(&velocity).enumerate() {
+            markers.extend(ring_at(c, 51, 8.0, v, b));
+        }
+        // A fifth body whose ring, 8 cells from x = 0, wraps near the fourth (at x = 90.5 + 8).
+        let wrapped = Vec2::new(9.0, 48.0);
+        markers.extend(ring_at(wrapped, 51, 8.0, Vec2::ZERO, 4));
+        let all_centres = [centres[0], centres[1], centres[2], centres[3], wrapped];
+        let groups = clusters(&grid, cfg.kernel, &markers, 5);
+        assert_eq!(groups, vec![vec![0, 1], vec![2], vec![3, 4]]);
+        let mob = [Mobility::default(); 5];
+        let out = solve_coupled(&grid, &cfg, &markers, &all_centres, &mob, None, &flow);
+        let alone: Vec<MarkerState> = ring_at(centres[2], 51, 8.0, velocity[2], 0);
+        let single = solve_coupled(&grid, &cfg, &alone, &[centres[2]], &mob[..1], None, &flow);
+        assert_eq!(out.body_force[2], single.body_force[0]);
+        assert_eq!(out.body_torque[2], single.body_torque[0]);
+        assert_eq!(out.convergence[2], single.convergence[0]);
+        // The pair, solved as one system, is what the clustered solve gives for it.
+        let pair: Vec<MarkerState> = markers.iter().copied().filter(|m| m.body < 2).collect();
+        let both = solve_system(&grid, &cfg, &pair, &centres[..2], &mob[..2], None, &flow);
+        for b in 0..2 {
+            assert_eq!(out.body_force[b], both.body_force[b]);
+        }
+        // Every body's markers meet the tolerance, and the corrections come back in marker
+        // order: a start from them is already converged.
+        assert!(out.convergence.iter().all(|c| c.converged));
+        let again = solve_coupled(
+            &grid,
+            &cfg,
+            &markers,
+            &all_centres,
+            &mob,
+            Some(&out.marker_corrections),
+            &flow,
+        );
+        assert!(again.iterations <= 1, "restart took {} sweeps", again.iterations);
+        // No node is forced by two clusters.
+        let mut seen = std::collections::HashSet::new();
+        assert!(out.node_force.iter().all(|(k, _)| seen.insert(*k)));
     }
 }
