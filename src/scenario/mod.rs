@@ -110,6 +110,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("square-array", include_str!("../../scenarios/square-array.json")),
     ("cylinder-channel", include_str!("../../scenarios/cylinder-channel.json")),
     ("channel-lift", include_str!("../../scenarios/channel-lift.json")),
+    ("sedimentation", include_str!("../../scenarios/sedimentation.json")),
 ];
 
 /// The text of a bundled scenario.

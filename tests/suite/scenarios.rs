@@ -396,3 +396,45 @@ fn the_implicit_particle_update_needs_conjugate_gradients() {
     assert!(issue.message.contains("cg") && issue.message.contains("none"), "{issue}");
     assert!(issue.allowed.as_deref().is_some_and(|a| a.contains("explicit")), "{issue}");
 }
+
+#[test]
+fn a_fill_places_its_disks_the_same_for_a_seed_and_refuses_what_cannot_fit() {
+    // The bundled sedimentation scene: 300 disks, uniform radii 0.4–0.7 mm, 0.1 mm apart,
+    // inside the region, the same for the same seed, others for another.
+    let disks = |v: Value| {
+        let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+        valid.particles.expect("disks").disks
+    };
+    let a = disks(bundled("sedimentation"));
+    assert_eq!(a.len(), 300);
+    assert_eq!(a, disks(bundled("sedimentation")));
+    let b = disks(with(bundled("sedimentation"), &["particles.0.seed=2"]));
+    assert_ne!(a, b);
+    for (i, d) in a.iter().enumerate() {
+        assert!((4e-4..=7e-4).contains(&d.radius));
+        assert!(d.position.y - d.radius >= 0.034 && d.position.y + d.radius <= 0.059);
+        assert!(d.position.x - d.radius >= 0.0 && d.position.x + d.radius <= 0.04);
+        for e in &a[..i] {
+            assert!((d.position - e.position).norm() >= d.radius + e.radius + 1e-4 * (1.0 - 1e-12));
+        }
+    }
+    // Given sizes in number fractions: the counts add up.
+    let sized = disks(with(
+        bundled("sedimentation"),
+        &[r#"particles.0.radius={"sizes": [[0.0004, 0.5], [0.0006, 0.3], [0.0007, 0.2]]}"#],
+    ));
+    let count = |r: f64| sized.iter().filter(|d| d.radius == r).count();
+    assert_eq!((count(4e-4), count(6e-4), count(7e-4)), (150, 90, 60));
+    // Three times the disks cannot fit: refused at the count, with the fraction reached.
+    let over = with(bundled("sedimentation"), &["particles.0.count=1500"]);
+    let e = scenario::from_value(over, &ValidationLimits::default()).expect_err("overfull");
+    let issue = e.issues().into_iter().find(|i| i.pointer == "/particles/0/count").expect("count");
+    assert!(issue.message.contains("of 1500 disks found room"), "{}", issue.message);
+    assert!(issue.message.contains("cover 0."), "{}", issue.message);
+    // A region outside the box, and radii out of order, name their fields.
+    let outside = with(bundled("sedimentation"), &["particles.0.region.max=[0.05, 0.059]"]);
+    assert_eq!(error_pointers(outside), vec!["/particles/0/region"]);
+    let reversed =
+        with(bundled("sedimentation"), &[r#"particles.0.radius={"uniform": [0.0007, 0.0004]}"#]);
+    assert_eq!(error_pointers(reversed), vec!["/particles/0/radius/uniform"]);
+}

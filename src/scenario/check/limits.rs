@@ -8,7 +8,7 @@ use crate::coupling::MonitorConfig;
 use crate::lbm::{MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT, MonitorLimits, Precision};
 use crate::scenario::issue::Collector;
 use crate::scenario::schema::{
-    BoundarySpec, CouplingMethodSpec, MonitorSpec, ParticleSpec, ScenarioFile,
+    BoundarySpec, CouplingMethodSpec, MonitorSpec, ParticleSpec, RadiusSpec, ScenarioFile,
 };
 use crate::units::UnitSystem;
 
@@ -130,6 +130,16 @@ fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize
                     ParticleSpec::Disk { radius, .. } => (1.0, *radius),
                     ParticleSpec::Lattice { count, radius, .. } => {
                         (f64::from(count[0]) * f64::from(count[1]), *radius)
+                    }
+                    ParticleSpec::Fill { count, radius, .. } => {
+                        let largest = match radius {
+                            RadiusSpec::Fixed(r) => *r,
+                            RadiusSpec::Uniform { uniform } => uniform[1],
+                            RadiusSpec::Sizes { sizes } => {
+                                sizes.iter().map(|s| s[0]).fold(0.0, f64::max)
+                            }
+                        };
+                        (f64::from(*count), largest)
                     }
                 };
                 n * std::f64::consts::PI * (r.max(0.0) / h + 1.0).powi(2)

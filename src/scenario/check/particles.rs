@@ -8,7 +8,7 @@ use crate::dem::{ContactModel, Disk};
 use crate::math::Vec2;
 use crate::scenario::issue::Collector;
 use crate::scenario::model::{ParticlesConfig, ValidationLimits};
-use crate::scenario::schema::{ParticleSpec, ScenarioFile};
+use crate::scenario::schema::{ParticleSpec, RadiusSpec, RegionSpec, ScenarioFile};
 
 /// Disks the particle list expands to (generators counted, not expanded).
 pub(super) fn disk_count(items: &[ParticleSpec]) -> u64 {
@@ -17,12 +17,20 @@ pub(super) fn disk_count(items: &[ParticleSpec]) -> u64 {
         .map(|p| match p {
             ParticleSpec::Disk { .. } => 1,
             ParticleSpec::Lattice { count, .. } => u64::from(count[0]) * u64::from(count[1]),
+            ParticleSpec::Fill { count, .. } => u64::from(*count),
         })
         .sum()
 }
 
-/// Expands the particle list, each disk tagged with the pointer of the item it came from.
-fn expand_particles(items: &[ParticleSpec]) -> Vec<(String, Disk)> {
+/// Expands the particle list, each disk tagged with the pointer of the item it came from; a
+/// fill is placed among the disks before it, in a domain `size` [m] with `periodic` lengths.
+/// `None` when a fill is malformed or cannot fit (the errors are in `c`).
+fn expand_particles(
+    c: &mut Collector,
+    items: &[ParticleSpec],
+    size: [f64; 2],
+    periodic: [Option<f64>; 2],
+) -> Option<Vec<(String, Disk)>> {
     let mut out = Vec::new();
     for (k, item) in items.iter().enumerate() {
         let ptr = format!("/particles/{k}");
@@ -60,9 +68,153 @@ fn expand_particles(items: &[ParticleSpec]) -> Vec<(String, Disk)> {
                     }
                 }
             }
+            ParticleSpec::Fill { region, count, radius, density, seed, gap, fixed } => {
+                let radii = fill_radii(c, &ptr, *count, radius, *seed)?;
+                let region = fill_region(c, &ptr, region, size, periodic, *gap)?;
+                let obstacles: Vec<(Vec2, f64)> =
+                    out.iter().map(|(_, d): &(String, Disk)| (d.position, d.radius)).collect();
+                let placed = crate::dem::fill::fill(
+                    &region,
+                    &radii,
+                    &obstacles,
+                    *gap,
+                    *seed,
+                    crate::dem::fill::ATTEMPTS,
+                );
+                match placed {
+                    Ok(centres) => {
+                        for (p, r) in centres.into_iter().zip(radii) {
+                            out.push((
+                                ptr.clone(),
+                                Disk {
+                                    radius: r,
+                                    density: *density,
+                                    position: p,
+                                    velocity: Vec2::ZERO,
+                                    angle: 0.0,
+                                    omega: 0.0,
+                                    fixed: *fixed,
+                                },
+                            ));
+                        }
+                    }
+                    Err(j) => {
+                        c.error(
+                            &format!("{ptr}/count"),
+                            format!(
+                                "only {} of {} disks found room ({} attempts each): they cover {:.3} of the region, all {} would cover {:.3} (random placement of equal disks jams near 0.547)",
+                                j.placed,
+                                j.requested,
+                                crate::dem::fill::ATTEMPTS,
+                                j.fraction,
+                                j.requested,
+                                j.requested_fraction
+                            ),
+                            json!(count),
+                            &format!("≤ {} disks here, or a larger region, smaller disks or a smaller gap", j.placed),
+                        );
+                        return None;
+                    }
+                }
+            }
         }
     }
-    out
+    Some(out)
+}
+
+/// The radii of a fill of `count` disks: one value, uniform draws from `seed`, or given sizes
+/// in number fractions (counts by largest remainder, so they add up to `count`; largest first).
+fn fill_radii(
+    c: &mut Collector,
+    ptr: &str,
+    count: u32,
+    radius: &RadiusSpec,
+    seed: u64,
+) -> Option<Vec<f64>> {
+    let n = count as usize;
+    if n == 0 {
+        c.error(&format!("{ptr}/count"), "must be at least 1", json!(0), "≥ 1");
+        return None;
+    }
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    match radius {
+        RadiusSpec::Fixed(r) => Some(vec![*r; n]),
+        RadiusSpec::Uniform { uniform: [a, b] } => {
+            if !(positive(*a) && positive(*b) && a <= b) {
+                c.error(
+                    &format!("{ptr}/radius/uniform"),
+                    "needs 0 < min ≤ max",
+                    json!([a, b]),
+                    "[min, max] with 0 < min ≤ max [m]",
+                );
+                return None;
+            }
+            // A stream of its own, so the radii do not shift the positions' numbers.
+            let mut g = crate::dem::fill::SplitMix64::new(seed ^ 0x5EED_0F_4AD11);
+            Some((0..n).map(|_| a + (b - a) * g.uniform()).collect())
+        }
+        RadiusSpec::Sizes { sizes } => {
+            let bad = sizes.is_empty()
+                || sizes.iter().any(|[r, f]| !positive(*r) || !(f.is_finite() && *f >= 0.0))
+                || (sizes.iter().map(|s| s[1]).sum::<f64>() - 1.0).abs() > 1e-6;
+            if bad {
+                c.error(
+                    &format!("{ptr}/radius/sizes"),
+                    "needs positive radii and fractions summing to 1",
+                    json!(sizes),
+                    "[[radius > 0, fraction ≥ 0], …] with the fractions summing to 1",
+                );
+                return None;
+            }
+            let want: Vec<f64> = sizes.iter().map(|s| s[1] * n as f64).collect();
+            let mut counts: Vec<usize> = want.iter().map(|w| w.floor() as usize).collect();
+            let mut rest: Vec<usize> = (0..sizes.len()).collect();
+            rest.sort_by(|&a, &b| {
+                (want[b] - want[b].floor()).total_cmp(&(want[a] - want[a].floor()))
+            });
+            let short = n - counts.iter().sum::<usize>().min(n);
+            for &k in rest.iter().take(short) {
+                counts[k] += 1;
+            }
+            Some(sizes.iter().zip(counts).flat_map(|(s, k)| std::iter::repeat_n(s[0], k)).collect())
+        }
+    }
+}
+
+/// The validated rectangle of a fill: finite, not empty, inside the domain on its wall
+/// sides; a rectangle spanning a whole periodic length wraps there.
+fn fill_region(
+    c: &mut Collector,
+    ptr: &str,
+    region: &RegionSpec,
+    size: [f64; 2],
+    periodic: [Option<f64>; 2],
+    gap: f64,
+) -> Option<crate::dem::fill::Region> {
+    let [x0, y0] = region.min;
+    let [x1, y1] = region.max;
+    let finite = [x0, y0, x1, y1].iter().all(|v| v.is_finite());
+    let inside =
+        |lo: f64, hi: f64, len: f64, p: Option<f64>| p.is_some() || (lo >= 0.0 && hi <= len);
+    if !(finite
+        && x0 < x1
+        && y0 < y1
+        && inside(x0, x1, size[0], periodic[0])
+        && inside(y0, y1, size[1], periodic[1]))
+    {
+        c.error(
+            &format!("{ptr}/region"),
+            "must be a non-empty rectangle inside the domain",
+            json!({"min": region.min, "max": region.max}),
+            &format!("0 ≤ min < max ≤ [{}, {}] on wall sides", size[0], size[1]),
+        );
+        return None;
+    }
+    if !(gap.is_finite() && gap >= 0.0) {
+        c.error(&format!("{ptr}/gap"), "out of range", json!(gap), "≥ 0 [m]");
+        return None;
+    }
+    Some(crate::dem::fill::Region { min: Vec2::new(x0, y0), max: Vec2::new(x1, y1), periodic })
 }
 
 /// Checks the disks, their coupling and their contacts; the validated set when the scene has
@@ -91,7 +243,9 @@ pub(super) fn check(
         );
         Vec::new()
     } else {
-        expand_particles(&file.particles)
+        let [px, py] = super::domain::periodic(b);
+        let periodic = [px.then_some(d.width), py.then_some(d.height)];
+        expand_particles(c, &file.particles, [d.width, d.height], periodic)?
     };
     let [periodic_x, periodic_y] = super::domain::periodic(b);
     let mut ok = true;

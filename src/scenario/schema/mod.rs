@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 pub use particles::{
     ContactSpec, CouplingMethodSpec, CouplingSpec, InternalMassSpec, KernelSpec, ParticleSpec,
-    ParticleUpdateSpec, RelaxationSpec, SolidCollisionSpec, WeightingSpec,
+    ParticleUpdateSpec, RadiusSpec, RegionSpec, RelaxationSpec, SolidCollisionSpec, WeightingSpec,
 };
 
 /// Current scenario format version.

@@ -42,6 +42,58 @@ pub enum ParticleSpec {
         #[serde(default = "super::default_true")]
         fixed: bool,
     },
+    /// `count` disks at random, non-overlapping places in a rectangle (random sequential
+    /// addition, largest first), clear of the disks listed before this item; the same seed
+    /// gives the same disks on every machine. A fill that cannot place every disk is refused
+    /// with the area fraction it reached (equal disks jam near 0.547).
+    Fill {
+        /// The rectangle the disks lie in [m] (inside the domain on wall sides).
+        region: RegionSpec,
+        /// Number of disks (≥ 1).
+        count: u32,
+        /// Radius [m]: one value, `{"uniform": [min, max]}`, or `{"sizes": [[radius,
+        /// fraction], …]}` (number fractions, summing to 1; the counts rounded so they add up).
+        radius: RadiusSpec,
+        /// Density [kg/m³].
+        density: f64,
+        /// Seed of the random numbers (default 0).
+        #[serde(default)]
+        seed: u64,
+        /// Smallest clearance between two disks [m] (default 0: they may touch).
+        #[serde(default)]
+        gap: f64,
+        /// Held in place (default false).
+        #[serde(default)]
+        fixed: bool,
+    },
+}
+
+/// A rectangle [m].
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, JsonSchema, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RegionSpec {
+    /// Lower-left corner [m].
+    pub min: [f64; 2],
+    /// Upper-right corner [m].
+    pub max: [f64; 2],
+}
+
+/// The radii of a fill.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema, PartialEq)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum RadiusSpec {
+    /// Every disk the same [m].
+    Fixed(f64),
+    /// Uniform between two radii [m].
+    Uniform {
+        /// `[min, max]` [m].
+        uniform: [f64; 2],
+    },
+    /// Given radii [m] in given number fractions.
+    Sizes {
+        /// `[radius, fraction]` pairs.
+        sizes: Vec<[f64; 2]>,
+    },
 }
 
 /// Coupling method between disks and fluid.
