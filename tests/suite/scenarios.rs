@@ -399,32 +399,32 @@ fn the_implicit_particle_update_needs_conjugate_gradients() {
 
 #[test]
 fn a_fill_places_its_disks_the_same_for_a_seed_and_refuses_what_cannot_fit() {
-    // The bundled sedimentation scene: 300 disks, uniform radii 0.4–0.7 mm, 0.1 mm apart,
+    // The bundled sedimentation scene: 250 disks, uniform radii 0.5–0.75 mm, 0.05 mm apart,
     // inside the region, the same for the same seed, others for another.
     let disks = |v: Value| {
         let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
         valid.particles.expect("disks").disks
     };
     let a = disks(bundled("sedimentation"));
-    assert_eq!(a.len(), 300);
+    assert_eq!(a.len(), 250);
     assert_eq!(a, disks(bundled("sedimentation")));
     let b = disks(with(bundled("sedimentation"), &["particles.0.seed=2"]));
     assert_ne!(a, b);
     for (i, d) in a.iter().enumerate() {
-        assert!((4e-4..=7e-4).contains(&d.radius));
-        assert!(d.position.y - d.radius >= 0.034 && d.position.y + d.radius <= 0.059);
+        assert!((5e-4..=7.5e-4).contains(&d.radius));
+        assert!(d.position.y - d.radius >= 0.03 && d.position.y + d.radius <= 0.059);
         assert!(d.position.x - d.radius >= 0.0 && d.position.x + d.radius <= 0.04);
         for e in &a[..i] {
-            assert!((d.position - e.position).norm() >= d.radius + e.radius + 1e-4 * (1.0 - 1e-12));
+            assert!((d.position - e.position).norm() >= d.radius + e.radius + 5e-5 * (1.0 - 1e-12));
         }
     }
     // Given sizes in number fractions: the counts add up.
     let sized = disks(with(
         bundled("sedimentation"),
-        &[r#"particles.0.radius={"sizes": [[0.0004, 0.5], [0.0006, 0.3], [0.0007, 0.2]]}"#],
+        &[r#"particles.0.radius={"sizes": [[0.0005, 0.5], [0.0006, 0.3], [0.0007, 0.2]]}"#],
     ));
     let count = |r: f64| sized.iter().filter(|d| d.radius == r).count();
-    assert_eq!((count(4e-4), count(6e-4), count(7e-4)), (150, 90, 60));
+    assert_eq!((count(5e-4), count(6e-4), count(7e-4)), (125, 75, 50));
     // Three times the disks cannot fit: refused at the count, with the fraction reached.
     let over = with(bundled("sedimentation"), &["particles.0.count=1500"]);
     let e = scenario::from_value(over, &ValidationLimits::default()).expect_err("overfull");
@@ -435,6 +435,6 @@ fn a_fill_places_its_disks_the_same_for_a_seed_and_refuses_what_cannot_fit() {
     let outside = with(bundled("sedimentation"), &["particles.0.region.max=[0.05, 0.059]"]);
     assert_eq!(error_pointers(outside), vec!["/particles/0/region"]);
     let reversed =
-        with(bundled("sedimentation"), &[r#"particles.0.radius={"uniform": [0.0007, 0.0004]}"#]);
+        with(bundled("sedimentation"), &[r#"particles.0.radius={"uniform": [0.0007, 0.0005]}"#]);
     assert_eq!(error_pointers(reversed), vec!["/particles/0/radius/uniform"]);
 }

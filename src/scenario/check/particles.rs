@@ -111,7 +111,7 @@ fn expand_particles(
                                 j.requested_fraction
                             ),
                             json!(count),
-                            &format!("≤ {} disks here, or a larger region, smaller disks or a smaller gap", j.placed),
+                            &format!("fewer disks (about {} fit by this placement), a larger region, smaller disks or a smaller gap", j.placed),
                         );
                         return None;
                     }
