@@ -195,8 +195,9 @@ pub(crate) fn row_ranges(
     out
 }
 
-/// Cost of a covered cell's update in fluid cells (the partially saturated collision after the
-/// fluid's, measured on the moving-disk scenes of `docs/many-particles.md`).
+/// Cost of a covered cell's update in fluid cells: an estimate (the partially saturated
+/// collision after the fluid's is about twice a collision's arithmetic), not a measurement;
+/// the cut only balances the workers and changes no result.
 pub(crate) const COVERED_CELL_COST: f64 = 3.0;
 
 /// `data`, rows of `row_len` values, split along `ranges`: each piece with its first row.
