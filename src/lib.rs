@@ -2,7 +2,8 @@
 //!
 //! # Layout
 //! Modules depend inward only:
-//! - [`math`], [`units`]: numeric primitives and SI ↔ lattice conversion;
+//! - [`math`], [`units`], [`state`]: numeric primitives, SI ↔ lattice conversion, and a run's
+//!   state as named arrays (what a checkpoint holds);
 //! - [`lbm`]: the fluid solver (no particles); [`dem`]: the disks (no fluid);
 //! - [`ibm`], [`imb`]: the two fluid–particle coupling methods' building blocks, taking
 //!   particle geometry as plain slices;
@@ -28,5 +29,6 @@ pub mod output;
 pub mod run;
 pub mod scenario;
 pub mod service;
+pub mod state;
 pub mod sweep;
 pub mod units;

@@ -37,6 +37,9 @@ enum Command {
     Validate(ValidateArgs),
     /// Run a scenario. Exit 0 completed, 1 diverged or failed, 2 invalid scenario.
     Run(RunArgs),
+    /// Continue a run from its checkpoint to its last step (same exit codes as run): it ends
+    /// in the same state, bit for bit, as the run that wrote the checkpoint would have.
+    Resume(ResumeArgs),
     /// Measure the fluid kernel's speed in MLUPS on a periodic lattice.
     Bench(BenchArgs),
     /// Run a scenario over the product of varied settings; write sweep.csv, sweep.json,
@@ -50,6 +53,16 @@ enum Command {
         /// Also write map.md and map.svg of two varied keys.
         #[arg(long, value_name = "X_KEY,Y_KEY")]
         map: Option<String>,
+    },
+    /// Repair a recording whose run was killed (FILE.mcap.partial): keep its complete chunks,
+    /// rewrite indexes and summary, and mark its result interrupted.
+    Recover {
+        /// The recording to repair.
+        file: PathBuf,
+        /// Where to write the repaired file (default: FILE without `.partial`, or
+        /// FILE.recovered.mcap).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
     Schema,
@@ -81,6 +94,26 @@ struct ValidateArgs {
 struct RunArgs {
     #[command(flatten)]
     scene: Scene,
+    /// Continue from this checkpoint of a run of the same scenario (refused if the scenario
+    /// or its overrides differ; `slurry resume` takes the scenario from the checkpoint).
+    #[arg(long, value_name = "FILE")]
+    resume: Option<PathBuf>,
+    #[command(flatten)]
+    opts: RunOptions,
+}
+
+#[derive(Args)]
+struct ResumeArgs {
+    /// A checkpoint written by `slurry run --checkpoint` (or by the scenario's `checkpoint`
+    /// keys); the run continues its scenario from the step it holds.
+    checkpoint_file: PathBuf,
+    #[command(flatten)]
+    opts: RunOptions,
+}
+
+/// What a run writes and how it is watched (`run` and `resume`).
+#[derive(Args)]
+struct RunOptions {
     /// Write the MCAP recording here (default: NAME.mcap in the current directory, NAME
     /// the scenario's name or file stem).
     #[arg(long)]
@@ -104,6 +137,15 @@ struct RunArgs {
     /// Largest lattice memory accepted [MiB].
     #[arg(long, default_value_t = 4096)]
     max_memory_mib: u64,
+    /// Save the run's state here to resume it from (`slurry resume`); each checkpoint
+    /// replaces the last. Schedule: --checkpoint-every, else the scenario's `checkpoint`
+    /// keys, else every 60 s of wall time. Default without this flag: none, unless the
+    /// scenario asks (then NAME.checkpoint; for `resume`, the file it resumed from).
+    #[arg(long, value_name = "FILE")]
+    checkpoint: Option<PathBuf>,
+    /// Steps between checkpoints (overrides the scenario's `checkpoint.every`).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    checkpoint_every: Option<u64>,
 }
 
 #[derive(Args)]
@@ -280,9 +322,11 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Validate(a) => commands::validate(&a),
         Command::Run(a) => commands::run(&a),
+        Command::Resume(a) => commands::resume(&a),
         Command::Bench(a) => commands::bench::bench(&a),
         Command::Sweep(a) => commands::sweep::sweep(&a),
         Command::SweepRender { dir, map } => commands::sweep::render(&dir, map.as_deref()),
+        Command::Recover { file, out } => commands::recover(&file, out),
         Command::Schema => {
             println!("{}", serde_json::to_string_pretty(&slurry::scenario::json_schema())?);
             Ok(ExitCode::SUCCESS)

@@ -52,6 +52,8 @@ pub trait Real:
     /// `self · a + b`, fused (one rounding) where the target has fused multiply–add, else
     /// `self · a` rounded then `+ b` (a call to a software fma would cost tens of cycles).
     fn fma(self, a: Self, b: Self) -> Self;
+    /// Saves or restores `data` under `name` in its own precision ([`crate::state`]).
+    fn visit(v: &mut dyn crate::state::Visit, name: &str, data: &mut [Self]);
 }
 
 /// Bytes in one vector register of the build's target: 64 with AVX-512, else 32 (AVX2, and
@@ -59,7 +61,7 @@ pub trait Real:
 pub const VECTOR_BYTES: usize = if cfg!(target_feature = "avx512f") { 64 } else { 32 };
 
 macro_rules! impl_real {
-    ($t:ty, $name:literal) => {
+    ($t:ty, $name:literal, $visit:ident) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -85,11 +87,14 @@ macro_rules! impl_real {
             fn fma(self, a: Self, b: Self) -> Self {
                 if cfg!(target_feature = "fma") { self.mul_add(a, b) } else { self * a + b }
             }
+            fn visit(v: &mut dyn crate::state::Visit, name: &str, data: &mut [Self]) {
+                v.$visit(name, data)
+            }
         }
     };
 }
-impl_real!(f64, "f64");
-impl_real!(f32, "f32");
+impl_real!(f64, "f64", f64s);
+impl_real!(f32, "f32", f32s);
 
 /// `L` values of one float side by side, with the arithmetic applied lane by lane: a block of
 /// `L` lattice cells, one value each. Every operator is a loop over a fixed-size array, which
@@ -152,6 +157,18 @@ impl<T: Real, const L: usize> Neg for Lanes<T, L> {
             *v = -*v;
         }
         Lanes(out)
+    }
+}
+
+/// Saves or restores a fixed-length array of 2-vectors under `name` as `2n` values `x0, y0, x1,
+/// …` ([`crate::state`]).
+pub fn visit_vec2s(v: &mut dyn crate::state::Visit, name: &str, data: &mut [Vec2]) {
+    let mut flat: Vec<f64> = data.iter().flat_map(|p| [p.x, p.y]).collect();
+    v.f64s(name, &mut flat);
+    if v.restoring() {
+        for (p, c) in data.iter_mut().zip(flat.chunks_exact(2)) {
+            *p = Vec2::new(c[0], c[1]);
+        }
     }
 }
 

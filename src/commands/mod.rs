@@ -8,11 +8,11 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 
-use crate::{RunArgs, ServeArgs, SubmitArgs, ValidateArgs};
+use crate::{ResumeArgs, RunArgs, RunOptions, ServeArgs, SubmitArgs, ValidateArgs};
 use slurry::coupling::RunStatus;
-use slurry::output::{RecorderInfo, Traced};
+use slurry::output::{Checkpoint, RecorderInfo, Traced};
 use slurry::run::{self, LoadError, Pipeline, console::Console};
-use slurry::scenario::{ScenarioError, Severity, ValidationLimits};
+use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimits};
 use slurry::service::ServiceConfig;
 use slurry::service::client::{self, SubmitOptions};
 use slurry::service::db::JobStatus;
@@ -46,32 +46,85 @@ pub(crate) fn validate(a: &ValidateArgs) -> Result<ExitCode> {
 
 /// `slurry run`.
 pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
-    let RunArgs { scene, out, no_record, summary, quiet, trace, trace_fixed, max_memory_mib } = a;
-    let (no_record, quiet, max_memory_mib) = (*no_record, *quiet, *max_memory_mib);
-    // Nothing recorded: no recording-size limit.
-    let mut limits = cli_limits(max_memory_mib);
-    if no_record {
-        limits.max_recording_bytes = u64::MAX;
-    }
-    let v = match valid(run::load(&scene.scenario, &scene.set, &limits))? {
+    let v = match valid(run::load(&a.scene.scenario, &a.scene.set, &run_limits(&a.opts)))? {
         Ok(v) => v,
         Err(e) => return Ok(invalid(&e)),
     };
+    let stem = default_stem(&a.scene.scenario, v.file.name.as_deref());
+    let resume = match &a.resume {
+        Some(p) => Some((p.clone(), Checkpoint::read(p)?)),
+        None => None,
+    };
+    let checkpoint = match &a.resume {
+        Some(p) => p.clone(),
+        None => PathBuf::from(format!("{stem}.checkpoint")),
+    };
+    execute(&v, &a.opts, &stem, checkpoint, resume)
+}
+
+/// `slurry resume`.
+pub(crate) fn resume(a: &ResumeArgs) -> Result<ExitCode> {
+    let path = &a.checkpoint_file;
+    let c = Checkpoint::read(path)?;
+    let value = scenario::parse_value(&c.scenario)
+        .with_context(|| format!("the scenario held in {}", path.display()))?;
+    let v = match scenario::from_value(value, &run_limits(&a.opts)) {
+        Ok(v) => v,
+        Err(e) => return Ok(invalid(&e)),
+    };
+    let stem = default_stem(path, v.file.name.as_deref());
+    execute(&v, &a.opts, &stem, path.clone(), Some((path.clone(), c)))
+}
+
+/// The command line's limits for a run with `opts` (nothing recorded: no recording-size
+/// limit).
+fn run_limits(opts: &RunOptions) -> ValidationLimits {
+    let mut limits = cli_limits(opts.max_memory_mib);
+    if opts.no_record {
+        limits.max_recording_bytes = u64::MAX;
+    }
+    limits
+}
+
+/// Runs `v` as `opts` say, from step 0 or from `resume`; `stem` names the default recording,
+/// `checkpoint` the default checkpoint file.
+fn execute(
+    v: &Validated,
+    opts: &RunOptions,
+    stem: &str,
+    checkpoint: PathBuf,
+    resume: Option<(PathBuf, Checkpoint)>,
+) -> Result<ExitCode> {
+    let RunOptions { out, no_record, summary, quiet, trace, trace_fixed, .. } = opts;
+    let (no_record, quiet) = (*no_record, *quiet);
     if !quiet {
         for w in v.warnings.iter().filter(|w| w.severity == Severity::Warning) {
             eprintln!("{w}");
         }
     }
-    let mut pipeline = Pipeline::new(&v);
+    let mut pipeline = Pipeline::new(v);
     if let Some(t) = trace {
         let traced = if *trace_fixed { Traced::All } else { Traced::Moving };
         pipeline = pipeline.trace(t.clone(), traced);
     }
+    let mut plan = v.checkpoint;
+    if let Some(n) = opts.checkpoint_every {
+        plan.every = Some(n);
+    }
+    if opts.checkpoint.is_some() && !plan.is_set() {
+        plan.interval_s = Some(60.0);
+    }
+    let checkpoint = opts.checkpoint.clone().unwrap_or(checkpoint);
+    pipeline = pipeline.checkpoint(checkpoint, plan);
+    if let Some((path, c)) = resume {
+        if !quiet {
+            eprintln!("resuming {} from step {} of {}", path.display(), c.step, v.derived.steps);
+        }
+        pipeline = pipeline.resume(path, c);
+    }
     let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     if !no_record {
-        let path = out
-            .clone()
-            .unwrap_or_else(|| default_recording(&scene.scenario, v.file.name.as_deref()));
+        let path = out.clone().unwrap_or_else(|| PathBuf::from(format!("{stem}.mcap")));
         pipeline = pipeline.record(path, RecorderInfo::default());
         client::stop_on_interrupt(std::sync::Arc::clone(&interrupted));
     }
@@ -100,9 +153,24 @@ pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
             "{}: {} steps, {:.4e} s simulated in {:.2} s ({:.0} MLUPS), mass drift {:.2e}",
             s.status, s.steps, s.sim_time, s.wall_time, s.mlups, s.fluid.mass_drift
         );
+        if let Some(c) = outcome.checkpoints.as_ref().filter(|c| c.written > 0) {
+            eprintln!(
+                "checkpoint {} at step {} ({} written, {:.1} MB each; the run waited {:.2} s for them, the writes took {:.2} s beside it)",
+                c.path.display(),
+                c.last_step,
+                c.written,
+                c.bytes as f64 / 1e6,
+                c.blocked_s,
+                c.write_s
+            );
+        }
         if let Some(p) = &recorded {
             eprintln!("recorded {}", p.display());
         }
+    }
+    if let Some(e) = outcome.checkpoints.as_ref().and_then(|c| c.error.as_ref()) {
+        eprintln!("error: the last checkpoint was not written: {e}");
+        return Ok(ExitCode::from(1));
     }
     match &outcome.report.status {
         RunStatus::Completed | RunStatus::Stopped => Ok(ExitCode::SUCCESS),
@@ -111,6 +179,24 @@ pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
             Ok(ExitCode::from(1))
         }
     }
+}
+
+/// `slurry recover`.
+pub(crate) fn recover(file: &Path, out: Option<PathBuf>) -> Result<ExitCode> {
+    let out = out.unwrap_or_else(|| {
+        let name = file.to_string_lossy();
+        match name.strip_suffix(".partial") {
+            Some(stem) => PathBuf::from(stem),
+            None => PathBuf::from(format!("{}.recovered.mcap", name.trim_end_matches(".mcap"))),
+        }
+    });
+    let r = slurry::output::recover(file, &out)?;
+    let last = r.last_log_time.map_or("none".into(), |t| format!("t = {:e} s", t as f64 * 1e-9));
+    if r.was_complete {
+        eprintln!("{} was complete; rewritten to {}", file.display(), out.display());
+    }
+    eprintln!("recovered {}: {} messages, the last at {last}", r.path.display(), r.messages);
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `slurry serve`.
@@ -201,9 +287,9 @@ pub(crate) fn invalid(e: &ScenarioError) -> ExitCode {
     ExitCode::from(2)
 }
 
-/// `NAME.mcap` in the current directory, NAME the scenario's name or the file's stem, with
-/// the characters a file name should not hold replaced.
-fn default_recording(path: &Path, name: Option<&str>) -> PathBuf {
+/// NAME for `NAME.mcap` and `NAME.checkpoint` in the current directory: the scenario's name
+/// or the file's stem, with the characters a file name should not hold replaced.
+fn default_stem(path: &Path, name: Option<&str>) -> String {
     let stem = name.map(str::to_string).unwrap_or_else(|| {
         path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned())
     });
@@ -211,7 +297,7 @@ fn default_recording(path: &Path, name: Option<&str>) -> PathBuf {
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' })
         .collect();
-    PathBuf::from(format!("{}.mcap", stem.trim_start_matches('.')))
+    stem.trim_start_matches('.').to_string()
 }
 
 /// Runs `f` on a worker of a pool with one thread per core, as the service runs its jobs: a

@@ -36,7 +36,7 @@ use crate::ibm::{
 };
 use crate::imb::for_each_covered_cell;
 use crate::lbm::Fluid;
-use crate::math::Vec2;
+use crate::math::{Vec2, visit_vec2s};
 use crate::units::UnitSystem;
 
 /// How the fluid inside a particle enters its hydrodynamic force.
@@ -134,6 +134,89 @@ impl IbmCoupling {
             residual_max: 0.0,
             steps: 0,
         }
+    }
+
+    /// Saves or restores what the forcing carries between steps ([`crate::state`]): the
+    /// corrections of the last two steps (the next solve's start), the nodes forced last step,
+    /// the internal integrals of the last step, the last marker forces, the last convergence
+    /// and the counters the summary reports. The marker layout and the fixed disks' covered
+    /// cells come from the scenario.
+    pub(crate) fn visit_state(&mut self, v: &mut dyn crate::state::Visit) {
+        let mut count = self.corrections.len() as u64;
+        v.u64("ibm.corrections", &mut count);
+        if v.restoring() {
+            if count > 2 {
+                v.invalid("ibm.corrections", format!("{count} steps kept, at most 2"));
+                return;
+            }
+            self.corrections = (0..count).map(|_| Vec::new()).collect();
+        }
+        for (k, c) in self.corrections.iter_mut().enumerate() {
+            let mut flat: Vec<[f64; 2]> = c.iter().map(|p| [p.x, p.y]).collect();
+            crate::state::pairs(v, &format!("ibm.corrections.{k}"), &mut flat);
+            if v.restoring() {
+                *c = flat.iter().map(|p| Vec2::new(p[0], p[1])).collect();
+            }
+        }
+        let mut forced: Vec<u64> =
+            self.forced.iter().flat_map(|&(x, y)| [x as u64, y as u64]).collect();
+        v.u64_vec("ibm.forced", &mut forced);
+        if v.restoring() {
+            let (nx, ny) = (self.grid.nx as u64, self.grid.ny as u64);
+            if !forced.len().is_multiple_of(2)
+                || forced.chunks_exact(2).any(|c| c[0] >= nx || c[1] >= ny)
+            {
+                v.invalid("ibm.forced", "nodes outside the lattice".into());
+            } else {
+                self.forced =
+                    forced.chunks_exact(2).map(|c| (c[0] as usize, c[1] as usize)).collect();
+            }
+        }
+        let n = self.marker_force.len();
+        for (name, slot) in [
+            ("ibm.previous", &mut self.previous),
+            ("ibm.previous_streamed", &mut self.previous_streamed),
+        ] {
+            let mut some = slot.is_some();
+            v.flag(name, &mut some);
+            if !some {
+                if v.restoring() {
+                    *slot = None;
+                }
+                continue;
+            }
+            let mut flat: Vec<f64> = slot
+                .as_ref()
+                .map(|l| l.iter().flat_map(|(m, t)| [m.x, m.y, *t]).collect())
+                .unwrap_or_else(|| vec![0.0; 3 * n]);
+            v.f64s(&format!("{name}.integrals"), &mut flat);
+            if v.restoring() {
+                *slot = Some(flat.chunks_exact(3).map(|c| (Vec2::new(c[0], c[1]), c[2])).collect());
+            }
+        }
+        visit_vec2s(v, "ibm.last_marker_force", &mut self.last_marker.0);
+        v.f64s("ibm.last_marker_torque", &mut self.last_marker.1);
+        visit_vec2s(v, "ibm.marker_force", &mut self.marker_force);
+        v.f64s("ibm.marker_torque", &mut self.marker_torque);
+        let c = &mut self.convergence;
+        let mut iterations: Vec<u64> = c.iter().map(|b| u64::from(b.iterations)).collect();
+        let mut residual: Vec<f64> = c.iter().map(|b| b.residual).collect();
+        let mut converged: Vec<u64> = c.iter().map(|b| u64::from(b.converged)).collect();
+        v.u64s("ibm.iterations", &mut iterations);
+        v.f64s("ibm.residual", &mut residual);
+        v.u64s("ibm.converged", &mut converged);
+        if v.restoring() {
+            for (k, b) in c.iter_mut().enumerate() {
+                b.iterations = iterations[k].min(u64::from(u32::MAX)) as u32;
+                b.residual = residual[k];
+                b.converged = converged[k] != 0;
+            }
+        }
+        v.u64("ibm.unconverged_steps", &mut self.unconverged_steps);
+        v.u64("ibm.iterations_sum", &mut self.iterations_sum);
+        v.u32("ibm.iterations_max", &mut self.iterations_max);
+        v.f64("ibm.residual_max", &mut self.residual_max);
+        v.u64("ibm.steps", &mut self.steps);
     }
 
     /// Marker spacing of particle `k` in cells.

@@ -17,7 +17,8 @@ pub use ibm_phase::{IbmCoupling, InternalMass, ParticleUpdate};
 
 use crate::imb::DiskGeometry;
 use crate::lbm::{FieldStats, Fluid, FluidParams, LbmError, MonitorLimits, Solids};
-use crate::math::Vec2;
+use crate::math::{Vec2, visit_vec2s};
+use crate::state::{Restorer, Saver, State, StateError, Visit};
 use crate::units::UnitSystem;
 use method::{Method, runaway_hint};
 
@@ -130,6 +131,32 @@ impl ParticlePhase {
         match &self.method {
             Method::Ibm(ibm) => &ibm.convergence,
             Method::Imb(_) => &[],
+        }
+    }
+
+    /// Saves or restores the particles' state between steps ([`crate::state`]): the DEM's,
+    /// the IBM forcing's, the last hydrodynamic loads, and the summary's figures (peak speed,
+    /// first contacts; a disk with none saved as NaN). IMB keeps nothing between steps: its
+    /// cells are mapped again from the restored disks on the next step.
+    fn visit_state(&mut self, v: &mut dyn crate::state::Visit) {
+        self.dem.visit_state(v);
+        if let Method::Ibm(ibm) = &mut self.method {
+            ibm.visit_state(v);
+        }
+        visit_vec2s(v, "particles.force_lattice", &mut self.force_lattice);
+        v.f64s("particles.torque_lattice", &mut self.torque_lattice);
+        visit_vec2s(v, "particles.hydro_force", &mut self.hydro_force);
+        v.f64s("particles.hydro_torque", &mut self.hydro_torque);
+        v.f64("particles.peak_speed", &mut self.peak_speed);
+        let mut first: Vec<f64> =
+            self.first_contact.iter().map(|t| t.unwrap_or(f64::NAN)).collect();
+        v.f64s("particles.first_contact", &mut first);
+        if v.restoring() {
+            for (slot, t) in self.first_contact.iter_mut().zip(first) {
+                *slot = (!t.is_nan()).then_some(t);
+            }
+            self.solid = Solid::Unmapped;
+            self.exchange.clear();
         }
     }
 
@@ -509,6 +536,7 @@ impl Simulation {
                 fluid: &self.fluid,
                 particles: self.particles.as_ref(),
                 stats: Some(&stats),
+                initial_mass: self.initial_mass,
                 timings: &self.timings,
             });
             self.timings.add(Stage::Observe, t.elapsed());
@@ -554,10 +582,22 @@ impl Simulation {
                     fluid: &self.fluid,
                     particles: self.particles.as_ref(),
                     stats: stats.as_ref(),
+                    initial_mass: self.initial_mass,
                     timings: &self.timings,
                 };
                 let r = observer.observe(&frame);
                 self.timings.add(Stage::Observe, t2.elapsed());
+                match r {
+                    Ok(Control::Continue) => {}
+                    Ok(Control::Stop) => return RunStatus::Stopped,
+                    Err(e) => return RunStatus::Failed(ObserverFailure::new(e)),
+                }
+            }
+            if !last && observer.wants_state(step) {
+                let t3 = Instant::now();
+                let state = self.save_state();
+                let r = observer.state(step, state, t3.elapsed().as_secs_f64());
+                self.timings.add(Stage::Observe, t3.elapsed());
                 match r {
                     Ok(Control::Continue) => {}
                     Ok(Control::Stop) => return RunStatus::Stopped,
@@ -704,6 +744,70 @@ impl Simulation {
             pp.solid = Solid::OnLattice;
         }
         Ok(())
+    }
+
+    /// The state this simulation carries to its next step ([`crate::state`]): the fluid's,
+    /// the particles', the monitor's reference mass and last statistics, and the stage times.
+    /// Saved between steps, it resumes the run bit for bit ([`Simulation::restore`]).
+    pub fn save_state(&mut self) -> State {
+        let mut s = Saver::new();
+        self.visit_state(&mut s);
+        s.finish()
+    }
+
+    /// Continues from `state`, saved by [`Simulation::save_state`] of a simulation built from
+    /// the same scenario; the next [`Simulation::run`] takes the remaining steps and ends in
+    /// the same state, bit for bit, as the run that saved it would have (on any thread count:
+    /// the kernels are deterministic). A state that does not fit leaves this simulation
+    /// unusable: build a new one.
+    pub fn restore(&mut self, state: State) -> Result<(), StateError> {
+        let mut r = Restorer::new(state);
+        self.visit_state(&mut r);
+        r.finish()?;
+        if self.fluid.steps() > self.total_steps {
+            return Err(StateError::Invalid {
+                name: "fluid.steps".into(),
+                reason: format!(
+                    "step {} is past this run's {} steps",
+                    self.fluid.steps(),
+                    self.total_steps
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn visit_state(&mut self, v: &mut dyn Visit) {
+        self.fluid.visit_state(v);
+        let mut has = self.particles.is_some();
+        v.flag("particles", &mut has);
+        if has != self.particles.is_some() {
+            v.invalid("particles", "the run and the checkpoint disagree on particles".into());
+        } else if let Some(pp) = self.particles.as_mut() {
+            pp.visit_state(v);
+        }
+        v.f64("monitor.initial_mass", &mut self.initial_mass);
+        let s = &mut self.last_stats;
+        let mut stats = [
+            s.mass,
+            s.kinetic_energy,
+            s.mean_velocity[0],
+            s.mean_velocity[1],
+            s.max_speed,
+            s.density_range[0],
+            s.density_range[1],
+        ];
+        v.f64s("monitor.last_stats", &mut stats);
+        if v.restoring() {
+            *s = FieldStats {
+                mass: stats[0],
+                kinetic_energy: stats[1],
+                mean_velocity: [stats[2], stats[3]],
+                max_speed: stats[4],
+                density_range: [stats[5], stats[6]],
+            };
+        }
+        self.timings.visit_state(v);
     }
 
     /// Wall time per stage so far.

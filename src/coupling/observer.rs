@@ -3,6 +3,7 @@
 
 use crate::coupling::stage::StageTimings;
 use crate::lbm::{FieldStats, Fluid};
+use crate::state::State;
 use crate::units::UnitSystem;
 
 /// What the observer wants the run to do next.
@@ -30,6 +31,8 @@ pub struct Frame<'a> {
     pub particles: Option<&'a crate::coupling::ParticlePhase>,
     /// Field statistics, present on monitor steps.
     pub stats: Option<&'a FieldStats>,
+    /// The fluid's mass at step 0 (lattice units; the reference of the mass drift).
+    pub initial_mass: f64,
     /// Accumulated wall time per stage so far.
     pub timings: &'a StageTimings,
 }
@@ -42,6 +45,19 @@ pub trait Observer {
     /// Called with the initial state (step 0, on a fresh run), after every `every`-th step,
     /// after every monitor step (with [`Frame::stats`]) and after the last one.
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, Self::Error>;
+
+    /// Whether the observer wants the run's state after step `step` (a checkpoint), asked
+    /// after every step, once its frame (if any) was observed. Default: never.
+    fn wants_state(&mut self, _step: u64) -> bool {
+        false
+    }
+
+    /// The run's state after step `step`, when [`Observer::wants_state`] asked for it
+    /// ([`crate::coupling::Simulation::save_state`]), and the wall time the copy took [s];
+    /// the default drops it.
+    fn state(&mut self, _step: u64, _state: State, _copy_s: f64) -> Result<Control, Self::Error> {
+        Ok(Control::Continue)
+    }
 }
 
 /// An observer that watches nothing.

@@ -70,6 +70,19 @@ impl StageTimings {
         self.totals[stage as usize]
     }
 
+    /// Saves or restores the totals in nanoseconds ([`crate::state`]), so a resumed run's
+    /// stage times cover the whole run.
+    pub fn visit_state(&mut self, v: &mut dyn crate::state::Visit) {
+        let mut ns: Vec<u64> =
+            self.totals.iter().map(|d| d.as_nanos().min(u128::from(u64::MAX)) as u64).collect();
+        v.u64s("timings.stage_ns", &mut ns);
+        if v.restoring() {
+            for (t, n) in self.totals.iter_mut().zip(ns) {
+                *t = Duration::from_nanos(n);
+            }
+        }
+    }
+
     /// `(name, seconds)` for every stage, in execution order.
     pub fn seconds(&self) -> Vec<(&'static str, f64)> {
         Stage::ALL.iter().map(|s| (s.name(), self.get(*s).as_secs_f64())).collect()

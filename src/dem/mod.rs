@@ -21,7 +21,7 @@ pub use contact::{ContactModel, WallSet, clipped_damping_ratio, restitution_damp
 pub use neighbors::CellList;
 pub use particles::{Disk, ParticleId, ParticleSet};
 
-use crate::math::Vec2;
+use crate::math::{Vec2, visit_vec2s};
 
 /// Errors of the DEM solver.
 #[derive(Clone, Debug, Error, PartialEq)]
@@ -227,6 +227,42 @@ impl DemSolver {
         }
         self.history = contacts.into_history(&self.particles);
         Ok(())
+    }
+
+    /// Saves or restores what the disks carry between fluid steps ([`crate::state`]): their
+    /// positions, velocities, angles, spins and last contact loads, the tangential springs of
+    /// the open contacts (a key `i·2³² + j` and an elongation each), the simulated time, and
+    /// the counters the summary reports. The radii, densities and fixed flags come from the
+    /// scenario; the neighbour grid is rebuilt.
+    pub fn visit_state(&mut self, v: &mut dyn crate::state::Visit) {
+        let p = &mut self.particles;
+        visit_vec2s(v, "dem.position", &mut p.position);
+        visit_vec2s(v, "dem.velocity", &mut p.velocity);
+        v.f64s("dem.angle", &mut p.angle);
+        v.f64s("dem.omega", &mut p.omega);
+        visit_vec2s(v, "dem.contact_force", &mut p.contact_force);
+        v.f64s("dem.contact_torque", &mut p.contact_torque);
+        let mut keys: Vec<u64> =
+            self.history.keys().map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)).collect();
+        let mut values: Vec<f64> = self.history.values().copied().collect();
+        v.u64_vec("dem.history_key", &mut keys);
+        v.f64_vec("dem.history_xi", &mut values);
+        if v.restoring() {
+            if keys.len() == values.len() {
+                self.history = keys
+                    .iter()
+                    .zip(&values)
+                    .map(|(&k, &x)| (((k >> 32) as u32, k as u32), x))
+                    .collect();
+            } else {
+                let reason = format!("{} keys for {} springs", keys.len(), values.len());
+                v.invalid("dem.history_key", reason);
+            }
+        }
+        v.f64("dem.time", &mut self.time);
+        v.flag("dem.forces_ready", &mut self.forces_ready);
+        v.f64("dem.deepest_overlap", &mut self.deepest_overlap);
+        v.u64("dem.full_search_steps", &mut self.full_search_steps);
     }
 
     /// Fluid steps whose DEM sub-steps had to search for contacts every sub-step, because a

@@ -105,6 +105,11 @@ impl Fluid {
         each!(self, s => s.memory_bytes())
     }
 
+    /// [`LbmSolver::visit_state`].
+    pub fn visit_state(&mut self, v: &mut dyn crate::state::Visit) {
+        each!(self, s => s.visit_state(v))
+    }
+
     /// [`LbmSolver::step`].
     pub fn step(&mut self) {
         each!(self, s => s.step())

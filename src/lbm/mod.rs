@@ -337,6 +337,28 @@ impl<T: Real> LbmSolver<T> {
         self.force_field.as_ref()
     }
 
+    /// Saves or restores what the solver carries between steps ([`crate::state`]): the stored
+    /// populations as they are (storage float, representation and, for in-place streaming,
+    /// the step parity the step counter gives), the step counter, and the coupling force
+    /// field if one is in use. The covered cells are not saved: a coupling hands them over
+    /// again on its next step.
+    pub fn visit_state(&mut self, v: &mut dyn crate::state::Visit) {
+        T::visit(v, "fluid.populations", self.f.as_mut_slice());
+        v.u64("fluid.steps", &mut self.steps);
+        let mut field = self.force_field.is_some();
+        v.flag("fluid.force_field", &mut field);
+        if field {
+            let ff = self.force_field_mut();
+            T::visit(v, "fluid.force_x", &mut ff.fx);
+            T::visit(v, "fluid.force_y", &mut ff.fy);
+        } else if v.restoring() {
+            self.force_field = None;
+        }
+        if v.restoring() {
+            self.solids = None;
+        }
+    }
+
     /// Memory held by the lattice [bytes].
     pub fn memory_bytes(&self) -> usize {
         let ff = self.force_field.as_ref().map_or(0, |f| 2 * f.fx.len() * T::BYTES);

@@ -109,8 +109,8 @@ pub struct Recorder {
     total_steps: u64,
     cells: f64,
     start: Instant,
+    last_flush: Instant,
     last: Option<(u64, Instant, StageTimings)>,
-    initial_mass: Option<f64>,
     last_ns: u64,
     run_warnings: RunWarnings,
     buf: Vec<u8>,
@@ -138,35 +138,77 @@ pub fn step_nanos(step: u64, dt: f64) -> u64 {
 impl Recorder {
     /// Starts recording `v` into `path` (written as `path.partial` until [`Recorder::finish`]).
     pub fn create(path: &Path, v: &Validated, info: &RecorderInfo) -> Result<Self, OutputError> {
+        Ok(Self::open(path, v, info, None)?.0)
+    }
+
+    /// Continues the recording at `path` of a run of `v` resumed after step `step`: the
+    /// messages its earlier run wrote up to that step (from `path.partial`, repaired as
+    /// [`crate::output::recover`] does, or from a finished `path` of a stopped run) are copied
+    /// into a new `path.partial`, which then records the rest, so the finished file has every
+    /// step once, in order. Without an earlier file it starts a new recording. Returns the
+    /// recorder and the messages kept.
+    pub fn resume(
+        path: &Path,
+        v: &Validated,
+        info: &RecorderInfo,
+        step: u64,
+    ) -> Result<(Self, u64), OutputError> {
+        let earlier = [partial_path(path), path.to_path_buf()].into_iter().find(|p| p.exists());
+        let Some(earlier) = earlier else { return Ok((Self::create(path, v, info)?, 0)) };
+        let bytes = std::fs::read(&earlier)
+            .map_err(|source| OutputError::Io { path: earlier.clone(), source })?;
+        let until = step_nanos(step, v.units.dt);
+        let (mut rec, kept) = Self::open(path, v, info, Some((&bytes, until)))?;
+        rec.log(until, Level::Info, "run", format!("resumed from a checkpoint after step {step}"))?;
+        Ok((rec, kept))
+    }
+
+    fn open(
+        path: &Path,
+        v: &Validated,
+        info: &RecorderInfo,
+        earlier: Option<(&[u8], u64)>,
+    ) -> Result<(Self, u64), OutputError> {
         let target = path.to_path_buf();
-        let mut partial = target.clone().into_os_string();
-        partial.push(".partial");
-        let partial = PathBuf::from(partial);
-        let io = |source| OutputError::Io { path: partial.clone(), source };
-        let file = File::create(&partial).map_err(io)?;
-        let mc = |source| OutputError::Mcap { path: partial.clone(), source };
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_threads(0)
-            .profile("")
-            .library(concat!("slurry ", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
-            .map_err(mc)?;
-        // Metadata and attachment first: either closes the current chunk, and a chunk of only
-        // schema and channel records is one a viewer flags as empty.
-        writer.write_metadata(&scenario_metadata(v, info)).map_err(mc)?;
-        let json = serde_json::to_vec_pretty(&v.accepted_json()).map_err(|e| {
-            OutputError::Encode { channel: "scenario.json", message: e.to_string() }
-        })?;
-        writer
-            .attach(&mcap::Attachment {
-                log_time: 0,
-                create_time: 0,
-                name: "scenario.json".into(),
-                media_type: "application/json".into(),
-                data: json.into(),
-            })
-            .map_err(mc)?;
+        let partial = partial_path(path);
+        // A continued recording is written beside the earlier one and renamed over it once
+        // the earlier messages are in: a crash meanwhile leaves the earlier file.
+        let writing = match earlier {
+            Some(_) => {
+                let mut w = partial.clone().into_os_string();
+                w.push(".resume");
+                PathBuf::from(w)
+            }
+            None => partial.clone(),
+        };
+        let io = |source| OutputError::Io { path: writing.clone(), source };
+        let file = File::create(&writing).map_err(io)?;
+        let mc = |source| OutputError::Mcap { path: writing.clone(), source };
+        let mut writer = write_options().create(BufWriter::new(file)).map_err(mc)?;
+        let mut copied = None;
+        if let Some((bytes, until)) = earlier {
+            // The earlier run's metadata, attachment, channels and messages up to `until`.
+            copied = Some(
+                crate::output::recover::copy_complete(bytes, &mut writer, Some(until))
+                    .map_err(mc)?,
+            );
+        } else {
+            // Metadata and attachment first: either closes the current chunk, and a chunk of
+            // only schema and channel records is one a viewer flags as empty.
+            writer.write_metadata(&scenario_metadata(v, info)).map_err(mc)?;
+            let json = serde_json::to_vec_pretty(&v.accepted_json()).map_err(|e| {
+                OutputError::Encode { channel: "scenario.json", message: e.to_string() }
+            })?;
+            writer
+                .attach(&mcap::Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: "scenario.json".into(),
+                    media_type: "application/json".into(),
+                    data: json.into(),
+                })
+                .map_err(mc)?;
+        }
         let plan = v.output.clone();
         let has_particles = v.particles.is_some();
         let mut ch = Channels::default();
@@ -226,18 +268,29 @@ impl Recorder {
             target,
             plan,
             ch,
-            seq: BTreeMap::new(),
+            seq: copied.as_ref().map(|c| c.sequence.clone()).unwrap_or_default(),
             units: v.units,
             total_steps: v.derived.steps,
             cells: (v.derived.nx * v.derived.ny) as f64,
             start: Instant::now(),
+            last_flush: Instant::now(),
             last: None,
-            initial_mass: None,
-            last_ns: 0,
+            last_ns: copied.as_ref().and_then(|c| c.last_log_time).unwrap_or(0),
             run_warnings: RunWarnings::default(),
             buf: Vec::with_capacity(4096),
             logged: Vec::new(),
         };
+        if let Some(c) = &copied {
+            // The earlier messages are in the new file: it takes the earlier one's place.
+            rec.flush()?;
+            std::fs::rename(&writing, &rec.partial)
+                .map_err(|source| OutputError::Io { path: rec.partial.clone(), source })?;
+            if rec.target.exists() {
+                std::fs::remove_file(&rec.target)
+                    .map_err(|source| OutputError::Io { path: rec.target.clone(), source })?;
+            }
+            return Ok((rec, c.messages));
+        }
         for w in &v.warnings {
             let level = match w.severity {
                 Severity::Error => Level::Error,
@@ -270,7 +323,7 @@ impl Recorder {
             };
             rec.write_proto(id, 0, &scene::domain_update(&view), topic::SCENE_DOMAIN)?;
         }
-        Ok(rec)
+        Ok((rec, 0))
     }
 
     /// The `/log` messages written since the last call (a bounded few per run: each kind of
@@ -411,9 +464,6 @@ impl Recorder {
         let u = &self.units;
         let c = u.h / u.dt;
         let mass_si = |m: f64| m * u.rho0 * u.h * u.h;
-        if let (None, Some(s)) = (self.initial_mass, frame.stats) {
-            self.initial_mass = Some(s.mass);
-        }
         let conv = frame
             .particles
             .map(|p| p.ibm_convergence())
@@ -434,7 +484,7 @@ impl Recorder {
             max_mach: frame.stats.map(|s| s.max_mach()),
             max_velocity: frame.stats.map(|s| s.max_speed * c),
             mass: frame.stats.map(|s| mass_si(s.mass)),
-            mass_drift: frame.stats.zip(self.initial_mass).map(|(s, m0)| (s.mass - m0) / m0),
+            mass_drift: frame.stats.map(|s| (s.mass - frame.initial_mass) / frame.initial_mass),
             kinetic_energy: frame.stats.map(|s| mass_si(s.kinetic_energy) * c * c),
             density_range: frame.stats.map(|s| s.density_range),
             ibm_iterations: conv.map(|c| c.iter().map(|b| b.iterations).sum()),
@@ -455,12 +505,45 @@ impl Recorder {
     pub fn run_warnings(&self) -> &[RunWarning] {
         self.run_warnings.list()
     }
+
+    /// Closes the current chunk and hands everything written so far to the file: a reader
+    /// (or [`crate::output::recover`] after a crash) then sees every message up to here.
+    pub fn flush(&mut self) -> Result<(), OutputError> {
+        self.last_flush = Instant::now();
+        self.writer
+            .flush()
+            .map_err(|source| OutputError::Mcap { path: self.partial.clone(), source })
+    }
 }
+
+/// How every recording is written: zstd chunks (compressed on the writing thread), the
+/// library named, no profile.
+pub(crate) fn write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .profile("")
+        .library(concat!("slurry ", env!("CARGO_PKG_VERSION")))
+}
+
+/// `path` with `.partial` appended: where a recording is written until it is finished.
+fn partial_path(path: &Path) -> PathBuf {
+    let mut p = path.as_os_str().to_owned();
+    p.push(".partial");
+    PathBuf::from(p)
+}
+
+/// Longest wall time between closed chunks while a run records (2 s): a killed run's
+/// recording loses at most this much, plus the frame being written.
+pub const CHUNK_INTERVAL: std::time::Duration = std::time::Duration::from_secs(2);
 
 impl Observer for Recorder {
     type Error = OutputError;
 
     fn observe(&mut self, frame: &Frame<'_>) -> Result<Control, OutputError> {
+        if self.last_flush.elapsed() >= CHUNK_INTERVAL {
+            self.flush()?;
+        }
         let ns = step_nanos(frame.step, frame.dt);
         // Monitor steps between reported ones carry only their statistics.
         let reported = frame.step.is_multiple_of(self.plan.every) || frame.step == self.total_steps;

@@ -17,12 +17,16 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use thiserror::Error;
 
-use crate::coupling::{Control, Frame, Observer, RunReport};
+use crate::coupling::{Control, Frame, Observer, ObserverFailure, RunReport, RunStatus};
 use crate::lbm::LbmError;
 use crate::output::{
-    LogEntry, OutputError, Recorder, RecorderInfo, RunSummary, RunWarnings, TraceWriter, Traced,
+    Checkpoint, CheckpointError, LogEntry, OutputError, Recorder, RecorderInfo, RunSummary,
+    RunWarnings, TraceWriter, Traced,
 };
-use crate::scenario::{self, OverrideError, ScenarioError, Validated, ValidationLimits};
+use crate::scenario::{
+    self, CheckpointPlan, OverrideError, ScenarioError, Validated, ValidationLimits,
+};
+use crate::state::State;
 
 /// Why a scenario could not be loaded.
 #[derive(Debug, Error)]
@@ -99,8 +103,14 @@ impl Progress {
     /// The progress at `step` of `total` on a lattice of `cells` cells, `elapsed` into the
     /// loop.
     pub fn new(step: u64, total: u64, cells: f64, elapsed: Duration) -> Self {
+        Progress::resumed(step, 0, total, cells, elapsed)
+    }
+
+    /// As [`Progress::new`] for a loop that started at step `first` (a resumed run): the rate
+    /// counts the steps taken since.
+    pub fn resumed(step: u64, first: u64, total: u64, cells: f64, elapsed: Duration) -> Self {
         let elapsed_s = elapsed.as_secs_f64().max(1e-9);
-        let rate = step as f64 / elapsed_s;
+        let rate = step.saturating_sub(first) as f64 / elapsed_s;
         Progress {
             step,
             total,
@@ -150,6 +160,9 @@ pub enum RunError {
     /// The recording could not be started.
     #[error(transparent)]
     Record(#[from] OutputError),
+    /// The checkpoint to resume from does not fit this scenario or build.
+    #[error(transparent)]
+    Resume(#[from] CheckpointError),
 }
 
 /// Why the run's own observers failed (the run then ends `failed`, its recording finished).
@@ -161,6 +174,31 @@ pub enum ObserveError {
     /// Writing the recording failed.
     #[error(transparent)]
     Record(#[from] OutputError),
+    /// Writing a checkpoint failed (the previous one, if any, is intact).
+    #[error("writing a checkpoint: {0}")]
+    Checkpoint(#[from] CheckpointError),
+}
+
+/// The checkpoints a run wrote.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CheckpointReport {
+    /// The file (each checkpoint replaced the last).
+    pub path: PathBuf,
+    /// Checkpoints written.
+    pub written: u64,
+    /// Step of the last one (0: none).
+    pub last_step: u64,
+    /// Size of the last one [bytes].
+    pub bytes: u64,
+    /// Wall time the time loop spent on checkpoints: copying the state, and waiting for the
+    /// previous write when the next was due before it ended [s].
+    pub blocked_s: f64,
+    /// Wall time of the writes themselves (encoding, writing, syncing), done beside the time
+    /// loop [s].
+    pub write_s: f64,
+    /// Why the last write failed, if it did after the run's last step (one that fails earlier
+    /// fails the run).
+    pub error: Option<String>,
 }
 
 /// How a run ended, with everything it wrote.
@@ -176,6 +214,10 @@ pub struct Outcome {
     pub trace: Option<std::io::Result<()>>,
     /// Memory the fluid holds at the end [bytes] (buffers made on first use included).
     pub memory_bytes: u64,
+    /// The checkpoints written (`None`: none asked for).
+    pub checkpoints: Option<CheckpointReport>,
+    /// The step the run resumed from (`None`: it started at step 0).
+    pub resumed_from: Option<u64>,
 }
 
 /// One run of a validated scenario, with what it writes and how it is watched.
@@ -184,12 +226,37 @@ pub struct Pipeline<'v> {
     record: Option<(PathBuf, RecorderInfo)>,
     trace: Option<(PathBuf, Traced)>,
     every_step_if_moving: bool,
+    checkpoint: Option<(PathBuf, CheckpointPlan)>,
+    resume: Option<(PathBuf, Checkpoint)>,
 }
 
 impl<'v> Pipeline<'v> {
     /// A run of `v` that records nothing, observed every `output.every` steps.
     pub fn new(v: &'v Validated) -> Self {
-        Pipeline { v, record: None, trace: None, every_step_if_moving: false }
+        Pipeline {
+            v,
+            record: None,
+            trace: None,
+            every_step_if_moving: false,
+            checkpoint: None,
+            resume: None,
+        }
+    }
+
+    /// Saves the run's state to `path` on `plan`'s schedule (each checkpoint replaces the
+    /// last; a plan that asks for none writes none).
+    pub fn checkpoint(mut self, path: PathBuf, plan: CheckpointPlan) -> Self {
+        self.checkpoint = plan.is_set().then_some((path, plan));
+        self
+    }
+
+    /// Starts from `checkpoint` (read from `path`) instead of step 0: the run continues to the
+    /// scenario's last step and ends as the uninterrupted run would have, bit for bit. The
+    /// recording continues the earlier run's at the same path, if there is one
+    /// ([`Recorder::resume`]); the trace holds the steps after the checkpoint.
+    pub fn resume(mut self, path: PathBuf, checkpoint: Checkpoint) -> Self {
+        self.resume = Some((path, checkpoint));
+        self
     }
 
     /// Records the run into the MCAP file `path`, with `info` in its `scenario` metadata.
@@ -218,6 +285,17 @@ impl<'v> Pipeline<'v> {
         let every =
             if self.every_step_if_moving && v.has_moving_particles() { 1 } else { v.observe_every };
         let mut sim = v.build_observed(every)?;
+        let resumed_from = match self.resume {
+            Some((path, c)) => {
+                c.check_scenario(v, &path)?;
+                let step = c.step;
+                sim.restore(c.state)
+                    .map_err(|source| CheckpointError::State { path: path.clone(), source })?;
+                Some(step)
+            }
+            None => None,
+        };
+        let first = resumed_from.unwrap_or(0);
         let trace = match self.trace {
             Some((path, traced)) => Some(
                 TraceWriter::create(&path, v.output.every, v.derived.steps, traced)
@@ -225,9 +303,10 @@ impl<'v> Pipeline<'v> {
             ),
             None => None,
         };
-        let recorder = match &self.record {
-            Some((path, info)) => Some(Recorder::create(path, v, info)?),
-            None => None,
+        let recorder = match (&self.record, resumed_from) {
+            (Some((path, info)), Some(step)) => Some(Recorder::resume(path, v, info, step)?.0),
+            (Some((path, info)), None) => Some(Recorder::create(path, v, info)?),
+            (None, _) => None,
         };
         let mut obs = Observers {
             recorder,
@@ -235,11 +314,38 @@ impl<'v> Pipeline<'v> {
             warnings: RunWarnings::default(),
             watch,
             total: v.derived.steps,
+            first,
             cells: (v.derived.nx * v.derived.ny) as f64,
             start: Instant::now(),
+            checkpoints: self.checkpoint.map(|(path, plan)| Checkpoints {
+                v,
+                plan,
+                last: Instant::now(),
+                report: CheckpointReport { path, ..Default::default() },
+                pending: None,
+            }),
         };
-        let report = sim.run(&mut obs);
-        let Observers { recorder, trace, warnings, watch, .. } = obs;
+        let mut report = sim.run(&mut obs);
+        let Observers { recorder, trace, warnings, watch, mut checkpoints, .. } = obs;
+        // A stopped run (Ctrl-C, a cancelled job) leaves a checkpoint of the step it stopped
+        // after, to resume from.
+        if let (RunStatus::Stopped, Some(c)) = (&report.status, checkpoints.as_mut())
+            && report.steps < v.derived.steps
+        {
+            let step = report.steps;
+            let written = c.settle().and_then(|()| {
+                if c.report.last_step == step {
+                    return Ok(());
+                }
+                let t = Instant::now();
+                let state = sim.save_state();
+                c.write(step, state, t.elapsed().as_secs_f64())?;
+                c.settle()
+            });
+            if let Err(e) = written {
+                report.status = RunStatus::Failed(ObserverFailure::new(ObserveError::from(e)));
+            }
+        }
         // The recording watched the warnings itself; without one they were watched here.
         let run_warnings = match &recorder {
             Some(r) => r.run_warnings().to_vec(),
@@ -259,7 +365,70 @@ impl<'v> Pipeline<'v> {
             recording,
             trace,
             memory_bytes: sim.fluid().memory_bytes() as u64,
+            checkpoints: checkpoints.map(Checkpoints::finish),
+            resumed_from,
         })
+    }
+}
+
+/// The checkpoint schedule and what it wrote. The time loop only copies the state; a thread
+/// beside it encodes, writes and syncs the file, one write at a time (a checkpoint due while
+/// the last is still being written waits for it).
+struct Checkpoints<'v> {
+    v: &'v Validated,
+    plan: CheckpointPlan,
+    /// When the last checkpoint (or the loop) started.
+    last: Instant,
+    report: CheckpointReport,
+    /// The write in flight.
+    pending: Option<std::thread::JoinHandle<Result<Written, CheckpointError>>>,
+}
+
+/// A finished write: its step, its size [bytes] and its wall time [s].
+type Written = (u64, u64, f64);
+
+impl Checkpoints<'_> {
+    fn due(&self, step: u64) -> bool {
+        let by_steps = self.plan.every.is_some_and(|n| step.is_multiple_of(n));
+        let by_time = self.plan.interval_s.is_some_and(|t| self.last.elapsed().as_secs_f64() >= t);
+        by_steps || by_time
+    }
+
+    fn write(&mut self, step: u64, state: State, copy_s: f64) -> Result<(), CheckpointError> {
+        let t = Instant::now();
+        self.settle()?;
+        let c = Checkpoint::new(self.v, step, state);
+        let path = self.report.path.clone();
+        self.pending = Some(std::thread::spawn(move || {
+            let t = Instant::now();
+            let bytes = c.write(&path)?;
+            Ok((step, bytes, t.elapsed().as_secs_f64()))
+        }));
+        self.report.blocked_s += copy_s + t.elapsed().as_secs_f64();
+        self.last = Instant::now();
+        Ok(())
+    }
+
+    /// Waits for the write in flight and records it.
+    fn settle(&mut self) -> Result<(), CheckpointError> {
+        let Some(h) = self.pending.take() else { return Ok(()) };
+        let (step, bytes, secs) = h.join().unwrap_or_else(|_| {
+            Err(CheckpointError::Encode { message: "the checkpoint writer panicked".into() })
+        })?;
+        let r = &mut self.report;
+        r.written += 1;
+        r.last_step = step;
+        r.bytes = bytes;
+        r.write_s += secs;
+        Ok(())
+    }
+
+    /// The report, once the last write has ended.
+    fn finish(mut self) -> CheckpointReport {
+        if let Err(e) = self.settle() {
+            self.report.error = Some(e.to_string());
+        }
+        self.report
     }
 }
 
@@ -271,8 +440,11 @@ struct Observers<'w, W> {
     warnings: RunWarnings,
     watch: &'w mut W,
     total: u64,
+    /// The step the loop started from.
+    first: u64,
     cells: f64,
     start: Instant,
+    checkpoints: Option<Checkpoints<'w>>,
 }
 
 impl<W: Watch> Observer for Observers<'_, W> {
@@ -291,7 +463,24 @@ impl<W: Watch> Observer for Observers<'_, W> {
         if let Some(t) = self.trace.as_mut() {
             t.observe(frame)?;
         }
-        let progress = Progress::new(frame.step, self.total, self.cells, self.start.elapsed());
+        let elapsed = self.start.elapsed();
+        let progress = Progress::resumed(frame.step, self.first, self.total, self.cells, elapsed);
         Ok(self.watch.frame(frame, &progress))
+    }
+
+    fn wants_state(&mut self, step: u64) -> bool {
+        self.checkpoints.as_ref().is_some_and(|c| c.due(step))
+    }
+
+    fn state(&mut self, step: u64, state: State, copy_s: f64) -> Result<Control, ObserveError> {
+        // The recording up to the checkpoint's step in the file first: once the checkpoint
+        // exists, so does the recording it resumes.
+        if let Some(r) = self.recorder.as_mut() {
+            r.flush()?;
+        }
+        if let Some(c) = self.checkpoints.as_mut() {
+            c.write(step, state, copy_s)?;
+        }
+        Ok(Control::Continue)
     }
 }

@@ -18,7 +18,9 @@ use thiserror::Error;
 
 pub use check::validate;
 pub use issue::{Issue, Severity};
-pub use model::{Derived, InitialState, ParticlesConfig, Validated, ValidationLimits};
+pub use model::{
+    CheckpointPlan, Derived, InitialState, ParticlesConfig, Validated, ValidationLimits,
+};
 pub use overrides::{OverrideError, apply_override};
 pub use plan::{FieldKind, OutputPlan};
 pub use schema::ScenarioFile;

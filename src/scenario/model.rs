@@ -75,6 +75,24 @@ pub struct Derived {
     pub lattice_bytes: u64,
 }
 
+/// When a run writes a checkpoint (scenario keys `checkpoint.every`, `checkpoint.interval_s`):
+/// after every `every` steps, or after the first step at least `interval_s` seconds of wall
+/// time after the last checkpoint, whichever comes first; neither: the caller's default.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CheckpointPlan {
+    /// Steps between checkpoints (≥ 1).
+    pub every: Option<u64>,
+    /// Wall time between checkpoints [s] (> 0).
+    pub interval_s: Option<f64>,
+}
+
+impl CheckpointPlan {
+    /// Whether this plan asks for any checkpoint.
+    pub fn is_set(&self) -> bool {
+        self.every.is_some() || self.interval_s.is_some()
+    }
+}
+
 /// A validated scenario, ready to build.
 #[derive(Clone, Debug)]
 pub struct Validated {
@@ -90,6 +108,8 @@ pub struct Validated {
     pub initial: InitialState,
     /// Monitor settings.
     pub monitor: MonitorConfig,
+    /// When the run saves its state (none unless the scenario or the caller asks).
+    pub checkpoint: CheckpointPlan,
     /// Steps between frames.
     pub observe_every: u64,
     /// What the run records.

@@ -2,6 +2,7 @@
 //! compiles one test executable instead of one per file. `cargo test --test suite MODULE::`
 //! runs one module.
 
+mod checkpoint;
 mod extremes;
 mod fixed_disk;
 mod lbm_validation;
@@ -10,6 +11,7 @@ mod light_disks;
 mod packed_bed;
 mod precision;
 mod recording;
+mod recover;
 mod scenarios;
 mod service;
 mod settling_disk;

@@ -7,8 +7,10 @@ use serde_json::json;
 use crate::coupling::MonitorConfig;
 use crate::lbm::{MACH_ACCURACY_LIMIT, MACH_STABILITY_LIMIT, MonitorLimits, Precision};
 use crate::scenario::issue::Collector;
+use crate::scenario::model::CheckpointPlan;
 use crate::scenario::schema::{
-    BoundarySpec, CouplingMethodSpec, MonitorSpec, ParticleSpec, RadiusSpec, ScenarioFile,
+    BoundarySpec, CheckpointSpec, CouplingMethodSpec, MonitorSpec, ParticleSpec, RadiusSpec,
+    ScenarioFile,
 };
 use crate::units::UnitSystem;
 
@@ -39,6 +41,19 @@ pub(super) fn monitor(c: &mut Collector, m: &MonitorSpec) -> MonitorConfig {
             mach_max: m.mach_max,
         },
     }
+}
+
+/// Checks `/checkpoint`.
+pub(super) fn checkpoint(c: &mut Collector, s: &CheckpointSpec) -> CheckpointPlan {
+    if s.every == Some(0) {
+        c.error("/checkpoint/every", "must be at least 1", json!(0), "≥ 1");
+    }
+    if let Some(t) = s.interval_s
+        && !(t > 0.0 && t.is_finite())
+    {
+        c.error("/checkpoint/interval_s", "out of range", json!(t), "> 0 s");
+    }
+    CheckpointPlan { every: s.every.filter(|&n| n > 0), interval_s: s.interval_s }
 }
 
 /// Where a Mach issue points and the value it names: the given peak speed, or the time step

@@ -7,7 +7,7 @@
 //! 3. [`time`]: `dt` or `τ`, and the steps of the duration;
 //! 4. [`fluid`]: the collision model; [`domain`]: the sides; [`fluid`]: the peak speed and the
 //!    starting state;
-//! 5. [`limits`]: the monitor;
+//! 5. [`limits`]: the monitor and the checkpoints;
 //! 6. [`output`]: the recording;
 //! 7. [`particles`] (with [`coupling`]): the disks, their coupling and contacts;
 //! 8. [`limits`]: the Mach number and the memory, once the lattice is known.
@@ -42,6 +42,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
     let boundary_peak = domain::boundaries(&mut c, &file.domain.boundaries);
     let flow = fluid::flow(&mut c, &file, props, boundary_peak);
     let monitor = limits::monitor(&mut c, &file.monitor);
+    let checkpoint = limits::checkpoint(&mut c, &file.checkpoint);
     let output = output::plan(
         &mut c,
         &file.output,
@@ -114,6 +115,7 @@ pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validat
         fluid,
         initial,
         monitor,
+        checkpoint,
         derived,
         warnings: c.issues,
         particles,

@@ -150,12 +150,12 @@ fn fill_radii(
                 return None;
             }
             // A stream of its own, so the radii do not shift the positions' numbers.
-            let mut g = crate::dem::fill::SplitMix64::new(seed ^ 0x5EED_0F_4AD11);
+            let mut g = crate::dem::fill::SplitMix64::new(seed ^ 0x05EE_D0F4_AD11);
             Some((0..n).map(|_| a + (b - a) * g.uniform()).collect())
         }
         RadiusSpec::Sizes { sizes } => {
             let bad = sizes.is_empty()
-                || sizes.iter().any(|[r, f]| !positive(*r) || !(f.is_finite() && *f >= 0.0))
+                || sizes.iter().any(|[r, f]| !(positive(*r) && f.is_finite() && *f >= 0.0))
                 || (sizes.iter().map(|s| s[1]).sum::<f64>() - 1.0).abs() > 1e-6;
             if bad {
                 c.error(

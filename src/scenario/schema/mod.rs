@@ -53,6 +53,32 @@ pub struct ScenarioFile {
     /// Divergence monitor (defaults: every 100 steps, density 0.5–1.5, Mach 0.4).
     #[serde(default)]
     pub monitor: MonitorSpec,
+    /// When the run saves its whole state to resume from (default: never from the command
+    /// line without `--checkpoint`; the service about every 60 s of wall time).
+    #[serde(default, skip_serializing_if = "CheckpointSpec::is_unset")]
+    pub checkpoint: CheckpointSpec,
+}
+
+/// When a run writes a checkpoint: after every `every` steps, or after the first step that
+/// ends at least `interval_s` seconds of wall time after the last checkpoint (or the start),
+/// whichever comes first. Neither given: the caller's default (none on the command line,
+/// 60 s in the service).
+#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointSpec {
+    /// Steps between checkpoints (≥ 1; default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub every: Option<u64>,
+    /// Wall time between checkpoints [s] (> 0; default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval_s: Option<f64>,
+}
+
+impl CheckpointSpec {
+    /// Whether neither key is given.
+    pub fn is_unset(&self) -> bool {
+        self.every.is_none() && self.interval_s.is_none()
+    }
 }
 
 /// The domain `[0, width] × [0, height]` and its lattice spacing.
