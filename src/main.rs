@@ -2,6 +2,14 @@
 //! the library ([`slurry::run`]: load, run, record, summarise; [`slurry::sweep`],
 //! [`slurry::bench`], [`slurry::service`]); [`commands`] prints what they return.
 
+/// `println!` for the commands' results: a reader that stopped reading (`slurry validate X |
+/// head`) ends the process quietly instead of a panic.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::commands::write_out(format_args!($($arg)*))
+    };
+}
+
 mod commands;
 
 use std::path::PathBuf;
@@ -328,7 +336,7 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
         Command::SweepRender { dir, map } => commands::sweep::render(&dir, map.as_deref()),
         Command::Recover { file, out } => commands::recover(&file, out),
         Command::Schema => {
-            println!("{}", serde_json::to_string_pretty(&slurry::scenario::json_schema())?);
+            outln!("{}", serde_json::to_string_pretty(&slurry::scenario::json_schema())?);
             Ok(ExitCode::SUCCESS)
         }
         Command::Serve(a) => commands::serve(a),

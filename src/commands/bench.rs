@@ -52,9 +52,9 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<ExitCode> {
                 "mlups_best": best, "mlups_median": median,
                 "ms_per_step_best": cells / best / 1e3, "ms_per_step_median": cells / median / 1e3,
             });
-            println!("{}", serde_json::to_string_pretty(&out)?);
+            outln!("{}", serde_json::to_string_pretty(&out)?);
         } else {
-            println!(
+            outln!(
                 "{name}: {nx}×{ny} {collision} {precision} {streaming}, {disks} fixed disks, {threads} threads: \
                  {best:.1} MLUPS best ({:.3} ms per step), {median:.1} median ({:.3} ms)",
                 cells / best / 1e3,
@@ -97,15 +97,15 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<ExitCode> {
             out["ceiling_gbs"] = c.gbs.into();
             out["fraction_of_ceiling"] = (median / c.mlups).into();
         }
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!(
+        outln!(
             "{nx}×{ny} {name} {float} {}, {threads} threads: {best:.1} MLUPS best, {median:.1} median \
              ({gbs:.1} GB/s of populations)",
             b.streaming.name(),
         );
         if let Some(c) = ceiling {
-            println!(
+            outln!(
                 "streaming ceiling of these buffers: {:.0} MLUPS ({:.1} GB/s); the median is {:.0} % of it",
                 c.mlups,
                 c.gbs,

@@ -22,6 +22,20 @@ fn cli_limits(mib: u64) -> ValidationLimits {
     ValidationLimits { max_lattice_bytes: mib << 20, ..Default::default() }
 }
 
+/// Writes one line of a command's result to stdout. A closed pipe ends the process with
+/// exit code 0 (the reader has what it wanted); another write error with 1.
+pub(crate) fn write_out(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|()| out.write_all(b"\n")) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(1);
+    }
+}
+
 /// `slurry validate`.
 pub(crate) fn validate(a: &ValidateArgs) -> Result<ExitCode> {
     let ValidateArgs { scene, json, max_memory_mib } = a;
@@ -30,16 +44,16 @@ pub(crate) fn validate(a: &ValidateArgs) -> Result<ExitCode> {
         Ok(v) => v,
         Err(e) if json => {
             let out = serde_json::json!({"valid": false, "issues": e.issues()});
-            println!("{}", serde_json::to_string_pretty(&out)?);
+            outln!("{}", serde_json::to_string_pretty(&out)?);
             return Ok(ExitCode::from(2));
         }
         Err(e) => return Ok(invalid(&e)),
     };
     if json {
         let out = serde_json::json!({"valid": true, "derived": v.derived, "warnings": v.warnings});
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("{}", run::console::describe(&scene.scenario.display().to_string(), &v));
+        outln!("{}", run::console::describe(&scene.scenario.display().to_string(), &v));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -248,7 +262,7 @@ pub(crate) fn submit(a: &SubmitArgs) -> Result<ExitCode> {
     let o = SubmitOptions { server: server.clone(), wait: *wait, out: out.clone(), quiet: *quiet };
     match client::block_on(client::submit(text, &o))? {
         Ok(done) => {
-            println!("{}", done.job_id);
+            outln!("{}", done.job_id);
             if let Some(p) = &done.saved
                 && !o.quiet
             {

@@ -21,7 +21,7 @@ pub(crate) fn render(dir: &Path, map: Option<&str>) -> Result<ExitCode> {
     if let Some(m) = map {
         write_map_files(&report, dir, m)?;
     }
-    println!("rewrote {} from sweep.json", dir.display());
+    outln!("rewrote {} from sweep.json", dir.display());
     Ok(ExitCode::SUCCESS)
 }
 
@@ -40,7 +40,7 @@ fn write_map_files(report: &slurry::sweep::SweepReport, dir: &Path, keys: &str) 
     let (md, svg) = slurry::sweep::write_map(report, x.trim(), y.trim())?;
     std::fs::write(dir.join("map.md"), md).context("writing map.md")?;
     std::fs::write(dir.join("map.svg"), svg).context("writing map.svg")?;
-    println!("wrote {}/{{map.md,map.svg}}", dir.display());
+    outln!("wrote {}/{{map.md,map.svg}}", dir.display());
     Ok(())
 }
 
@@ -102,8 +102,8 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<ExitCode> {
         write_map_files(&report, &a.out, m)?;
     }
     for line in report.recommendation_lines() {
-        println!("{line}");
+        outln!("{line}");
     }
-    println!("wrote {}/{{sweep.csv,sweep.json,tradeoff.svg,sweep.md}}", a.out.display());
+    outln!("wrote {}/{{sweep.csv,sweep.json,tradeoff.svg,sweep.md}}", a.out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -438,3 +438,22 @@ fn a_fill_places_its_disks_the_same_for_a_seed_and_refuses_what_cannot_fit() {
         with(bundled("sedimentation"), &[r#"particles.0.radius={"uniform": [0.0007, 0.0005]}"#]);
     assert_eq!(error_pointers(reversed), vec!["/particles/0/radius/uniform"]);
 }
+
+#[test]
+fn cli_output_into_a_closed_pipe_ends_quietly() {
+    use std::process::Stdio;
+    for args in [&["validate", "settling-disk"][..], &["schema"][..]] {
+        let mut child = slurry()
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        // The reader goes away before the command writes (as `| head -0` does).
+        drop(child.stdout.take());
+        let out = child.wait_with_output().expect("wait");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
