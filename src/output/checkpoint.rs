@@ -8,7 +8,7 @@
 //! | 4 | format version ([`FORMAT_VERSION`]) |
 //! | 8 | body length |
 //! | 4 | CRC-32 (IEEE) of the body |
-//! | rest | body: postcard encoding of the solver version, the scenario's hash and JSON text, the step, and the named arrays |
+//! | rest | body: postcard encoding of the solver version, the scenario's hash and JSON text, the step, the named arrays, and the watcher's extra text |
 //!
 //! Floats are stored as their IEEE bits, so a restored run continues bit for bit. The file is
 //! written to a temporary name beside the target, synced, and renamed over it (then the
@@ -125,6 +125,9 @@ pub struct Checkpoint {
     pub step: u64,
     /// The state.
     pub state: State,
+    /// What the run's watcher keeps across a resume (its own encoding, often JSON; empty for
+    /// none): a service job's measurements, say.
+    pub extra: String,
 }
 
 /// The body as read.
@@ -135,6 +138,7 @@ struct Body {
     scenario: String,
     step: u64,
     entries: Vec<(String, Wire)>,
+    extra: String,
 }
 
 #[derive(Deserialize)]
@@ -152,6 +156,7 @@ struct BodyRef<'a> {
     scenario: &'a str,
     step: u64,
     entries: Vec<(&'a str, WireRef<'a>)>,
+    extra: &'a str,
 }
 
 #[derive(Serialize)]
@@ -213,6 +218,7 @@ impl Checkpoint {
             scenario: scenario_json(&v.file),
             step,
             state,
+            extra: String::new(),
         }
     }
 
@@ -236,6 +242,7 @@ impl Checkpoint {
             scenario: &self.scenario,
             step: self.step,
             entries,
+            extra: &self.extra,
         }
     }
 
@@ -306,6 +313,7 @@ impl Checkpoint {
             scenario: body.scenario,
             step: body.step,
             state: State { entries },
+            extra: body.extra,
         })
     }
 
@@ -374,6 +382,7 @@ mod tests {
             scenario_hash: 42,
             scenario: "{}".into(),
             step: 7,
+            extra: "{\"probe\": 1}".into(),
             state: State {
                 entries: vec![
                     ("a".into(), Values::F64(vec![1.0, -0.0, f64::MAX, f64::NAN])),
@@ -389,6 +398,7 @@ mod tests {
         let c = sample();
         let back = Checkpoint::decode(&c.encode().expect("ok"), Path::new("x")).expect("ok");
         assert_eq!((back.step, back.scenario_hash, &back.scenario), (7, 42, &c.scenario));
+        assert_eq!(back.extra, c.extra);
         let bits = |s: &State| -> Vec<Vec<u64>> {
             s.entries
                 .iter()

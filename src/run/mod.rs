@@ -138,6 +138,12 @@ pub trait Watch {
 
     /// The recording's new `/log` entries (warnings and errors), as they are written.
     fn logged(&mut self, _entries: Vec<LogEntry>) {}
+
+    /// What the watch keeps across a resume, saved with each checkpoint
+    /// ([`Checkpoint::extra`]; default none). A caller that resumes restores its watch from it.
+    fn checkpoint_extra(&mut self) -> String {
+        String::new()
+    }
 }
 
 /// Watches nothing.
@@ -339,7 +345,7 @@ impl<'v> Pipeline<'v> {
                 }
                 let t = Instant::now();
                 let state = sim.save_state();
-                c.write(step, state, t.elapsed().as_secs_f64())?;
+                c.write(step, state, watch.checkpoint_extra(), t.elapsed().as_secs_f64())?;
                 c.settle()
             });
             if let Err(e) = written {
@@ -394,10 +400,16 @@ impl Checkpoints<'_> {
         by_steps || by_time
     }
 
-    fn write(&mut self, step: u64, state: State, copy_s: f64) -> Result<(), CheckpointError> {
+    fn write(
+        &mut self,
+        step: u64,
+        state: State,
+        extra: String,
+        copy_s: f64,
+    ) -> Result<(), CheckpointError> {
         let t = Instant::now();
         self.settle()?;
-        let c = Checkpoint::new(self.v, step, state);
+        let c = Checkpoint { extra, ..Checkpoint::new(self.v, step, state) };
         let path = self.report.path.clone();
         self.pending = Some(std::thread::spawn(move || {
             let t = Instant::now();
@@ -479,7 +491,7 @@ impl<W: Watch> Observer for Observers<'_, W> {
             r.flush()?;
         }
         if let Some(c) = self.checkpoints.as_mut() {
-            c.write(step, state, copy_s)?;
+            c.write(step, state, self.watch.checkpoint_extra(), copy_s)?;
         }
         Ok(Control::Continue)
     }

@@ -158,6 +158,13 @@ impl JobStore {
                 points TEXT NOT NULL
             );",
         )?;
+        // Databases made before restarts were counted lack the column.
+        let has_attempts = conn
+            .prepare("SELECT 1 FROM pragma_table_info('jobs') WHERE name = 'restarts'")?
+            .exists([])?;
+        if !has_attempts {
+            conn.execute_batch("ALTER TABLE jobs ADD COLUMN restarts INTEGER NOT NULL DEFAULT 0")?;
+        }
         Ok(JobStore { conn: Mutex::new(conn) })
     }
 
@@ -265,11 +272,17 @@ impl JobStore {
 
     /// Moves a job to `running` if it is still queued; false if it was not.
     pub fn start(&self, id: &str, now: &str) -> Result<bool, DbError> {
+        self.start_with(id, "running", now)
+    }
+
+    /// [`JobStore::start`] with its own message (a job resumed from a checkpoint says from
+    /// which step).
+    pub fn start_with(&self, id: &str, message: &str, now: &str) -> Result<bool, DbError> {
         self.with(|c| {
             let n = c.execute(
-                "UPDATE jobs SET status = 'running', message = 'running', started = ?2, updated = ?2
+                "UPDATE jobs SET status = 'running', message = ?3, started = ?2, updated = ?2
                  WHERE id = ?1 AND status = 'accepted'",
-                params![id, now],
+                params![id, now, message],
             )?;
             Ok(n == 1)
         })
@@ -323,22 +336,47 @@ impl JobStore {
         self.with(|c| c.execute("DELETE FROM jobs WHERE id = ?1", [id]).map(|_| ()))
     }
 
-    /// After a restart: every job that was running is failed with reason `interrupted`.
-    /// Returns their ids.
-    pub fn interrupt_running(&self, now: &str) -> Result<Vec<String>, DbError> {
+    /// After a restart: every job that was running is queued again to resume (its restart
+    /// counted), or, once it has been interrupted `max_restarts` times, failed with reason
+    /// `interrupted`. Returns the ids queued again (oldest first) and the ids failed.
+    pub fn restart_running(
+        &self,
+        now: &str,
+        max_restarts: u32,
+    ) -> Result<(Vec<String>, Vec<String>), DbError> {
         self.with(|c| {
             let tx = c.transaction()?;
-            let ids: Vec<String> = {
-                let mut q = tx.prepare("SELECT id FROM jobs WHERE status = 'running'")?;
-                q.query_map([], |r| r.get(0))?.collect::<Result<_, _>>()?
+            let rows: Vec<(String, u32)> = {
+                let mut q = tx.prepare(
+                    "SELECT id, restarts FROM jobs WHERE status = 'running' ORDER BY id",
+                )?;
+                q.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<Result<_, _>>()?
             };
-            tx.execute(
-                "UPDATE jobs SET status = 'failed', message = 'interrupted', finished = ?1,
-                 updated = ?1 WHERE status = 'running'",
-                [now],
-            )?;
+            let (mut again, mut failed) = (Vec::new(), Vec::new());
+            for (id, restarts) in rows {
+                if restarts + 1 > max_restarts {
+                    let message = format!(
+                        "interrupted: the service stopped while it ran, {} times",
+                        restarts + 1
+                    );
+                    tx.execute(
+                        "UPDATE jobs SET status = 'failed', message = ?2, restarts = restarts + 1,
+                         finished = ?3, updated = ?3 WHERE id = ?1",
+                        params![id, message, now],
+                    )?;
+                    failed.push(id);
+                } else {
+                    tx.execute(
+                        "UPDATE jobs SET status = 'accepted', restarts = restarts + 1,
+                         message = 'queued to resume after the service restarted', updated = ?2
+                         WHERE id = ?1",
+                        params![id, now],
+                    )?;
+                    again.push(id);
+                }
+            }
             tx.commit()?;
-            Ok(ids)
+            Ok((again, failed))
         })
     }
 
@@ -374,7 +412,7 @@ mod tests {
     }
 
     #[test]
-    fn jobs_survive_reopening_and_running_ones_become_interrupted() {
+    fn jobs_survive_reopening_and_running_ones_resume_a_bounded_number_of_times() {
         let dir = std::env::temp_dir().join(format!("slurry-db-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let path = dir.join("jobs.sqlite");
@@ -390,9 +428,25 @@ mod tests {
             db.finish("b", JobStatus::Successful, "completed", 100, Some("{}"), "t2").expect("end");
         }
         let db = JobStore::open(&path).expect("reopen");
-        assert_eq!(db.interrupt_running("t3").expect("recover"), vec!["a".to_string()]);
+        // A running job is queued again to resume, at most three times.
+        let none: Vec<String> = Vec::new();
+        for round in 1..=3 {
+            let (again, failed) = db.restart_running("t3", 3).expect("restart");
+            assert_eq!((again, &failed), (vec!["a".to_string()], &none), "round {round}");
+            let a = db.get("a").expect("get").expect("a");
+            assert_eq!(a.status, JobStatus::Accepted);
+            assert!(a.message.contains("resume"), "{}", a.message);
+            assert!(db.start("a", "t3").expect("start"));
+        }
+        let (again, failed) = db.restart_running("t4", 3).expect("restart");
+        assert_eq!((again, failed), (none, vec!["a".to_string()]));
         let a = db.get("a").expect("get").expect("a");
-        assert_eq!((a.status, a.message.as_str()), (JobStatus::Failed, "interrupted"));
+        assert_eq!(a.status, JobStatus::Failed);
+        assert!(
+            a.message.starts_with("interrupted") && a.message.contains("4 times"),
+            "{}",
+            a.message
+        );
         assert_eq!(db.get("b").expect("get").expect("b").status, JobStatus::Successful);
         assert_eq!(db.queued().expect("queued"), vec!["c".to_string()]);
         let (rows, total) = db.list(None, 2, 0).expect("list");

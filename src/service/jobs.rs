@@ -35,6 +35,15 @@ pub struct Event {
 /// Events kept per job for `Last-Event-ID` resumption.
 const HISTORY: usize = 2000;
 
+/// A job's checkpoint file, in its directory.
+const CHECKPOINT: &str = "run.checkpoint";
+
+/// Times a job may be interrupted by the service stopping before it is failed (3).
+pub const MAX_RESTARTS: u32 = 3;
+
+/// Wall time between a job's checkpoints when its scenario does not say (60 s).
+pub const CHECKPOINT_INTERVAL_S: f64 = 60.0;
+
 struct Live {
     cancel: Arc<AtomicBool>,
     tx: broadcast::Sender<Event>,
@@ -131,8 +140,10 @@ pub fn now() -> String {
 }
 
 impl Jobs {
-    /// Opens the data dir (database and job files) and re-queues the jobs that were waiting;
-    /// jobs that were running when the process died are marked failed, `interrupted`.
+    /// Opens the data dir (database and job files) and re-queues the jobs that were waiting.
+    /// Jobs that were running when the process died are queued first to resume from their
+    /// last checkpoint (or from the start, without one); a job interrupted [`MAX_RESTARTS`]
+    /// times is failed, `interrupted`, and its partial recording repaired to `run.mcap`.
     pub fn open(
         dir: &Path,
         limits: ValidationLimits,
@@ -142,11 +153,29 @@ impl Jobs {
         std::fs::create_dir_all(dir.join("jobs"))
             .map_err(|e| crate::service::ServiceError::Io(dir.to_path_buf(), e))?;
         let db = JobStore::open(&dir.join("jobs.sqlite"))?;
-        let interrupted = db.interrupt_running(&now())?;
-        for id in &interrupted {
-            tracing::warn!(job = %id, "job was running when the service stopped: marked failed (interrupted)");
+        let (again, failed) = db.restart_running(&now(), MAX_RESTARTS)?;
+        for id in &again {
+            tracing::warn!(job = %id, "job was running when the service stopped: queued to resume from its last checkpoint");
         }
-        let queued = db.queued()?;
+        for id in &failed {
+            tracing::warn!(job = %id, "job was interrupted {MAX_RESTARTS} times: failed");
+            // What it recorded stays downloadable: the partial file, repaired.
+            let d = dir.join("jobs").join(id);
+            let partial = d.join("run.mcap.partial");
+            if partial.exists() {
+                match crate::output::recover(&partial, &d.join("run.mcap")) {
+                    Ok(_) => {
+                        let _ = std::fs::remove_file(&partial);
+                    }
+                    Err(e) => tracing::error!(job = %id, error = %e, "repairing the recording"),
+                }
+            }
+            let _ = std::fs::remove_file(d.join(CHECKPOINT));
+        }
+        // The interrupted jobs first, in the order they were submitted.
+        let rest: Vec<String> = db.queued()?.into_iter().filter(|id| !again.contains(id)).collect();
+        let mut queued = again;
+        queued.extend(rest);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .thread_name(|i| format!("slurry-solver-{i}"))
@@ -432,7 +461,22 @@ impl Jobs {
     }
 
     fn run(&self, id: &str) -> Result<(), crate::service::ServiceError> {
-        if !self.db.start(id, &now())? {
+        // A job interrupted by a restart goes on from its last checkpoint, its measurements
+        // with it; one without a checkpoint (or a damaged one) starts over.
+        let ck_path = self.job_dir(id).join(CHECKPOINT);
+        let resume = match ck_path.exists().then(|| crate::output::Checkpoint::read(&ck_path)) {
+            Some(Ok(c)) => Some(c),
+            Some(Err(e)) => {
+                tracing::warn!(job = %id, error = %e, "the job's checkpoint cannot be read: it starts over");
+                None
+            }
+            None => None,
+        };
+        let message = match &resume {
+            Some(c) => format!("running, resumed from step {} after a restart", c.step),
+            None => "running".to_string(),
+        };
+        if !self.db.start_with(id, &message, &now())? {
             return Ok(()); // dismissed while queued
         }
         let cancel = {
@@ -441,7 +485,7 @@ impl Jobs {
             let l = live.entry(id.to_string()).or_insert_with(|| Live::new(first));
             Arc::clone(&l.cancel)
         };
-        self.emit(id, "status", json!({"status": "running"}));
+        self.emit(id, "status", json!({"status": "running", "message": message}));
         let row = self.db.get(id)?.ok_or(crate::service::ServiceError::Lost(id.into()))?;
         let value: Value = serde_json::from_str(&row.scenario)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
@@ -464,8 +508,20 @@ impl Jobs {
             last_event: None,
             last_db: Instant::now(),
         };
-        let pipeline =
-            Pipeline::new(&v).record(dir.join("run.mcap"), info).watch_moving_every_step();
+        let mut plan = v.checkpoint;
+        if !plan.is_set() {
+            plan.interval_s = Some(CHECKPOINT_INTERVAL_S);
+        }
+        let mut pipeline = Pipeline::new(&v)
+            .record(dir.join("run.mcap"), info)
+            .watch_moving_every_step()
+            .checkpoint(ck_path.clone(), plan);
+        if let Some(c) = resume {
+            if let Ok(p) = serde_json::from_str(&c.extra) {
+                watch.probe = p;
+            }
+            pipeline = pipeline.resume(ck_path.clone(), c);
+        }
         let outcome = self.pool.install(|| pipeline.run(&mut watch)).map_err(|e| match e {
             RunError::Record(e) => crate::service::ServiceError::Output(e),
             RunError::Build(e) => crate::service::ServiceError::Stored(id.into(), e.to_string()),
@@ -482,6 +538,8 @@ impl Jobs {
         let summary = serde_json::to_string_pretty(&summary).map_err(stored)?;
         let path = dir.join("summary.json");
         std::fs::write(&path, &summary).map_err(|e| crate::service::ServiceError::Io(path, e))?;
+        // Ended: nothing to resume.
+        let _ = std::fs::remove_file(&ck_path);
         let (status, message) = match &report.status {
             RunStatus::Completed => (JobStatus::Successful, "completed".to_string()),
             RunStatus::Stopped => {
@@ -547,6 +605,11 @@ impl Watch for JobWatch<'_> {
 
     fn logged(&mut self, entries: Vec<LogEntry>) {
         self.jobs.emit_logged(self.id, entries);
+    }
+
+    /// The probe's measurements so far, so a resumed job's sweep figures cover the whole run.
+    fn checkpoint_extra(&mut self) -> String {
+        serde_json::to_string(&self.probe).unwrap_or_default()
     }
 }
 

@@ -327,7 +327,7 @@ async fn every_error_is_a_problem_with_its_status() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_restart_finds_every_job_reruns_the_queued_and_fails_the_interrupted() {
+async fn a_restart_finds_every_job_reruns_the_queued_and_the_interrupted() {
     let dir = data_dir("restart");
     let mut cfg = config(&dir);
     cfg.workers = 1;
@@ -352,6 +352,8 @@ async fn a_restart_finds_every_job_reruns_the_queued_and_fails_the_interrupted()
     };
     let s = spawn("127.0.0.1:0", cfg).await.expect("restart");
     let api = Api::new(&s);
+    // The interrupted job had no checkpoint yet: it starts over, first.
+    assert_eq!(api.wait_done(&crashed).await["status"], "successful");
     assert_eq!(api.wait_done(&queued).await["status"], "successful");
     let list: Value = api.get("/v1/jobs").await.json().await.expect("json");
     assert_eq!(list["total"], 4);
@@ -366,7 +368,7 @@ async fn a_restart_finds_every_job_reruns_the_queued_and_fails_the_interrupted()
     };
     assert_eq!(status(&done).0, "successful");
     assert_eq!(status(&running).0, "dismissed");
-    assert_eq!(status(&crashed), (json!("failed"), json!("interrupted")));
+    assert_eq!(status(&crashed).0, "successful");
     // The finished job's file survived the restart.
     let bytes =
         api.get(&format!("/v1/jobs/{done}/artifacts/run.mcap")).await.bytes().await.expect("mcap");
@@ -377,7 +379,7 @@ async fn a_restart_finds_every_job_reruns_the_queued_and_fails_the_interrupted()
     // Filter and pages.
     let page: Value =
         api.get("/v1/jobs?status=successful&limit=1").await.json().await.expect("json");
-    assert_eq!((page["total"].as_u64(), page["jobs"].as_array().map(Vec::len)), (Some(2), Some(1)));
+    assert_eq!((page["total"].as_u64(), page["jobs"].as_array().map(Vec::len)), (Some(3), Some(1)));
     assert!(page["links"].as_array().expect("links").iter().any(|l| l["rel"] == "next"));
     s.shutdown().await.expect("shutdown");
     std::fs::remove_dir_all(&dir).expect("clean");
@@ -762,5 +764,154 @@ async fn a_job_status_carries_the_warnings_its_run_raised() {
     let in_summary = res["summary"]["warnings"].as_array().expect("summary warnings");
     assert!(in_summary.iter().any(|x| x == ibm), "{in_summary:?}");
     s.shutdown().await.expect("shutdown");
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
+
+/// `/particles` and `/solver/stats` payloads of a recording, without the wall-time fields.
+fn physics_of(bytes: &[u8]) -> Vec<(String, u64, Value)> {
+    mcap::MessageStream::new(bytes)
+        .expect("stream")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/particles" || m.channel.topic == "/solver/stats")
+        .map(|m| {
+            let mut doc: Value = serde_json::from_slice(&m.data).expect("json");
+            if let Some(o) = doc.as_object_mut() {
+                for k in ["wall_time_s", "step_wall_time_ms", "mlups", "stage_ms"] {
+                    o.remove(k);
+                }
+            }
+            (m.channel.topic.clone(), m.log_time, doc)
+        })
+        .collect()
+}
+
+/// A child process killed (SIGKILL) when dropped, so a failing test leaves none behind.
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// `slurry serve` as a child process on `port` over `dir`, once it answers.
+fn serve_child(dir: &std::path::Path, port: u16) -> Killed {
+    let bin = env!("CARGO_BIN_EXE_slurry");
+    let url = format!("http://127.0.0.1:{port}");
+    let child = std::process::Command::new(bin)
+        .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--workers", "1", "--threads", "2"])
+        .arg("--data-dir")
+        .arg(dir)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("serve");
+    let answers = || {
+        std::process::Command::new(bin)
+            .args(["health", "--server", &url])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    let up = (0..200).any(|_| {
+        answers() || {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            false
+        }
+    });
+    let child = Killed(child);
+    assert!(up, "the service did not answer");
+    child
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_service_resumes_its_running_job_to_the_recording_an_uninterrupted_job_makes() {
+    let dir = data_dir("sigkill");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port();
+    let base = format!("http://127.0.0.1:{port}");
+    let http = reqwest::Client::new();
+    // 5000 steps on 100 × 300 cells, a checkpoint every 500.
+    let scene = settling(&[
+        "domain.spacing=0.0002",
+        "time.duration=4",
+        "output.every=10",
+        "checkpoint.every=500",
+    ]);
+    let server = serve_child(&dir, port);
+    let submit = |body: Value| {
+        let (http, base) = (http.clone(), base.clone());
+        async move {
+            let r = http.post(format!("{base}/v1/jobs")).json(&body).send().await.expect("post");
+            assert_eq!(r.status().as_u16(), 201);
+            r.json::<Value>().await.expect("json")["jobID"].as_str().expect("id").to_string()
+        }
+    };
+    let killed = submit(scene.clone()).await;
+    // A second job of the same scene waits behind it: the uninterrupted reference.
+    let reference = submit(scene).await;
+    let checkpoint = dir.join("jobs").join(&killed).join("run.checkpoint");
+    let written = (0..1200).any(|_| {
+        checkpoint.exists() || {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            false
+        }
+    });
+    assert!(written, "no checkpoint appeared");
+    // SIGKILL, and reaped.
+    drop(server);
+    let partial = dir.join("jobs").join(&killed).join("run.mcap.partial");
+    assert!(partial.exists(), "the killed job's recording is a partial file");
+    let server = serve_child(&dir, port);
+    let status = |id: String| {
+        let (http, base) = (http.clone(), base.clone());
+        async move {
+            let r = http.get(format!("{base}/v1/jobs/{id}")).send().await.expect("get");
+            r.json::<Value>().await.expect("json")
+        }
+    };
+    let mut resumed_message = String::new();
+    let mut ended = false;
+    for _ in 0..6000 {
+        let (a, b) = (status(killed.clone()).await, status(reference.clone()).await);
+        if a["status"] == "running" && resumed_message.is_empty() {
+            resumed_message = a["message"].as_str().unwrap_or_default().to_string();
+        }
+        if a["status"] != "running" && a["status"] != "accepted" && b["status"] == "successful" {
+            assert_eq!(a["status"], "successful", "{a}");
+            ended = true;
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    assert!(ended, "the jobs did not end");
+    // Seen running after the restart (unless it ended between two looks), it said from where.
+    if !resumed_message.is_empty() {
+        assert!(resumed_message.starts_with("running, resumed from step"), "{resumed_message}");
+    }
+    let file = |id: String| {
+        let (http, base) = (http.clone(), base.clone());
+        async move {
+            let r = http.get(format!("{base}/v1/jobs/{id}/artifacts/run.mcap")).send().await;
+            r.expect("get").bytes().await.expect("bytes").to_vec()
+        }
+    };
+    let (a, b) = (file(killed.clone()).await, file(reference.clone()).await);
+    assert_eq!(mcap_status(&a), "completed");
+    // It went on from its checkpoint (it did not start over): its log says so.
+    let resumed_log = mcap::MessageStream::new(&a)
+        .expect("stream")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/log")
+        .any(|m| m.data.windows(29).any(|w| w == b"resumed from a checkpoint aft"));
+    assert!(resumed_log, "no /log message of the resume");
+    let (pa, pb) = (physics_of(&a), physics_of(&b));
+    assert!(pa.len() > 100, "{}", pa.len());
+    assert_eq!(pa.len(), pb.len(), "every step once");
+    assert!(pa == pb, "the resumed job recorded what the uninterrupted one did");
+    assert!(!dir.join("jobs").join(&killed).join("run.checkpoint").exists());
+    drop(server);
     std::fs::remove_dir_all(&dir).expect("clean");
 }
