@@ -309,3 +309,55 @@ fn cli_resume_continues_a_run_from_its_checkpoint_to_the_same_summary() {
     assert!(err.contains("is damaged") && err.contains("checksum"), "{err}");
     std::fs::remove_dir_all(&dir).expect("clean");
 }
+
+/// A process killed while it writes a checkpoint leaves the previous one whole: the write goes
+/// to `FILE.tmp`, and only a finished, synced file is renamed over `FILE`.
+#[test]
+fn a_kill_during_a_checkpoint_write_leaves_the_previous_checkpoint_valid() {
+    let dir = std::env::temp_dir().join(format!("slurry-ck-kill-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let (ck, tmp) = (dir.join("big.checkpoint"), dir.join("big.checkpoint.tmp"));
+    // 1024 × 1024 cells: a 75 MB checkpoint every 5 steps, written while the run goes on.
+    let args = [
+        "run",
+        "shear-layer",
+        "--quiet",
+        "--no-record",
+        "--set",
+        "domain.width=1.024",
+        "--set",
+        "domain.height=1.024",
+        "--set",
+        "time.duration=20",
+        "--checkpoint-every",
+        "5",
+        "--checkpoint",
+    ];
+    let mut caught = false;
+    for _ in 0..10 {
+        let _ = std::fs::remove_file(&ck);
+        let _ = std::fs::remove_file(&tmp);
+        let mut child = slurry().args(args).arg(&ck).spawn().expect("spawn");
+        // Wait for a first checkpoint, then for a second one being written.
+        let poll = |f: &dyn Fn() -> bool| {
+            (0..3000).any(|_| {
+                f() || {
+                    std::thread::sleep(std::time::Duration::from_millis(2));
+                    false
+                }
+            })
+        };
+        let ready = poll(&|| ck.exists()) && poll(&|| tmp.exists());
+        child.kill().expect("SIGKILL");
+        child.wait().expect("reaped");
+        assert!(ready, "no checkpoint was written");
+        if tmp.exists() {
+            caught = true;
+            break;
+        }
+    }
+    assert!(caught, "never killed mid-write in ten tries");
+    let c = slurry::output::Checkpoint::read(&ck).expect("the previous checkpoint reads whole");
+    assert!(c.step > 0 && c.step % 5 == 0, "{}", c.step);
+    std::fs::remove_dir_all(&dir).expect("clean");
+}
