@@ -358,6 +358,6 @@ fn a_kill_during_a_checkpoint_write_leaves_the_previous_checkpoint_valid() {
     }
     assert!(caught, "never killed mid-write in ten tries");
     let c = slurry::output::Checkpoint::read(&ck).expect("the previous checkpoint reads whole");
-    assert!(c.step > 0 && c.step % 5 == 0, "{}", c.step);
+    assert!(c.step > 0 && c.step.is_multiple_of(5), "{}", c.step);
     std::fs::remove_dir_all(&dir).expect("clean");
 }
