@@ -1,6 +1,7 @@
 //! The kernel benchmarks of `slurry bench`: the bare stream–collide sweep on a periodic lattice
-//! ([`kernel`]), and a scene's own fluid kernel ([`scene_kernel`]: its lattice, collision,
-//! precision, boundaries and body force, a bed of fixed IMB disks mapped once, nothing else).
+//! ([`kernel`]), a scene's own fluid kernel ([`scene_kernel`]: its lattice, collision,
+//! precision, boundaries and body force, a bed of fixed IMB disks mapped once, nothing else),
+//! and, for scenes with moving disks or IBM, its whole coupled step ([`scene_coupled`]).
 //! Each times `repeat` runs of `steps` steps after a warm-up of a tenth of them and reports
 //! the best and the median rate in MLUPS (million lattice-cell updates per second).
 
@@ -29,6 +30,9 @@ pub enum BenchError {
     /// Stepping the scene's kernel failed part-way.
     #[error("stepping the kernel failed: {0}")]
     Stepping(&'static str),
+    /// The scene's run ended (diverged, failed) before a whole window was timed.
+    #[error("the scene's run ended: {0}")]
+    Run(String),
 }
 
 /// The bare kernel to time: a periodic `nx × ny` lattice at `τ = 0.8` with a small shear
@@ -189,6 +193,84 @@ pub fn scene_kernel(
         return Err(BenchError::Stepping(why));
     }
     Ok(Rates { best: rates[rates.len() - 1], median: rates[rates.len() / 2], threads })
+}
+
+/// A scene's whole coupled step, timed ([`scene_coupled`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CoupledRates {
+    /// Rates of the windows [MLUPS], best and median, with the threads used.
+    pub rates: Rates,
+    /// Wall time per step of each stage in the median window [ms], in execution order.
+    pub stage_ms: Vec<(&'static str, f64)>,
+    /// Steps timed in all (the windows may end early: the scene's duration, or its run
+    /// stopping).
+    pub steps: u64,
+}
+
+/// Times the whole coupled step of the scene `sim` (built to be observed every step): every
+/// stage a run takes (mapping or forcing, fluid, hydrodynamic forces, DEM, monitor), for
+/// `repeat` consecutive windows of `steps` steps after a warm-up of a tenth of them, on
+/// `threads` threads; the scene moves on from one window to the next, as in a run. For scenes
+/// whose disks move or that use IBM, which have no fluid kernel of their own.
+pub fn scene_coupled(
+    sim: &mut Simulation,
+    steps: u64,
+    threads: Option<usize>,
+    repeat: usize,
+) -> Result<CoupledRates, BenchError> {
+    use crate::coupling::{Control, Frame, Observer, StageTimings};
+    /// Marks the windows' ends and stops after the last.
+    struct Windows {
+        ends: Vec<u64>,
+        marks: Vec<(u64, Instant, StageTimings)>,
+    }
+    impl Observer for Windows {
+        type Error = std::convert::Infallible;
+        fn observe(&mut self, f: &Frame<'_>) -> Result<Control, Self::Error> {
+            if self.ends.contains(&f.step) {
+                self.marks.push((f.step, Instant::now(), f.timings.clone()));
+            }
+            let last = self.ends.last().copied().unwrap_or(0);
+            Ok(if f.step >= last { Control::Stop } else { Control::Continue })
+        }
+    }
+    let (pool, threads) = thread_pool(threads)?;
+    let p = sim.fluid().params();
+    let cells = (p.nx * p.ny) as f64;
+    let start = sim.fluid().steps();
+    let warm = (steps / 10).max(1);
+    let ends: Vec<u64> =
+        (0..=repeat.max(1) as u64).map(|k| start + warm + k * steps.max(1)).collect();
+    let mut w = Windows { ends, marks: Vec::new() };
+    let report = pool.install(|| sim.run(&mut w));
+    if let Some(reason) = report.status.reason().filter(|_| w.marks.len() < 2) {
+        return Err(BenchError::Run(reason));
+    }
+    let mut windows: Vec<(f64, Vec<(&'static str, f64)>)> = w
+        .marks
+        .windows(2)
+        .map(|m| {
+            let ((s0, t0, a), (s1, t1, b)) = (&m[0], &m[1]);
+            let n = (s1 - s0).max(1) as f64;
+            let rate = cells * n / t1.duration_since(*t0).as_secs_f64() / 1e6;
+            let stages = crate::coupling::Stage::ALL
+                .iter()
+                .map(|&st| (st.name(), 1e3 * b.get(st).saturating_sub(a.get(st)).as_secs_f64() / n))
+                .collect();
+            (rate, stages)
+        })
+        .collect();
+    if windows.is_empty() {
+        return Err(BenchError::Run("the scene ended before a whole window".into()));
+    }
+    windows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let timed = w.marks.last().map_or(0, |m| m.0) - w.marks.first().map_or(0, |m| m.0);
+    let median = windows[windows.len() / 2].clone();
+    Ok(CoupledRates {
+        rates: Rates { best: windows[windows.len() - 1].0, median: median.0, threads },
+        stage_ms: median.1,
+        steps: timed,
+    })
 }
 
 /// The rates of `repeat` timed runs of `steps` steps after a warm-up of a tenth of them,

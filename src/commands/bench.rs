@@ -32,7 +32,7 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<ExitCode> {
         let mut sim = v.build().context("building the simulation")?;
         let r = match bench::scene_kernel(&mut sim, a.steps, a.threads, a.repeat) {
             Err(bench::BenchError::NoKernel(why)) => {
-                anyhow::bail!("{} has no fluid kernel of its own to time: {why}", path.display())
+                return coupled(a, &v, path, why);
             }
             r => r?,
         };
@@ -112,6 +112,55 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<ExitCode> {
                 100.0 * median / c.mlups
             );
         }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `slurry bench --scenario` for a scene with no fluid kernel of its own (`why`): its whole
+/// coupled step, per stage.
+fn coupled(
+    a: &BenchArgs,
+    v: &slurry::scenario::Validated,
+    path: &std::path::Path,
+    why: &str,
+) -> Result<ExitCode> {
+    let mut sim = v.build_observed(1).context("building the simulation")?;
+    let r = bench::scene_coupled(&mut sim, a.steps, a.threads, a.repeat)?;
+    let p = sim.fluid().params();
+    let (nx, ny, collision) = (p.nx, p.ny, p.collision.name());
+    let precision = sim.fluid().precision().name();
+    let disks = sim.particles().map_or(0, |pp| pp.dem().particles().len());
+    let method = v.coupling().map_or("none", |c| c.name());
+    let cells = (nx * ny) as f64;
+    let name = v.file.name.clone().unwrap_or_else(|| path.display().to_string());
+    let (best, median, threads) = (r.rates.best, r.rates.median, r.rates.threads);
+    if a.json {
+        let stages: serde_json::Map<String, serde_json::Value> =
+            r.stage_ms.iter().map(|(k, ms)| (k.to_string(), (*ms).into())).collect();
+        let out = serde_json::json!({
+            "scenario": name, "nx": nx, "ny": ny, "steps": r.steps, "repeat": a.repeat.max(1),
+            "collision": collision, "threads": threads, "precision": precision,
+            "coupled_step": true, "why": why, "coupling": method, "disks": disks,
+            "mlups_best": best, "mlups_median": median,
+            "ms_per_step_best": cells / best / 1e3, "ms_per_step_median": cells / median / 1e3,
+            "stage_ms_median": stages,
+        });
+        outln!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        let stages: Vec<String> = r
+            .stage_ms
+            .iter()
+            .filter(|(_, ms)| *ms > 0.0)
+            .map(|(k, ms)| format!("{k} {ms:.3}"))
+            .collect();
+        outln!(
+            "{name}: {nx}×{ny} {collision} {precision}, {disks} disks by {method}, {threads} threads, \
+             the whole coupled step ({why}): {:.3} ms per step median ({median:.1} MLUPS), {:.3} best; \
+             per stage, ms: {}",
+            cells / median / 1e3,
+            cells / best / 1e3,
+            stages.join(", "),
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

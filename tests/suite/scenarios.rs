@@ -262,14 +262,24 @@ fn cli_bench_times_a_scenario_kernel_or_says_why_not() {
     assert_eq!(b["fixed_disks"], json!(200));
     assert_eq!((b["collision"].clone(), b["precision"].clone()), (json!("trt"), json!("f64")));
     assert!(b["mlups_best"].as_f64().expect("rate") > 0.0);
-    // A settling disk is coupled every step: refused, with the reason.
+    // A settling disk is coupled every step: its whole step is timed, per stage.
     let out = slurry()
-        .args(["bench", "--scenario", "settling-disk", "--steps", "4"])
+        .args(["bench", "--scenario", "settling-disk", "--steps", "20", "--repeat", "3", "--json"])
         .output()
         .expect("run");
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("no fluid kernel of its own") && err.contains("move"), "{err}");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let b: Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!((b["coupled_step"].clone(), b["disks"].clone()), (json!(true), json!(1)));
+    assert!(b["why"].as_str().expect("why").contains("move"), "{b}");
+    assert_eq!(b["steps"], json!(60));
+    let stage = |k: &str| b["stage_ms_median"][k].as_f64().expect("stage");
+    let total = b["ms_per_step_median"].as_f64().expect("ms");
+    assert!(stage("fluid") > 0.0 && stage("dem") > 0.0 && stage("map_solids") > 0.0, "{b}");
+    let staged: f64 = ["map_solids", "fluid", "hydro_forces", "dem", "monitor", "observe"]
+        .iter()
+        .map(|k| stage(k))
+        .sum();
+    assert!(staged <= total * 1.01 && staged > 0.5 * total, "stages {staged} of {total} ms");
     // The lattice options belong to the plain bench.
     let out =
         slurry().args(["bench", "--scenario", "packed-bed", "--nx", "10"]).output().expect("run");
