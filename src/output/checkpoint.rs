@@ -8,7 +8,7 @@
 //! | 4 | format version ([`FORMAT_VERSION`]) |
 //! | 8 | body length |
 //! | 4 | CRC-32 (IEEE) of the body |
-//! | rest | body: postcard encoding of the solver version, the scenario's hash and JSON text, the step, the named arrays, and the watcher's extra text |
+//! | rest | body: postcard encoding of the solver version, the scenario's hash and JSON text, the step, the named arrays, the watcher's extra text, and the run-time warnings so far |
 //!
 //! Floats are stored as their IEEE bits, so a restored run continues bit for bit. The file is
 //! written to a temporary name beside the target, synced, and renamed over it (then the
@@ -128,6 +128,9 @@ pub struct Checkpoint {
     /// What the run's watcher keeps across a resume (its own encoding, often JSON; empty for
     /// none): a service job's measurements, say.
     pub extra: String,
+    /// The run-time warnings seen so far ([`crate::output::RunWarnings::save`]; empty for
+    /// none), so a resumed run's summary counts them over the whole run.
+    pub warnings: String,
 }
 
 /// The body as read.
@@ -139,6 +142,7 @@ struct Body {
     step: u64,
     entries: Vec<(String, Wire)>,
     extra: String,
+    warnings: String,
 }
 
 #[derive(Deserialize)]
@@ -157,6 +161,7 @@ struct BodyRef<'a> {
     step: u64,
     entries: Vec<(&'a str, WireRef<'a>)>,
     extra: &'a str,
+    warnings: &'a str,
 }
 
 #[derive(Serialize)]
@@ -219,6 +224,7 @@ impl Checkpoint {
             step,
             state,
             extra: String::new(),
+            warnings: String::new(),
         }
     }
 
@@ -243,6 +249,7 @@ impl Checkpoint {
             step: self.step,
             entries,
             extra: &self.extra,
+            warnings: &self.warnings,
         }
     }
 
@@ -314,6 +321,7 @@ impl Checkpoint {
             step: body.step,
             state: State { entries },
             extra: body.extra,
+            warnings: body.warnings,
         })
     }
 
@@ -383,6 +391,7 @@ mod tests {
             scenario: "{}".into(),
             step: 7,
             extra: "{\"probe\": 1}".into(),
+            warnings: "{}".into(),
             state: State {
                 entries: vec![
                     ("a".into(), Values::F64(vec![1.0, -0.0, f64::MAX, f64::NAN])),
@@ -398,7 +407,7 @@ mod tests {
         let c = sample();
         let back = Checkpoint::decode(&c.encode().expect("ok"), Path::new("x")).expect("ok");
         assert_eq!((back.step, back.scenario_hash, &back.scenario), (7, 42, &c.scenario));
-        assert_eq!(back.extra, c.extra);
+        assert_eq!((&back.extra, &back.warnings), (&c.extra, &c.warnings));
         let bits = |s: &State| -> Vec<Vec<u64>> {
             s.entries
                 .iter()

@@ -506,6 +506,16 @@ impl Recorder {
         self.run_warnings.list()
     }
 
+    /// The run-time warnings' state ([`RunWarnings::save`]).
+    pub fn warnings_state(&self) -> &RunWarnings {
+        &self.run_warnings
+    }
+
+    /// Goes on from warnings a checkpoint carried (a resumed run logs no kind twice).
+    pub fn set_warnings(&mut self, w: RunWarnings) {
+        self.run_warnings = w;
+    }
+
     /// Closes the current chunk and hands everything written so far to the file: a reader
     /// (or [`crate::output::recover`] after a crash) then sees every message up to here.
     pub fn flush(&mut self) -> Result<(), OutputError> {

@@ -40,10 +40,66 @@ pub struct RunWarnings {
     ibm_noticed: u32,
 }
 
+/// [`RunWarnings`] as a checkpoint carries them (JSON).
+#[derive(serde::Deserialize, Serialize)]
+struct Saved {
+    list: Vec<SavedWarning>,
+    ibm_noticed: u32,
+}
+
+#[derive(serde::Deserialize, Serialize)]
+struct SavedWarning {
+    kind: String,
+    message: String,
+    count: u64,
+    first_step: u64,
+}
+
+/// The kinds, with the key that cures each and its subsystem.
+const KINDS: [(&str, &str, &str); 3] = [
+    ("mach", "/time", "lbm"),
+    ("overlap", "/contact/stiffness", "dem"),
+    ("ibm_unconverged", "/coupling/tolerance", "ibm"),
+];
+
 impl RunWarnings {
     /// The warnings seen, in the order they first held.
     pub fn list(&self) -> &[RunWarning] {
         &self.list
+    }
+
+    /// The warnings as JSON, for a checkpoint: a resumed run goes on counting them.
+    pub fn save(&self) -> String {
+        let saved = Saved {
+            list: self
+                .list
+                .iter()
+                .map(|w| SavedWarning {
+                    kind: w.kind.into(),
+                    message: w.message.clone(),
+                    count: w.count,
+                    first_step: w.first_step,
+                })
+                .collect(),
+            ibm_noticed: self.ibm_noticed,
+        };
+        serde_json::to_string(&saved).unwrap_or_default()
+    }
+
+    /// The warnings [`RunWarnings::save`] wrote (`None`: not such a text; kinds this build
+    /// does not know are left out).
+    pub fn restore(text: &str) -> Option<Self> {
+        let saved: Saved = serde_json::from_str(text).ok()?;
+        let list = saved
+            .list
+            .into_iter()
+            .filter_map(|w| {
+                let &(kind, pointer, subsystem) = KINDS.iter().find(|k| k.0 == w.kind)?;
+                let (message, count, first_step) = (w.message, w.count, w.first_step);
+                Some(RunWarning { kind, pointer, subsystem, message, count, first_step })
+            })
+            .collect();
+        Some(RunWarnings { list, ibm_noticed: saved.ibm_noticed })
     }
 
     /// Counts `kind` on this frame; a new kind gets `message()`. Returns whether it is new.
@@ -137,5 +193,24 @@ impl RunWarnings {
             }));
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saved_warnings_come_back_as_they_were() {
+        let mut w = RunWarnings::default();
+        for step in [10, 20, 30] {
+            let _ = w.hold("mach", "/time", "lbm", step, || format!("step {step}"));
+        }
+        let _ = w.hold("overlap", "/contact/stiffness", "dem", 25, || "deep".into());
+        w.ibm_noticed = 3;
+        let back = RunWarnings::restore(&w.save()).expect("restore");
+        assert_eq!(back.list(), w.list());
+        assert_eq!(back.ibm_noticed, 3);
+        assert!(RunWarnings::restore("not json").is_none());
     }
 }

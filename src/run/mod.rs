@@ -291,12 +291,14 @@ impl<'v> Pipeline<'v> {
         let every =
             if self.every_step_if_moving && v.has_moving_particles() { 1 } else { v.observe_every };
         let mut sim = v.build_observed(every)?;
+        let mut warned = RunWarnings::default();
         let resumed_from = match self.resume {
             Some((path, c)) => {
                 c.check_scenario(v, &path)?;
                 let step = c.step;
                 sim.restore(c.state)
                     .map_err(|source| CheckpointError::State { path: path.clone(), source })?;
+                warned = RunWarnings::restore(&c.warnings).unwrap_or_default();
                 Some(step)
             }
             None => None,
@@ -310,14 +312,18 @@ impl<'v> Pipeline<'v> {
             None => None,
         };
         let recorder = match (&self.record, resumed_from) {
-            (Some((path, info)), Some(step)) => Some(Recorder::resume(path, v, info, step)?.0),
+            (Some((path, info)), Some(step)) => {
+                let mut r = Recorder::resume(path, v, info, step)?.0;
+                r.set_warnings(warned.clone());
+                Some(r)
+            }
             (Some((path, info)), None) => Some(Recorder::create(path, v, info)?),
             (None, _) => None,
         };
         let mut obs = Observers {
             recorder,
             trace,
-            warnings: RunWarnings::default(),
+            warnings: warned,
             watch,
             total: v.derived.steps,
             first,
@@ -345,7 +351,12 @@ impl<'v> Pipeline<'v> {
                 }
                 let t = Instant::now();
                 let state = sim.save_state();
-                c.write(step, state, watch.checkpoint_extra(), t.elapsed().as_secs_f64())?;
+                let warned = match &recorder {
+                    Some(r) => r.warnings_state().save(),
+                    None => warnings.save(),
+                };
+                let kept = (watch.checkpoint_extra(), warned);
+                c.write(step, state, kept, t.elapsed().as_secs_f64())?;
                 c.settle()
             });
             if let Err(e) = written {
@@ -404,12 +415,12 @@ impl Checkpoints<'_> {
         &mut self,
         step: u64,
         state: State,
-        extra: String,
+        (extra, warnings): (String, String),
         copy_s: f64,
     ) -> Result<(), CheckpointError> {
         let t = Instant::now();
         self.settle()?;
-        let c = Checkpoint { extra, ..Checkpoint::new(self.v, step, state) };
+        let c = Checkpoint { extra, warnings, ..Checkpoint::new(self.v, step, state) };
         let path = self.report.path.clone();
         self.pending = Some(std::thread::spawn(move || {
             let t = Instant::now();
@@ -490,8 +501,12 @@ impl<W: Watch> Observer for Observers<'_, W> {
         if let Some(r) = self.recorder.as_mut() {
             r.flush()?;
         }
+        let warned = match &self.recorder {
+            Some(r) => r.warnings_state().save(),
+            None => self.warnings.save(),
+        };
         if let Some(c) = self.checkpoints.as_mut() {
-            c.write(step, state, self.watch.checkpoint_extra(), copy_s)?;
+            c.write(step, state, (self.watch.checkpoint_extra(), warned), copy_s)?;
         }
         Ok(Control::Continue)
     }

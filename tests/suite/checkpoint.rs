@@ -279,8 +279,23 @@ fn cli_resume_continues_a_run_from_its_checkpoint_to_the_same_summary() {
         ck_arg,
         "--checkpoint-every",
         "60",
+        // Fast enough for the run-time Mach warning, raised before the checkpoint and after.
+        "--set",
+        r#"fluid.initial={"type":"uniform","velocity":[0.11,0.0]}"#,
     ]);
     assert_eq!(code, Some(0), "{err}");
+    let straight: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("straight.json")).expect("s"))
+            .expect("json");
+    let mach = straight["warnings"]
+        .as_array()
+        .expect("warnings")
+        .iter()
+        .find(|w| w["kind"] == "mach")
+        .unwrap_or_else(|| panic!("no run-time Mach warning: {}", straight["warnings"]))
+        .clone();
+    let first = mach["first_step"].as_u64().expect("first step");
+    assert!(first < 180 && mach["count"].as_u64() >= Some(1), "before the checkpoint: {mach}");
     assert_eq!(slurry::output::Checkpoint::read(&ck).expect("read").step, 180);
     let (code, err) = run(&["resume", ck_arg, "--no-record", "--summary", "resumed.json"]);
     assert_eq!(code, Some(0), "{err}");
