@@ -56,19 +56,6 @@ pub struct State {
     pub entries: Vec<(String, Values)>,
 }
 
-impl State {
-    /// Bytes the values take (8 per `f64`/`u64`, 4 per `f32`).
-    pub fn value_bytes(&self) -> usize {
-        self.entries
-            .iter()
-            .map(|(_, v)| match v {
-                Values::F32(x) => 4 * x.len(),
-                other => 8 * other.len(),
-            })
-            .sum()
-    }
-}
-
 /// Why a saved state does not fit the run it is restored into.
 #[derive(Clone, Debug, Error, PartialEq)]
 pub enum StateError {

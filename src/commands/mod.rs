@@ -65,15 +65,10 @@ pub(crate) fn run(a: &RunArgs) -> Result<ExitCode> {
         Err(e) => return Ok(invalid(&e)),
     };
     let stem = default_stem(&a.scene.scenario, v.file.name.as_deref());
-    let resume = match &a.resume {
-        Some(p) => Some((p.clone(), Checkpoint::read(p)?)),
-        None => None,
-    };
-    let checkpoint = match &a.resume {
-        Some(p) => p.clone(),
-        None => PathBuf::from(format!("{stem}.checkpoint")),
-    };
-    execute(&v, &a.opts, &stem, checkpoint, resume)
+    match &a.resume {
+        Some(p) => execute(&v, &a.opts, &stem, p.clone(), Some((p.clone(), Checkpoint::read(p)?))),
+        None => execute(&v, &a.opts, &stem, PathBuf::from(format!("{stem}.checkpoint")), None),
+    }
 }
 
 /// `slurry resume`.
@@ -125,8 +120,8 @@ fn execute(
     if let Some(n) = opts.checkpoint_every {
         plan.every = Some(n);
     }
-    if opts.checkpoint.is_some() && !plan.is_set() {
-        plan.interval_s = Some(60.0);
+    if opts.checkpoint.is_some() {
+        plan = plan.or_default_interval();
     }
     let checkpoint = opts.checkpoint.clone().unwrap_or(checkpoint);
     pipeline = pipeline.checkpoint(checkpoint, plan);

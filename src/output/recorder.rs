@@ -31,7 +31,7 @@ use crate::output::messages::{
     ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of,
 };
 use crate::output::scene::{self, DiskView, DomainView, Level};
-use crate::output::warnings::{RunWarning, RunWarnings};
+use crate::output::warnings::RunWarnings;
 use crate::scenario::{OutputPlan, Severity, Validated};
 use crate::units::UnitSystem;
 
@@ -501,12 +501,8 @@ impl Recorder {
         Ok(())
     }
 
-    /// The run-time warnings seen so far.
-    pub fn run_warnings(&self) -> &[RunWarning] {
-        self.run_warnings.list()
-    }
-
-    /// The run-time warnings' state ([`RunWarnings::save`]).
+    /// The run-time warnings seen so far (their list, and their state for a checkpoint:
+    /// [`RunWarnings::save`]).
     pub fn warnings_state(&self) -> &RunWarnings {
         &self.run_warnings
     }

@@ -55,12 +55,15 @@ struct SavedWarning {
     first_step: u64,
 }
 
-/// The kinds, with the key that cures each and its subsystem.
-const KINDS: [(&str, &str, &str); 3] = [
-    ("mach", "/time", "lbm"),
-    ("overlap", "/contact/stiffness", "dem"),
-    ("ibm_unconverged", "/coupling/tolerance", "ibm"),
-];
+/// A kind of run-time warning: its name, the scenario key that cures it, its subsystem.
+type Kind = (&'static str, &'static str, &'static str);
+
+const MACH: Kind = ("mach", "/time", "lbm");
+const OVERLAP: Kind = ("overlap", "/contact/stiffness", "dem");
+const IBM_UNCONVERGED: Kind = ("ibm_unconverged", "/coupling/tolerance", "ibm");
+
+/// Every kind.
+const KINDS: [Kind; 3] = [MACH, OVERLAP, IBM_UNCONVERGED];
 
 impl RunWarnings {
     /// The warnings seen, in the order they first held.
@@ -105,9 +108,7 @@ impl RunWarnings {
     /// Counts `kind` on this frame; a new kind gets `message()`. Returns whether it is new.
     fn hold(
         &mut self,
-        kind: &'static str,
-        pointer: &'static str,
-        subsystem: &'static str,
+        (kind, pointer, subsystem): Kind,
         step: u64,
         message: impl FnOnce() -> String,
     ) -> Option<String> {
@@ -132,7 +133,7 @@ impl RunWarnings {
         let mut out = Vec::new();
         if let Some(s) = frame.stats
             && s.max_mach() > MACH_ACCURACY_LIMIT
-            && let Some(m) = self.hold("mach", "/time", "lbm", frame.step, || {
+            && let Some(m) = self.hold(MACH, frame.step, || {
                 format!(
                     "step {}: Mach {:.3} exceeds the accuracy limit {MACH_ACCURACY_LIMIT} (compressibility error grows as Ma²); lower the time step or raise τ",
                     frame.step,
@@ -147,7 +148,7 @@ impl RunWarnings {
         let limit = pp.dem().params().max_overlap_fraction;
         let deepest = pp.dem().deepest_overlap();
         if deepest > 0.5 * limit
-            && let Some(m) = self.hold("overlap", "/contact/stiffness", "dem", frame.step, || {
+            && let Some(m) = self.hold(OVERLAP, frame.step, || {
                 format!(
                     "by step {}: a contact overlap reached {:.1} % of the radius (the run fails at {:.0} %); stiffen the contact",
                     frame.step,
@@ -175,9 +176,7 @@ impl RunWarnings {
             )
         };
         let Some(&first) = bad.first() else { return out };
-        let _ = self.hold("ibm_unconverged", "/coupling/tolerance", "ibm", frame.step, || {
-            unconverged(first)
-        });
+        let _ = self.hold(IBM_UNCONVERGED, frame.step, || unconverged(first));
         for b in bad {
             if self.ibm_noticed > IBM_NOTICES {
                 break;
@@ -204,9 +203,9 @@ mod tests {
     fn saved_warnings_come_back_as_they_were() {
         let mut w = RunWarnings::default();
         for step in [10, 20, 30] {
-            let _ = w.hold("mach", "/time", "lbm", step, || format!("step {step}"));
+            let _ = w.hold(MACH, step, || format!("step {step}"));
         }
-        let _ = w.hold("overlap", "/contact/stiffness", "dem", 25, || "deep".into());
+        let _ = w.hold(OVERLAP, 25, || "deep".into());
         w.ibm_noticed = 3;
         let back = RunWarnings::restore(&w.save()).expect("restore");
         assert_eq!(back.list(), w.list());

@@ -17,7 +17,9 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use thiserror::Error;
 
-use crate::coupling::{Control, Frame, Observer, ObserverFailure, RunReport, RunStatus};
+use crate::coupling::{
+    Control, Frame, Observer, ObserverFailure, RunReport, RunStatus, Simulation,
+};
 use crate::lbm::LbmError;
 use crate::output::{
     Checkpoint, CheckpointError, LogEntry, OutputError, Recorder, RecorderInfo, RunSummary,
@@ -338,36 +340,16 @@ impl<'v> Pipeline<'v> {
             }),
         };
         let mut report = sim.run(&mut obs);
-        let Observers { recorder, trace, warnings, watch, mut checkpoints, .. } = obs;
         // A stopped run (Ctrl-C, a cancelled job) leaves a checkpoint of the step it stopped
         // after, to resume from.
-        if let (RunStatus::Stopped, Some(c)) = (&report.status, checkpoints.as_mut())
+        if matches!(report.status, RunStatus::Stopped)
             && report.steps < v.derived.steps
+            && let Err(e) = obs.checkpoint_stopped(&mut sim, report.steps)
         {
-            let step = report.steps;
-            let written = c.settle().and_then(|()| {
-                if c.report.last_step == step {
-                    return Ok(());
-                }
-                let t = Instant::now();
-                let state = sim.save_state();
-                let warned = match &recorder {
-                    Some(r) => r.warnings_state().save(),
-                    None => warnings.save(),
-                };
-                let kept = (watch.checkpoint_extra(), warned);
-                c.write(step, state, kept, t.elapsed().as_secs_f64())?;
-                c.settle()
-            });
-            if let Err(e) = written {
-                report.status = RunStatus::Failed(ObserverFailure::new(ObserveError::from(e)));
-            }
+            report.status = RunStatus::Failed(ObserverFailure::new(e));
         }
-        // The recording watched the warnings itself; without one they were watched here.
-        let run_warnings = match &recorder {
-            Some(r) => r.run_warnings().to_vec(),
-            None => warnings.list().to_vec(),
-        };
+        let run_warnings = obs.warnings().list().to_vec();
+        let Observers { recorder, trace, watch, checkpoints, .. } = obs;
         let recording = recorder.map(|mut r| {
             let logged = r.take_logged();
             if !logged.is_empty() {
@@ -470,6 +452,28 @@ struct Observers<'w, W> {
     checkpoints: Option<Checkpoints<'w>>,
 }
 
+impl<W: Watch> Observers<'_, W> {
+    /// The run-time warnings: the recording's, which watches them itself, or else these.
+    fn warnings(&self) -> &RunWarnings {
+        self.recorder.as_ref().map_or(&self.warnings, Recorder::warnings_state)
+    }
+
+    /// After a stop at `step`: a checkpoint of that step, unless the last one is of it, and
+    /// waits for it to be written.
+    fn checkpoint_stopped(&mut self, sim: &mut Simulation, step: u64) -> Result<(), ObserveError> {
+        let Some(c) = self.checkpoints.as_mut() else { return Ok(()) };
+        c.settle()?;
+        if c.report.last_step == step {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let state = sim.save_state();
+        self.state(step, state, t.elapsed().as_secs_f64())?;
+        self.checkpoints.as_mut().map_or(Ok(()), Checkpoints::settle)?;
+        Ok(())
+    }
+}
+
 impl<W: Watch> Observer for Observers<'_, W> {
     type Error = ObserveError;
 
@@ -501,10 +505,7 @@ impl<W: Watch> Observer for Observers<'_, W> {
         if let Some(r) = self.recorder.as_mut() {
             r.flush()?;
         }
-        let warned = match &self.recorder {
-            Some(r) => r.warnings_state().save(),
-            None => self.warnings.save(),
-        };
+        let warned = self.warnings().save();
         if let Some(c) = self.checkpoints.as_mut() {
             c.write(step, state, (self.watch.checkpoint_extra(), warned), copy_s)?;
         }

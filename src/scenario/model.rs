@@ -87,9 +87,22 @@ pub struct CheckpointPlan {
 }
 
 impl CheckpointPlan {
+    /// Wall time between checkpoints when a caller wants them and the scenario does not say
+    /// when: 60 s (`run --checkpoint`, the service's jobs).
+    pub const DEFAULT_INTERVAL_S: f64 = 60.0;
+
     /// Whether this plan asks for any checkpoint.
     pub fn is_set(&self) -> bool {
         self.every.is_some() || self.interval_s.is_some()
+    }
+
+    /// This plan, or one every [`CheckpointPlan::DEFAULT_INTERVAL_S`] if it asks for none.
+    pub fn or_default_interval(self) -> Self {
+        if self.is_set() {
+            self
+        } else {
+            CheckpointPlan { interval_s: Some(Self::DEFAULT_INTERVAL_S), ..self }
+        }
     }
 }
 

@@ -159,10 +159,10 @@ impl JobStore {
             );",
         )?;
         // Databases made before restarts were counted lack the column.
-        let has_attempts = conn
+        let has_restarts = conn
             .prepare("SELECT 1 FROM pragma_table_info('jobs') WHERE name = 'restarts'")?
             .exists([])?;
-        if !has_attempts {
+        if !has_restarts {
             conn.execute_batch("ALTER TABLE jobs ADD COLUMN restarts INTEGER NOT NULL DEFAULT 0")?;
         }
         Ok(JobStore { conn: Mutex::new(conn) })

@@ -41,9 +41,6 @@ const CHECKPOINT: &str = "run.checkpoint";
 /// Times a job may be interrupted by the service stopping before it is failed (3).
 pub const MAX_RESTARTS: u32 = 3;
 
-/// Wall time between a job's checkpoints when its scenario does not say (60 s).
-pub const CHECKPOINT_INTERVAL_S: f64 = 60.0;
-
 struct Live {
     cancel: Arc<AtomicBool>,
     tx: broadcast::Sender<Event>,
@@ -508,14 +505,10 @@ impl Jobs {
             last_event: None,
             last_db: Instant::now(),
         };
-        let mut plan = v.checkpoint;
-        if !plan.is_set() {
-            plan.interval_s = Some(CHECKPOINT_INTERVAL_S);
-        }
         let mut pipeline = Pipeline::new(&v)
             .record(dir.join("run.mcap"), info)
             .watch_moving_every_step()
-            .checkpoint(ck_path.clone(), plan);
+            .checkpoint(ck_path.clone(), v.checkpoint.or_default_interval());
         if let Some(c) = resume {
             if let Ok(p) = serde_json::from_str(&c.extra) {
                 watch.probe = p;

@@ -11,6 +11,7 @@
 
 use std::process::Command;
 
+use crate::common::StopAt;
 use serde_json::{Value, json};
 use slurry::coupling::{Control, Frame, NullObserver, Observer, RunReport, RunStatus};
 use slurry::output::CheckpointError;
@@ -207,15 +208,6 @@ fn a_checkpoint_of_another_scene_is_refused_with_the_reason() {
     let e = ibm.restore(ck.state).expect_err("refused");
     assert!(matches!(&e, StateError::Missing(n) if n.starts_with("ibm.")), "{e}");
     std::fs::remove_dir_all(&dir).expect("clean");
-}
-
-/// Stops the run at its first frame at or after a step (a user's Ctrl-C, a cancelled job).
-struct StopAt(u64);
-
-impl slurry::run::Watch for StopAt {
-    fn frame(&mut self, frame: &Frame<'_>, _: &slurry::run::Progress) -> Control {
-        if frame.step >= self.0 { Control::Stop } else { Control::Continue }
-    }
 }
 
 #[test]

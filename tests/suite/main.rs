@@ -3,6 +3,7 @@
 //! runs one module.
 
 mod checkpoint;
+mod common;
 mod extremes;
 mod fixed_disk;
 mod lbm_validation;

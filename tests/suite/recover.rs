@@ -4,6 +4,7 @@
 //! metadata that says the run was interrupted. A run with checkpoints closes a chunk at each,
 //! so the recording up to a checkpoint's step survives the process.
 
+use crate::common::{StopAt, physics_messages};
 use slurry::output::{RecorderInfo, recover};
 use slurry::run::Pipeline;
 use slurry::scenario::{self, CheckpointPlan, ValidationLimits};
@@ -85,41 +86,6 @@ fn a_recording_cut_anywhere_is_repaired_to_the_messages_before_the_cut() {
     std::fs::remove_dir_all(&dir).expect("clean");
 }
 
-/// `/particles` and `/solver/stats` messages of a recording as JSON, without the fields that
-/// hold wall time.
-fn physics_messages(path: &std::path::Path) -> Vec<(String, u64, serde_json::Value)> {
-    let bytes = std::fs::read(path).expect("recording");
-    messages(&bytes)
-        .into_iter()
-        .filter(|(t, _, _)| t == "/particles" || t == "/solver/stats")
-        .map(|(t, ns, data)| {
-            let mut doc: serde_json::Value = serde_json::from_slice(&data).expect("json");
-            if let Some(m) = doc.as_object_mut() {
-                for k in ["wall_time_s", "step_wall_time_ms", "mlups", "stage_ms"] {
-                    m.remove(k);
-                }
-            }
-            (t, ns, doc)
-        })
-        .collect()
-}
-
-struct StopAt(u64);
-
-impl slurry::run::Watch for StopAt {
-    fn frame(
-        &mut self,
-        frame: &slurry::coupling::Frame<'_>,
-        _: &slurry::run::Progress,
-    ) -> slurry::coupling::Control {
-        if frame.step >= self.0 {
-            slurry::coupling::Control::Stop
-        } else {
-            slurry::coupling::Control::Continue
-        }
-    }
-}
-
 #[test]
 fn a_resumed_run_continues_its_recording_with_every_step_once() {
     let dir = std::env::temp_dir().join(format!("slurry-continue-{}", std::process::id()));
@@ -149,7 +115,7 @@ fn a_resumed_run_continues_its_recording_with_every_step_once() {
     let cut = dir.join("killed.mcap");
     std::fs::write(dir.join("killed.mcap.partial"), &stopped_bytes[..stopped_bytes.len() - 100])
         .expect("write");
-    let reference = physics_messages(&straight);
+    let reference = physics_messages(&std::fs::read(&straight).expect("recording"));
     assert!(reference.len() > 20);
     for target in [&path, &cut] {
         let resumed = Pipeline::new(&v)
@@ -161,7 +127,7 @@ fn a_resumed_run_continues_its_recording_with_every_step_once() {
         let mut partial = target.as_os_str().to_owned();
         partial.push(".partial");
         assert!(!std::path::Path::new(&partial).exists());
-        let continued = physics_messages(target);
+        let continued = physics_messages(&std::fs::read(target).expect("recording"));
         assert_eq!(reference.len(), continued.len(), "every reported step once");
         for (x, y) in reference.iter().zip(&continued) {
             assert_eq!(x, y);

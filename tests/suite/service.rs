@@ -6,6 +6,7 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
+use crate::common::physics_messages;
 use futures_util::StreamExt;
 use serde_json::{Value, json};
 use slurry::scenario::{self, ValidationLimits};
@@ -767,24 +768,6 @@ async fn a_job_status_carries_the_warnings_its_run_raised() {
     std::fs::remove_dir_all(&dir).expect("clean");
 }
 
-/// `/particles` and `/solver/stats` payloads of a recording, without the wall-time fields.
-fn physics_of(bytes: &[u8]) -> Vec<(String, u64, Value)> {
-    mcap::MessageStream::new(bytes)
-        .expect("stream")
-        .map(|m| m.expect("message"))
-        .filter(|m| m.channel.topic == "/particles" || m.channel.topic == "/solver/stats")
-        .map(|m| {
-            let mut doc: Value = serde_json::from_slice(&m.data).expect("json");
-            if let Some(o) = doc.as_object_mut() {
-                for k in ["wall_time_s", "step_wall_time_ms", "mlups", "stage_ms"] {
-                    o.remove(k);
-                }
-            }
-            (m.channel.topic.clone(), m.log_time, doc)
-        })
-        .collect()
-}
-
 /// A child process killed (SIGKILL) when dropped, so a failing test leaves none behind.
 struct Killed(std::process::Child);
 
@@ -907,7 +890,7 @@ async fn a_killed_service_resumes_its_running_job_to_the_recording_an_uninterrup
         .filter(|m| m.channel.topic == "/log")
         .any(|m| m.data.windows(29).any(|w| w == b"resumed from a checkpoint aft"));
     assert!(resumed_log, "no /log message of the resume");
-    let (pa, pb) = (physics_of(&a), physics_of(&b));
+    let (pa, pb) = (physics_messages(&a), physics_messages(&b));
     assert!(pa.len() > 100, "{}", pa.len());
     assert_eq!(pa.len(), pb.len(), "every step once");
     assert!(pa == pb, "the resumed job recorded what the uninterrupted one did");
