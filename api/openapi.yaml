@@ -5,7 +5,7 @@
   "info": {
     "title": "Slurry job service",
     "version": "1.0.0",
-    "description": "Validate DEM–LBM scenarios, run them on a bounded worker pool, follow them, and download their MCAP recordings. Job resources follow OGC API – Processes Part 1 (statusInfo, status values, /results, DELETE to dismiss); errors are RFC 9457 problem details."
+    "description": "Validate DEM–LBM scenarios, run them on a bounded worker pool, follow them, and download their MCAP recordings. Job resources follow OGC API – Processes Part 1 (statusInfo, status values, /results, DELETE to dismiss); errors are RFC 9457 problem details. Every /v1 route takes a bearer token (see securitySchemes); each response carries X-Request-Id."
   },
   "paths": {
     "/healthz": {
@@ -19,6 +19,26 @@
               "application/json": {
                 "schema": {
                   "$ref": "#/components/schemas/Health"
+                }
+              }
+            }
+          }
+        },
+        "security": []
+      }
+    },
+    "/metrics": {
+      "get": {
+        "operationId": "metrics",
+        "summary": "The service's state and traffic in the OpenMetrics text format (Prometheus): jobs by status, queue depth, running cell updates per second, HTTP requests by route and status with latency histograms, response bytes.",
+        "security": [],
+        "responses": {
+          "200": {
+            "description": "The exposition.",
+            "content": {
+              "application/openmetrics-text": {
+                "schema": {
+                  "type": "string"
                 }
               }
             }
@@ -40,6 +60,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -58,6 +81,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -96,6 +122,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -165,6 +194,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -204,7 +236,7 @@
             }
           },
           "400": {
-            "description": "Malformed JSON.",
+            "description": "Malformed JSON, or a malformed Idempotency-Key.",
             "content": {
               "application/problem+json": {
                 "schema": {
@@ -234,7 +266,7 @@
             }
           },
           "422": {
-            "description": "Invalid scenario.",
+            "description": "Invalid scenario; or an Idempotency-Key used before with another body.",
             "content": {
               "application/problem+json": {
                 "schema": {
@@ -260,8 +292,31 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "403": {
+            "$ref": "#/components/responses/Forbidden"
+          },
+          "429": {
+            "$ref": "#/components/responses/TooManyRequests"
           }
-        }
+        },
+        "parameters": [
+          {
+            "name": "Idempotency-Key",
+            "in": "header",
+            "required": false,
+            "schema": {
+              "type": "string",
+              "minLength": 1,
+              "maxLength": 255,
+              "pattern": "^[!-~]+$"
+            },
+            "description": "draft-ietf-httpapi-idempotency-key-header: a repeated key with the same body returns what the first request made (201), with another body 422; keys are per principal and kept 24 h."
+          }
+        ]
       },
       "get": {
         "operationId": "listJobs",
@@ -314,6 +369,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -354,6 +412,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       },
@@ -405,6 +466,12 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "403": {
+            "$ref": "#/components/responses/Forbidden"
           }
         }
       }
@@ -428,9 +495,10 @@
             "name": "Last-Event-ID",
             "in": "header",
             "schema": {
-              "type": "integer"
+              "type": "string",
+              "pattern": "^[0-9]+$"
             },
-            "description": "Resume after this event id."
+            "description": "Resume after this event id (a decimal integer). Whatever it is, the stream of a job that has ended ends with its done event."
           }
         ],
         "responses": {
@@ -446,6 +514,19 @@
           },
           "404": {
             "description": "No such job.",
+            "content": {
+              "application/problem+json": {
+                "schema": {
+                  "$ref": "#/components/schemas/Problem"
+                }
+              }
+            }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "400": {
+            "description": "Last-Event-ID is not a decimal integer.",
             "content": {
               "application/problem+json": {
                 "schema": {
@@ -503,6 +584,12 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "410": {
+            "$ref": "#/components/responses/Gone"
           }
         }
       }
@@ -541,6 +628,15 @@
               "type": "string"
             },
             "description": "bytes=a-b"
+          },
+          {
+            "name": "access",
+            "in": "query",
+            "required": false,
+            "schema": {
+              "type": "string"
+            },
+            "description": "A signed link's signature (see signedLink)."
           }
         ],
         "responses": {
@@ -593,8 +689,22 @@
           },
           "416": {
             "description": "Range not satisfiable."
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "410": {
+            "$ref": "#/components/responses/Gone"
           }
-        }
+        },
+        "security": [
+          {
+            "bearer": []
+          },
+          {
+            "signedLink": []
+          }
+        ]
       },
       "head": {
         "operationId": "headArtifact",
@@ -621,6 +731,15 @@
                 "summary.json"
               ]
             }
+          },
+          {
+            "name": "access",
+            "in": "query",
+            "required": false,
+            "schema": {
+              "type": "string"
+            },
+            "description": "A signed link's signature (see signedLink)."
           }
         ],
         "responses": {
@@ -632,8 +751,22 @@
           },
           "409": {
             "description": "The job has not ended."
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "410": {
+            "$ref": "#/components/responses/Gone"
           }
-        }
+        },
+        "security": [
+          {
+            "bearer": []
+          },
+          {
+            "signedLink": []
+          }
+        ]
       }
     },
     "/v1/sweeps": {
@@ -670,7 +803,7 @@
             }
           },
           "400": {
-            "description": "Malformed JSON.",
+            "description": "Malformed JSON, or a malformed Idempotency-Key.",
             "content": {
               "application/problem+json": {
                 "schema": {
@@ -700,7 +833,7 @@
             }
           },
           "422": {
-            "description": "Invalid request: base scenario (pointers under /scenario), axes (/vary/N), reference or targets.",
+            "description": "Invalid request: base scenario (pointers under /scenario), axes (/vary/N), reference or targets; or an Idempotency-Key used before with another body.",
             "content": {
               "application/problem+json": {
                 "schema": {
@@ -726,8 +859,31 @@
                 "description": "Seconds."
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
+          },
+          "403": {
+            "$ref": "#/components/responses/Forbidden"
+          },
+          "429": {
+            "$ref": "#/components/responses/TooManyRequests"
           }
-        }
+        },
+        "parameters": [
+          {
+            "name": "Idempotency-Key",
+            "in": "header",
+            "required": false,
+            "schema": {
+              "type": "string",
+              "minLength": 1,
+              "maxLength": 255,
+              "pattern": "^[!-~]+$"
+            },
+            "description": "draft-ietf-httpapi-idempotency-key-header: a repeated key with the same body returns what the first request made (201), with another body 422; keys are per principal and kept 24 h."
+          }
+        ]
       }
     },
     "/v1/sweeps/{id}": {
@@ -764,6 +920,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -841,6 +1000,9 @@
                 }
               }
             }
+          },
+          "401": {
+            "$ref": "#/components/responses/Unauthorized"
           }
         }
       }
@@ -991,17 +1153,57 @@
             "description": "Once the job has ended: the warnings its run raised while it ran (absent when none), as in its summary.json.",
             "items": {
               "type": "object",
-              "required": ["origin", "pointer", "severity", "message", "kind", "count", "first_step"],
+              "required": [
+                "origin",
+                "pointer",
+                "severity",
+                "message",
+                "kind",
+                "count",
+                "first_step"
+              ],
               "properties": {
-                "origin": { "const": "run" },
-                "pointer": { "type": "string", "description": "JSON pointer of the scenario key that cures it." },
-                "severity": { "const": "warning" },
-                "message": { "type": "string", "description": "The first occurrence." },
-                "kind": { "enum": ["mach", "overlap", "ibm_unconverged"] },
-                "count": { "type": "integer", "minimum": 1, "description": "Reported frames on which it held (Mach: monitor checks; IBM: every unconverged step)." },
-                "first_step": { "type": "integer", "minimum": 0 }
+                "origin": {
+                  "const": "run"
+                },
+                "pointer": {
+                  "type": "string",
+                  "description": "JSON pointer of the scenario key that cures it."
+                },
+                "severity": {
+                  "const": "warning"
+                },
+                "message": {
+                  "type": "string",
+                  "description": "The first occurrence."
+                },
+                "kind": {
+                  "enum": [
+                    "mach",
+                    "overlap",
+                    "ibm_unconverged"
+                  ]
+                },
+                "count": {
+                  "type": "integer",
+                  "minimum": 1,
+                  "description": "Reported frames on which it held (Mach: monitor checks; IBM: every unconverged step)."
+                },
+                "first_step": {
+                  "type": "integer",
+                  "minimum": 0
+                }
               }
             }
+          },
+          "owner": {
+            "type": "string",
+            "description": "The principal the job belongs to."
+          },
+          "expired": {
+            "type": "string",
+            "format": "date-time",
+            "description": "When retention removed the job's files."
           }
         }
       },
@@ -1198,6 +1400,10 @@
                 }
               }
             }
+          },
+          "requestId": {
+            "type": "string",
+            "description": "The request's id, as in its X-Request-Id response header and the service's log."
           }
         }
       },
@@ -1216,7 +1422,8 @@
                 "$ref": "scenario.schema.json"
               },
               {
-                "type": "string"
+                "type": "string",
+                "description": "The name of a bundled scenario (GET /v1/scenarios); the served document lists them."
               }
             ]
           },
@@ -1257,7 +1464,10 @@
             "default": "auto"
           },
           "targets": {
-            "type": "array",
+            "type": [
+              "array",
+              "null"
+            ],
             "items": {
               "type": "number",
               "exclusiveMinimum": 0
@@ -1265,7 +1475,10 @@
             "description": "Relative errors for the recommendations (default [0.01, 0.05, 0.1])."
           },
           "series": {
-            "type": "string",
+            "type": [
+              "string",
+              "null"
+            ],
             "description": "Key naming a point's plot series (default coupling.method if varied, else the first key)."
           }
         }
@@ -1351,6 +1564,82 @@
           }
         }
       }
+    },
+    "securitySchemes": {
+      "bearer": {
+        "type": "http",
+        "scheme": "bearer",
+        "description": "A token made by `slurry token create NAME [--scope read|submit|admin]`. Its name is the principal that owns the jobs and sweeps it makes; read reads its own, submit also submits and cancels, admin sees everyone's and has no quota. Not required when the service runs with --no-auth (loopback only)."
+      },
+      "signedLink": {
+        "type": "apiKey",
+        "in": "query",
+        "name": "access",
+        "description": "A signature from a job's /results viewer link: reads that job's artifacts until it expires (7 days), for viewers that cannot send a header."
+      }
+    },
+    "responses": {
+      "Unauthorized": {
+        "description": "No bearer token, or one that is unknown, revoked or malformed.",
+        "content": {
+          "application/problem+json": {
+            "schema": {
+              "$ref": "#/components/schemas/Problem"
+            }
+          }
+        },
+        "headers": {
+          "WWW-Authenticate": {
+            "schema": {
+              "type": "string"
+            },
+            "description": "Bearer realm=\"slurry\" (RFC 6750)."
+          }
+        }
+      },
+      "Forbidden": {
+        "description": "The token's scope does not allow this (read tokens cannot submit or cancel).",
+        "content": {
+          "application/problem+json": {
+            "schema": {
+              "$ref": "#/components/schemas/Problem"
+            }
+          }
+        }
+      },
+      "TooManyRequests": {
+        "description": "A per-principal quota (queued and running jobs, or their cell updates) is used up.",
+        "content": {
+          "application/problem+json": {
+            "schema": {
+              "$ref": "#/components/schemas/Problem"
+            }
+          }
+        },
+        "headers": {
+          "Retry-After": {
+            "schema": {
+              "type": "integer"
+            },
+            "description": "Seconds."
+          }
+        }
+      },
+      "Gone": {
+        "description": "Retention removed the job's files; its status stays (with expired).",
+        "content": {
+          "application/problem+json": {
+            "schema": {
+              "$ref": "#/components/schemas/Problem"
+            }
+          }
+        }
+      }
     }
-  }
+  },
+  "security": [
+    {
+      "bearer": []
+    }
+  ]
 }

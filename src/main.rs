@@ -76,14 +76,51 @@ enum Command {
     Schema,
     /// Run the HTTP job service (api/openapi.yaml).
     Serve(ServeArgs),
-    /// Check that a service answers `/healthz` (exit 0 healthy, 1 not).
+    /// Check that a service answers `/healthz`, and with a token that it accepts it (exit 0
+    /// healthy, 1 not).
     Health {
         /// Base URL of the service.
         #[arg(long, default_value = "http://127.0.0.1:8080")]
         server: String,
+        /// Bearer token to check.
+        #[arg(long, env = "SLURRY_TOKEN", hide_env_values = true)]
+        token: Option<String>,
     },
     /// Submit a scenario to a running service; with --wait follow it and download its MCAP.
     Submit(SubmitArgs),
+    /// Make, list and revoke the service's bearer tokens (in its data dir).
+    #[command(subcommand)]
+    Token(TokenCommand),
+}
+
+#[derive(Subcommand)]
+enum TokenCommand {
+    /// Make a token for principal NAME and print it (once: only its hash is kept).
+    Create {
+        /// The principal: the owner of the jobs and sweeps the token makes.
+        name: String,
+        /// What it may do: read (its own jobs), submit (and submit, cancel), admin (everyone's
+        /// jobs, no quota).
+        #[arg(long, default_value = "submit", value_parser = slurry::service::auth::Scope::NAMES)]
+        scope: String,
+        /// The service's data dir.
+        #[arg(long, default_value = "./slurry-data")]
+        data_dir: PathBuf,
+    },
+    /// List the tokens (id, principal, scope, created, revoked), never their secrets.
+    List {
+        /// The service's data dir.
+        #[arg(long, default_value = "./slurry-data")]
+        data_dir: PathBuf,
+    },
+    /// Revoke a token by its id (the hex after `slurry_`).
+    Revoke {
+        /// The token's id.
+        id: String,
+        /// The service's data dir.
+        #[arg(long, default_value = "./slurry-data")]
+        data_dir: PathBuf,
+    },
 }
 
 #[derive(Args)]
@@ -172,6 +209,9 @@ struct SubmitArgs {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+    /// Bearer token (made by `slurry token create`).
+    #[arg(long, env = "SLURRY_TOKEN", hide_env_values = true)]
+    token: Option<String>,
 }
 
 #[derive(Args)]
@@ -295,6 +335,39 @@ struct ServeArgs {
     /// request's Host header).
     #[arg(long)]
     public_url: Option<String>,
+    /// Serve without tokens: every request acts as one admin. Allowed only on a loopback
+    /// address.
+    #[arg(long)]
+    no_auth: bool,
+    /// Jobs a principal may have queued or running at once; beyond, 429.
+    #[arg(long, default_value_t = 16)]
+    quota_jobs: u64,
+    /// Cell updates (cells × steps) a principal's queued and running jobs may ask for
+    /// together; beyond, 429.
+    #[arg(long, default_value_t = 1e13)]
+    quota_cell_updates: f64,
+    /// An origin browsers may call the API from (repeatable; `*` only with --no-auth).
+    /// Default: the hosted Foxglove and Lichtblick viewers.
+    #[arg(long = "cors-origin", value_name = "ORIGIN")]
+    cors_origin: Vec<String>,
+    /// Seconds a client has to send a request's head, and to start its next request on a
+    /// kept-alive connection.
+    #[arg(long, default_value_t = 10.0)]
+    header_timeout_s: f64,
+    /// Seconds a connection may move no byte before it is closed.
+    #[arg(long, default_value_t = 60.0)]
+    idle_timeout_s: f64,
+    /// Open connections at most (lowered below the open-file limit).
+    #[arg(long, default_value_t = 512)]
+    max_connections: usize,
+    /// Remove the files of jobs that ended longer ago than this (`30d`, `12h`); their status
+    /// stays, marked expired.
+    #[arg(long, value_parser = slurry::service::retention::parse_duration)]
+    retain: Option<std::time::Duration>,
+    /// Remove the files of the oldest ended jobs while the job files take more than this
+    /// [MiB].
+    #[arg(long)]
+    max_disk_mib: Option<u64>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -340,10 +413,14 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Serve(a) => commands::serve(a),
-        Command::Health { server } => {
-            let ok = slurry::service::client::block_on(slurry::service::client::healthy(&server))?;
+        Command::Health { server, token } => {
+            let ok = slurry::service::client::block_on(slurry::service::client::healthy(
+                &server,
+                token.as_deref(),
+            ))?;
             Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
         Command::Submit(a) => commands::submit(&a),
+        Command::Token(t) => commands::token(t),
     }
 }

@@ -16,6 +16,9 @@ use slurry::scenario::{self, ScenarioError, Severity, Validated, ValidationLimit
 use slurry::service::ServiceConfig;
 use slurry::service::client::{self, SubmitOptions};
 use slurry::service::db::JobStatus;
+use slurry::service::jobs::Quota;
+use slurry::service::net::ConnLimits;
+use slurry::service::retention::Retention;
 
 /// The command line's limits: `mib` MiB of lattice, the defaults otherwise.
 fn cli_limits(mib: u64) -> ValidationLimits {
@@ -226,6 +229,26 @@ pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
         max_body_bytes: a.max_body_kib << 10,
         cancel_on_shutdown: a.cancel_on_shutdown,
         public_url: a.public_url,
+        auth: !a.no_auth,
+        quota: Quota {
+            max_active_jobs: a.quota_jobs,
+            max_active_cell_updates: a.quota_cell_updates,
+        },
+        cors_origins: if a.cors_origin.is_empty() {
+            if a.no_auth {
+                vec!["*".into()]
+            } else {
+                slurry::service::VIEWER_ORIGINS.iter().map(|o| o.to_string()).collect()
+            }
+        } else {
+            a.cors_origin
+        },
+        connections: ConnLimits {
+            header_timeout: seconds("--header-timeout-s", a.header_timeout_s)?,
+            idle_timeout: seconds("--idle-timeout-s", a.idle_timeout_s)?,
+            max_connections: a.max_connections.max(1),
+        },
+        retention: Retention { max_age: a.retain, max_disk_bytes: a.max_disk_mib.map(|m| m << 20) },
     };
     slurry::service::serve_until_signal(&a.addr, config, |local, config| {
         eprintln!(
@@ -234,14 +257,74 @@ pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
             config.data_dir.display(),
             config.workers
         );
+        if config.auth {
+            eprintln!(
+                "every /v1 route needs a bearer token: make one with `slurry token create NAME --data-dir {}`",
+                config.data_dir.display()
+            );
+        } else {
+            eprintln!("no authentication (--no-auth): anyone who reaches {local} acts as admin");
+        }
     })?;
     eprintln!("stopped");
     Ok(ExitCode::SUCCESS)
 }
 
+/// A positive, finite number of seconds from a flag.
+fn seconds(flag: &str, s: f64) -> Result<std::time::Duration> {
+    if !(s.is_finite() && s > 0.0 && s < 1e9) {
+        anyhow::bail!("{flag} {s}: a positive number of seconds");
+    }
+    Ok(std::time::Duration::from_secs_f64(s))
+}
+
+/// `slurry token create | list | revoke`.
+pub(crate) fn token(t: crate::TokenCommand) -> Result<ExitCode> {
+    use slurry::service::auth::{Keyring, Scope};
+    use slurry::service::db::JobStore;
+    let open = |dir: &Path| -> Result<JobStore> {
+        std::fs::create_dir_all(dir)?;
+        Ok(JobStore::open(&dir.join("jobs.sqlite"))?)
+    };
+    match t {
+        crate::TokenCommand::Create { name, scope, data_dir } => {
+            let scope = Scope::parse(&scope)
+                .ok_or_else(|| anyhow::anyhow!("--scope {scope}: read, submit or admin"))?;
+            let db = open(&data_dir)?;
+            let keys = Keyring::open(&data_dir)?;
+            let (token, id) =
+                keys.create_token(&db, &name, scope, &slurry::service::jobs::now())?;
+            eprintln!(
+                "token {id} for {name} ({}); it is shown once, keep it secret:",
+                scope.name()
+            );
+            outln!("{token}");
+        }
+        crate::TokenCommand::List { data_dir } => {
+            for t in open(&data_dir)?.tokens()? {
+                outln!(
+                    "{}  {:<20} {:<7} {}{}",
+                    t.id,
+                    t.name,
+                    t.scope,
+                    t.created,
+                    if t.revoked { "  revoked" } else { "" }
+                );
+            }
+        }
+        crate::TokenCommand::Revoke { id, data_dir } => {
+            if !open(&data_dir)?.revoke_token(&id)? {
+                anyhow::bail!("no token {id} in {}", data_dir.display());
+            }
+            eprintln!("token {id} revoked");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `slurry submit`.
 pub(crate) fn submit(a: &SubmitArgs) -> Result<ExitCode> {
-    let SubmitArgs { scene, server, wait, out, quiet } = a;
+    let SubmitArgs { scene, server, wait, out, quiet, token } = a;
     // The service validates; only `--set` needs the text to be JSON here.
     let text = if scene.set.is_empty() {
         run::read_text(&scene.scenario)?
@@ -254,7 +337,13 @@ pub(crate) fn submit(a: &SubmitArgs) -> Result<ExitCode> {
             Err(e) => return Err(e.into()),
         }
     };
-    let o = SubmitOptions { server: server.clone(), wait: *wait, out: out.clone(), quiet: *quiet };
+    let o = SubmitOptions {
+        server: server.clone(),
+        wait: *wait,
+        out: out.clone(),
+        quiet: *quiet,
+        token: token.clone(),
+    };
     match client::block_on(client::submit(text, &o))? {
         Ok(done) => {
             outln!("{}", done.job_id);

@@ -48,6 +48,26 @@ pub struct SubmitOptions {
     pub out: Option<PathBuf>,
     /// No progress display.
     pub quiet: bool,
+    /// Bearer token (`--token` or `SLURRY_TOKEN`), if the service requires one.
+    pub token: Option<String>,
+}
+
+/// A client that sends `token` as `Authorization: Bearer` on every request.
+pub fn http_client(token: Option<&str>) -> Result<reqwest::Client, ClientError> {
+    let mut headers = reqwest::header::HeaderMap::new();
+    if let Some(t) = token {
+        let mut v =
+            reqwest::header::HeaderValue::from_str(&format!("Bearer {t}")).map_err(|_| {
+                ClientError::Problem {
+                    status: 0,
+                    title: "bad token".into(),
+                    detail: "the token holds characters a header cannot".into(),
+                }
+            })?;
+        v.set_sensitive(true);
+        headers.insert(reqwest::header::AUTHORIZATION, v);
+    }
+    Ok(reqwest::Client::builder().default_headers(headers).build()?)
 }
 
 /// The outcome of a submission.
@@ -84,7 +104,7 @@ async fn problem(r: reqwest::Response) -> ClientError {
 /// Posts `scenario` (JSON text) and, with `wait`, follows and downloads the job.
 pub async fn submit(scenario: String, o: &SubmitOptions) -> Result<Submitted, ClientError> {
     let base = o.server.trim_end_matches('/').to_string();
-    let http = reqwest::Client::new();
+    let http = http_client(o.token.as_deref())?;
     let r = http
         .post(format!("{base}/v1/jobs"))
         .header("content-type", "application/json")
@@ -205,14 +225,18 @@ async fn download(
     Ok(Some(out.to_path_buf()))
 }
 
-/// Whether the service at `server` answers `GET /healthz` with 200 within 5 s.
-pub async fn healthy(server: &str) -> bool {
-    let url = format!("{}/healthz", server.trim_end_matches('/'));
-    let client = reqwest::Client::builder().timeout(std::time::Duration::from_secs(5)).build();
-    match client {
-        Ok(c) => c.get(url).send().await.is_ok_and(|r| r.status().is_success()),
-        Err(_) => false,
+/// Whether the service at `server` answers `GET /healthz` with 200 within 5 s, and, given a
+/// `token`, accepts it (`GET /v1/scenarios`).
+pub async fn healthy(server: &str, token: Option<&str>) -> bool {
+    let base = server.trim_end_matches('/');
+    let Ok(c) = http_client(token) else { return false };
+    let within = std::time::Duration::from_secs(5);
+    let ok =
+        |r: Result<reqwest::Response, reqwest::Error>| r.is_ok_and(|r| r.status().is_success());
+    if !ok(c.get(format!("{base}/healthz")).timeout(within).send().await) {
+        return false;
     }
+    token.is_none() || ok(c.get(format!("{base}/v1/scenarios")).timeout(within).send().await)
 }
 
 /// Runs `f` on a small runtime of its own (for the command line, which has none).

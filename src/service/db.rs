@@ -13,6 +13,15 @@ use thiserror::Error;
 #[error("job database: {0}")]
 pub struct DbError(#[from] rusqlite::Error);
 
+impl DbError {
+    /// Whether a uniqueness constraint refused the write (an idempotency key used by a
+    /// concurrent request).
+    pub fn is_conflict(&self) -> bool {
+        matches!(&self.0, rusqlite::Error::SqliteFailure(e, _)
+            if e.code == rusqlite::ErrorCode::ConstraintViolation)
+    }
+}
+
 /// Status of a job (OGC API – Processes `statusCode`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JobStatus {
@@ -85,6 +94,13 @@ pub struct JobRow {
     pub derived: String,
     /// Run summary (JSON), once finished.
     pub summary: Option<String>,
+    /// The principal the job belongs to (the token's name; empty for jobs made before
+    /// ownership was recorded, which only an admin sees).
+    pub owner: String,
+    /// Cell updates the job asks for (cells × steps), counted against its owner's quota.
+    pub cost: f64,
+    /// When retention removed its files (RFC 3339), if it has.
+    pub expired: Option<String>,
 }
 
 /// One sweep as stored: its plan and its points (which job runs each), fixed at creation;
@@ -99,6 +115,42 @@ pub struct SweepRow {
     pub plan: String,
     /// The points, JSON.
     pub points: String,
+    /// The principal it belongs to.
+    pub owner: String,
+}
+
+/// One bearer token as stored: its MAC, never the token.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TokenRow {
+    /// Public part of the token (hex), its primary key.
+    pub id: String,
+    /// The principal it authenticates.
+    pub name: String,
+    /// `read`, `submit` or `admin`.
+    pub scope: String,
+    /// HMAC-SHA-256 of the secret part under the service key.
+    pub mac: Vec<u8>,
+    /// RFC 3339.
+    pub created: String,
+    /// Revoked tokens authenticate nobody.
+    pub revoked: bool,
+}
+
+/// A submission's `Idempotency-Key`, what it made, and the fingerprint of its request.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IdempotencyRow {
+    /// The principal that sent it (keys are per principal).
+    pub owner: String,
+    /// The key.
+    pub key: String,
+    /// SHA-256 (hex) of the route and the canonical JSON body.
+    pub fingerprint: String,
+    /// `job` or `sweep`.
+    pub kind: String,
+    /// The id of what the first request made.
+    pub target: String,
+    /// RFC 3339.
+    pub created: String,
 }
 
 /// The job table.
@@ -106,9 +158,9 @@ pub struct JobStore {
     conn: Mutex<Connection>,
 }
 
-const COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, scenario, derived, summary";
+const COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, scenario, derived, summary, owner, cost, expired";
 
-const LIST_COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, '' AS scenario, derived, NULL AS summary";
+const LIST_COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, '' AS scenario, derived, NULL AS summary, owner, cost, expired";
 
 fn row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
     let status: String = r.get(1)?;
@@ -125,7 +177,33 @@ fn row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
         scenario: r.get(9)?,
         derived: r.get(10)?,
         summary: r.get(11)?,
+        owner: r.get(12)?,
+        cost: r.get(13)?,
+        expired: r.get(14)?,
     })
+}
+
+fn token_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<TokenRow> {
+    Ok(TokenRow {
+        id: r.get(0)?,
+        name: r.get(1)?,
+        scope: r.get(2)?,
+        mac: r.get(3)?,
+        created: r.get(4)?,
+        revoked: r.get(5)?,
+    })
+}
+
+/// Adds `column` (with its SQL declaration) to `table` if a database made by an earlier
+/// version lacks it.
+fn add_column(c: &Connection, table: &str, column: &str, decl: &str) -> rusqlite::Result<()> {
+    let has = c
+        .prepare(&format!("SELECT 1 FROM pragma_table_info('{table}') WHERE name = ?1"))?
+        .exists([column])?;
+    if !has {
+        c.execute_batch(&format!("ALTER TABLE {table} ADD COLUMN {column} {decl}"))?;
+    }
+    Ok(())
 }
 
 impl JobStore {
@@ -156,15 +234,32 @@ impl JobStore {
                 created TEXT NOT NULL,
                 plan TEXT NOT NULL,
                 points TEXT NOT NULL
+            );
+            CREATE TABLE IF NOT EXISTS tokens (
+                id TEXT PRIMARY KEY,
+                name TEXT NOT NULL,
+                scope TEXT NOT NULL,
+                mac BLOB NOT NULL,
+                created TEXT NOT NULL,
+                revoked INTEGER NOT NULL DEFAULT 0
+            );
+            CREATE TABLE IF NOT EXISTS idempotency (
+                owner TEXT NOT NULL,
+                key TEXT NOT NULL,
+                fingerprint TEXT NOT NULL,
+                kind TEXT NOT NULL,
+                target TEXT NOT NULL,
+                created TEXT NOT NULL,
+                PRIMARY KEY (owner, key)
             );",
         )?;
-        // Databases made before restarts were counted lack the column.
-        let has_restarts = conn
-            .prepare("SELECT 1 FROM pragma_table_info('jobs') WHERE name = 'restarts'")?
-            .exists([])?;
-        if !has_restarts {
-            conn.execute_batch("ALTER TABLE jobs ADD COLUMN restarts INTEGER NOT NULL DEFAULT 0")?;
-        }
+        // Columns that databases made by earlier versions lack.
+        add_column(&conn, "jobs", "restarts", "INTEGER NOT NULL DEFAULT 0")?;
+        add_column(&conn, "jobs", "owner", "TEXT NOT NULL DEFAULT ''")?;
+        add_column(&conn, "jobs", "cost", "REAL NOT NULL DEFAULT 0")?;
+        add_column(&conn, "jobs", "expired", "TEXT")?;
+        add_column(&conn, "sweeps", "owner", "TEXT NOT NULL DEFAULT ''")?;
+        conn.execute_batch("CREATE INDEX IF NOT EXISTS jobs_owner ON jobs(owner, status)")?;
         Ok(JobStore { conn: Mutex::new(conn) })
     }
 
@@ -178,16 +273,30 @@ impl JobStore {
 
     /// Inserts a new job.
     pub fn insert(&self, j: &JobRow) -> Result<(), DbError> {
-        self.insert_all(std::slice::from_ref(j), None)
+        self.insert_all(std::slice::from_ref(j), None, None)
     }
 
-    /// Inserts several jobs, and the sweep that runs them if any, in one transaction.
-    pub fn insert_all(&self, jobs: &[JobRow], sweep: Option<&SweepRow>) -> Result<(), DbError> {
+    /// Inserts several jobs, the sweep that runs them if any, and the idempotency key that
+    /// made them if any, in one transaction. A key already stored for the same owner fails
+    /// the whole insert (a constraint error: see [`DbError::is_conflict`]).
+    pub fn insert_all(
+        &self,
+        jobs: &[JobRow],
+        sweep: Option<&SweepRow>,
+        key: Option<&IdempotencyRow>,
+    ) -> Result<(), DbError> {
         self.with(|c| {
             let tx = c.transaction()?;
+            if let Some(k) = key {
+                tx.execute(
+                    "INSERT INTO idempotency (owner, key, fingerprint, kind, target, created)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                    params![k.owner, k.key, k.fingerprint, k.kind, k.target, k.created],
+                )?;
+            }
             for j in jobs {
                 tx.execute(
-                    &format!("INSERT INTO jobs ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"),
+                    &format!("INSERT INTO jobs ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)"),
                     params![
                         j.id,
                         j.status.name(),
@@ -200,14 +309,17 @@ impl JobStore {
                         j.name,
                         j.scenario,
                         j.derived,
-                        j.summary
+                        j.summary,
+                        j.owner,
+                        j.cost,
+                        j.expired
                     ],
                 )?;
             }
             if let Some(s) = sweep {
                 tx.execute(
-                    "INSERT INTO sweeps (id, created, plan, points) VALUES (?1, ?2, ?3, ?4)",
-                    params![s.id, s.created, s.plan, s.points],
+                    "INSERT INTO sweeps (id, created, plan, points, owner) VALUES (?1, ?2, ?3, ?4, ?5)",
+                    params![s.id, s.created, s.plan, s.points, s.owner],
                 )?;
             }
             tx.commit()
@@ -217,14 +329,19 @@ impl JobStore {
     /// The sweep `id`.
     pub fn get_sweep(&self, id: &str) -> Result<Option<SweepRow>, DbError> {
         self.with(|c| {
-            c.query_row("SELECT id, created, plan, points FROM sweeps WHERE id = ?1", [id], |r| {
-                Ok(SweepRow {
-                    id: r.get(0)?,
-                    created: r.get(1)?,
-                    plan: r.get(2)?,
-                    points: r.get(3)?,
-                })
-            })
+            c.query_row(
+                "SELECT id, created, plan, points, owner FROM sweeps WHERE id = ?1",
+                [id],
+                |r| {
+                    Ok(SweepRow {
+                        id: r.get(0)?,
+                        created: r.get(1)?,
+                        plan: r.get(2)?,
+                        points: r.get(3)?,
+                        owner: r.get(4)?,
+                    })
+                },
+            )
             .optional()
         })
     }
@@ -236,28 +353,149 @@ impl JobStore {
         })
     }
 
-    /// Jobs, newest first, optionally of one status; `limit` rows after skipping `offset`
-    /// (without their `scenario` and `summary`).
+    /// Jobs, newest first, optionally of one status and one owner (`None`: every owner);
+    /// `limit` rows after skipping `offset` (without their `scenario` and `summary`).
     pub fn list(
         &self,
         status: Option<JobStatus>,
+        owner: Option<&str>,
         limit: u32,
         offset: u64,
     ) -> Result<(Vec<JobRow>, u64), DbError> {
         self.with(|c| {
             let s = status.map(JobStatus::name);
+            let filter = "(?1 IS NULL OR status = ?1) AND (?2 IS NULL OR owner = ?2)";
             let total: i64 = c.query_row(
-                "SELECT COUNT(*) FROM jobs WHERE ?1 IS NULL OR status = ?1",
-                [s],
+                &format!("SELECT COUNT(*) FROM jobs WHERE {filter}"),
+                params![s, owner],
                 |r| r.get(0),
             )?;
             let offset = i64::try_from(offset).unwrap_or(i64::MAX);
             // Without the scenario and summary texts: a page stays small.
             let mut q = c.prepare(&format!(
-                "SELECT {LIST_COLUMNS} FROM jobs WHERE ?1 IS NULL OR status = ?1 ORDER BY id DESC LIMIT ?2 OFFSET ?3"
+                "SELECT {LIST_COLUMNS} FROM jobs WHERE {filter} ORDER BY id DESC LIMIT ?3 OFFSET ?4"
             ))?;
-            let rows = q.query_map(params![s, limit, offset], row)?.collect::<Result<_, _>>()?;
+            let rows =
+                q.query_map(params![s, owner, limit, offset], row)?.collect::<Result<_, _>>()?;
             Ok((rows, total.max(0) as u64))
+        })
+    }
+
+    /// How many jobs `owner` has queued or running, and the cell updates they ask for.
+    pub fn active_of(&self, owner: &str) -> Result<(u64, f64), DbError> {
+        self.with(|c| {
+            c.query_row(
+                "SELECT COUNT(*), COALESCE(SUM(cost), 0) FROM jobs
+                 WHERE owner = ?1 AND status IN ('accepted', 'running')",
+                [owner],
+                |r| Ok((r.get::<_, i64>(0)?.max(0) as u64, r.get::<_, f64>(1)?)),
+            )
+        })
+    }
+
+    /// Jobs by status, for the metrics.
+    pub fn status_counts(&self) -> Result<Vec<(String, u64)>, DbError> {
+        self.with(|c| {
+            let mut q = c.prepare("SELECT status, COUNT(*) FROM jobs GROUP BY status")?;
+            let rows = q
+                .query_map([], |r| Ok((r.get(0)?, r.get::<_, i64>(1)?.max(0) as u64)))?
+                .collect::<Result<_, _>>()?;
+            Ok(rows)
+        })
+    }
+
+    /// Ended jobs whose files are still there, oldest end first: (id, finished).
+    pub fn ended_unexpired(&self) -> Result<Vec<(String, String)>, DbError> {
+        self.with(|c| {
+            let mut q = c.prepare(
+                "SELECT id, finished FROM jobs WHERE finished IS NOT NULL AND expired IS NULL
+                 AND status IN ('successful', 'failed', 'dismissed') ORDER BY finished, id",
+            )?;
+            let rows =
+                q.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<Result<_, _>>()?;
+            Ok(rows)
+        })
+    }
+
+    /// Marks an ended job's files removed; false if it is not an ended job.
+    pub fn expire(&self, id: &str, now: &str) -> Result<bool, DbError> {
+        self.with(|c| {
+            let n = c.execute(
+                "UPDATE jobs SET expired = ?2, updated = ?2 WHERE id = ?1 AND expired IS NULL
+                 AND status IN ('successful', 'failed', 'dismissed')",
+                params![id, now],
+            )?;
+            Ok(n == 1)
+        })
+    }
+
+    /// Stores a new token.
+    pub fn insert_token(&self, t: &TokenRow) -> Result<(), DbError> {
+        self.with(|c| {
+            c.execute(
+                "INSERT INTO tokens (id, name, scope, mac, created, revoked) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                params![t.id, t.name, t.scope, t.mac, t.created, t.revoked],
+            )
+            .map(|_| ())
+        })
+    }
+
+    /// The token whose public part is `id`.
+    pub fn token(&self, id: &str) -> Result<Option<TokenRow>, DbError> {
+        self.with(|c| {
+            c.query_row(
+                "SELECT id, name, scope, mac, created, revoked FROM tokens WHERE id = ?1",
+                [id],
+                token_row,
+            )
+            .optional()
+        })
+    }
+
+    /// Every token, oldest first.
+    pub fn tokens(&self) -> Result<Vec<TokenRow>, DbError> {
+        self.with(|c| {
+            let mut q = c.prepare(
+                "SELECT id, name, scope, mac, created, revoked FROM tokens ORDER BY created, id",
+            )?;
+            let rows = q.query_map([], token_row)?.collect::<Result<_, _>>()?;
+            Ok(rows)
+        })
+    }
+
+    /// Revokes the token `id`; false if there is none.
+    pub fn revoke_token(&self, id: &str) -> Result<bool, DbError> {
+        self.with(|c| {
+            c.execute("UPDATE tokens SET revoked = 1 WHERE id = ?1", [id]).map(|n| n == 1)
+        })
+    }
+
+    /// The stored use of `key` by `owner`, if it was used after `since` (RFC 3339); older
+    /// uses are forgotten.
+    pub fn idempotency(
+        &self,
+        owner: &str,
+        key: &str,
+        since: &str,
+    ) -> Result<Option<IdempotencyRow>, DbError> {
+        self.with(|c| {
+            c.execute("DELETE FROM idempotency WHERE created < ?1", [since])?;
+            c.query_row(
+                "SELECT owner, key, fingerprint, kind, target, created FROM idempotency
+                 WHERE owner = ?1 AND key = ?2",
+                [owner, key],
+                |r| {
+                    Ok(IdempotencyRow {
+                        owner: r.get(0)?,
+                        key: r.get(1)?,
+                        fingerprint: r.get(2)?,
+                        kind: r.get(3)?,
+                        target: r.get(4)?,
+                        created: r.get(5)?,
+                    })
+                },
+            )
+            .optional()
         })
     }
 
@@ -408,6 +646,9 @@ mod tests {
             scenario: "{}".into(),
             derived: "{}".into(),
             summary: None,
+            owner: "ann".into(),
+            cost: 10.0,
+            expired: None,
         }
     }
 
@@ -449,11 +690,24 @@ mod tests {
         );
         assert_eq!(db.get("b").expect("get").expect("b").status, JobStatus::Successful);
         assert_eq!(db.queued().expect("queued"), vec!["c".to_string()]);
-        let (rows, total) = db.list(None, 2, 0).expect("list");
+        let (rows, total) = db.list(None, None, 2, 0).expect("list");
         assert_eq!((rows.len(), total), (2, 3));
         assert_eq!(rows[0].id, "c");
-        let (rows, total) = db.list(Some(JobStatus::Successful), 10, 0).expect("list");
+        let (rows, total) = db.list(Some(JobStatus::Successful), None, 10, 0).expect("list");
         assert_eq!((rows.len(), total), (1, 1));
+        assert_eq!(db.list(None, Some("ann"), 10, 0).expect("list").1, 3);
+        assert_eq!(db.list(None, Some("bob"), 10, 0).expect("list").1, 0);
+        // a failed and c queued: one active job of cost 10.
+        assert_eq!(db.active_of("ann").expect("active"), (1, 10.0));
+        assert_eq!(db.active_of("bob").expect("active"), (0, 0.0));
+        // Retention: only ended jobs, oldest end first, once.
+        let ended: Vec<String> =
+            db.ended_unexpired().expect("ended").into_iter().map(|(id, _)| id).collect();
+        assert_eq!(ended, vec!["b".to_string(), "a".to_string()]);
+        assert!(db.expire("b", "t5").expect("expire"));
+        assert!(!db.expire("b", "t5").expect("expire twice"));
+        assert!(!db.expire("c", "t5").expect("a queued job is never expired"));
+        assert_eq!(db.get("b").expect("get").expect("b").expired.as_deref(), Some("t5"));
         assert!(db.dismiss_queued("c", "t4").expect("dismiss"));
         db.delete("c").expect("delete");
         assert!(db.get("c").expect("get").is_none());

@@ -74,6 +74,12 @@ pub struct StatusInfo {
     /// with its count and first step, once it has ended (from its summary).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<Value>,
+    /// The principal it belongs to.
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub owner: String,
+    /// When retention removed its files (RFC 3339); its status stays.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expired: Option<String>,
 }
 
 impl StatusInfo {
@@ -112,6 +118,8 @@ impl StatusInfo {
             estimate: d["estimate"].clone(),
             links,
             warnings: run_warnings(row),
+            owner: row.owner.clone(),
+            expired: row.expired.clone(),
         }
     }
 }
@@ -162,7 +170,7 @@ pub struct Problem {
     /// Validation issues: `{pointer, detail}` per issue.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<Value>,
-    /// Seconds to wait before retrying (503).
+    /// Seconds to wait before retrying (429, 503).
     #[serde(skip)]
     pub retry_after: Option<u32>,
 }
@@ -178,6 +186,38 @@ impl Problem {
             errors: Vec::new(),
             retry_after: None,
         }
+    }
+
+    /// 401: no token, or one that authenticates nobody.
+    /// Its `WWW-Authenticate` challenge (RFC 6750 §3) follows from its type.
+    pub fn unauthorized(invalid: bool) -> Self {
+        if invalid {
+            Problem::new(
+                StatusCode::UNAUTHORIZED,
+                "invalid-token",
+                "Unauthorized",
+                "the bearer token is unknown, revoked or malformed",
+            )
+        } else {
+            Problem::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "Unauthorized",
+                "send Authorization: Bearer TOKEN (made by `slurry token create`)",
+            )
+        }
+    }
+
+    /// 403: the token's scope does not allow this.
+    pub fn forbidden(detail: impl Into<String>) -> Self {
+        Problem::new(StatusCode::FORBIDDEN, "forbidden", "Forbidden", detail)
+    }
+
+    /// 429 with `Retry-After`: a per-principal quota is used up.
+    pub fn too_many(detail: impl Into<String>, retry_after: u32) -> Self {
+        let mut p = Problem::new(StatusCode::TOO_MANY_REQUESTS, "quota", "Quota exceeded", detail);
+        p.retry_after = Some(retry_after);
+        p
     }
 
     /// 404 for an unknown job.
@@ -242,6 +282,14 @@ impl IntoResponse for Problem {
             .insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
         if let Some(s) = self.retry_after {
             r.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        if status == StatusCode::UNAUTHORIZED {
+            let c = if self.kind.ends_with("/invalid-token") {
+                r#"Bearer realm="slurry", error="invalid_token""#
+            } else {
+                r#"Bearer realm="slurry""#
+            };
+            r.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static(c));
         }
         r
     }

@@ -19,7 +19,7 @@ use crate::output::recorder::rfc3339;
 use crate::output::{LogEntry, RecorderInfo};
 use crate::run::{Pipeline, Progress, RunError, Watch};
 use crate::scenario::{self, Validated, ValidationLimits};
-use crate::service::db::{DbError, JobRow, JobStatus, JobStore};
+use crate::service::db::{DbError, IdempotencyRow, JobRow, JobStatus, JobStore};
 
 /// One event of a job's stream (`GET /v1/jobs/{id}/events`).
 #[derive(Clone, Debug, PartialEq)]
@@ -47,6 +47,8 @@ struct Live {
     history: VecDeque<Event>,
     next_id: u64,
     progress: u8,
+    /// The running job's latest speed [MLUPS] (0 when not running).
+    mlups: f64,
     done: bool,
 }
 
@@ -58,6 +60,7 @@ impl Live {
             history: VecDeque::new(),
             next_id: first_id,
             progress: 0,
+            mlups: 0.0,
             done: false,
         }
     }
@@ -75,9 +78,69 @@ pub enum SubmitError {
     /// The service is shutting down.
     #[error("the service is shutting down")]
     ShuttingDown,
+    /// The principal has `limit` jobs queued or running already.
+    #[error("{active} of your jobs are queued or running, the most you may have ({limit})")]
+    JobQuota {
+        /// Active jobs.
+        active: u64,
+        /// The quota.
+        limit: u64,
+    },
+    /// The principal's queued and running jobs, with these, would ask for more cell updates
+    /// than its quota.
+    #[error(
+        "your queued and running jobs ask for {active:.3e} cell updates and these {asked:.3e}; the quota is {limit:.3e}"
+    )]
+    CostQuota {
+        /// Cell updates of the active jobs.
+        active: f64,
+        /// Cell updates of the new ones.
+        asked: f64,
+        /// The quota.
+        limit: f64,
+    },
+    /// A concurrent request with the same `Idempotency-Key` made its jobs first.
+    #[error("a concurrent request with the same Idempotency-Key is being processed")]
+    KeyInUse,
     /// The database failed.
     #[error(transparent)]
-    Db(#[from] DbError),
+    Db(DbError),
+}
+
+impl From<DbError> for SubmitError {
+    fn from(e: DbError) -> Self {
+        if e.is_conflict() { SubmitError::KeyInUse } else { SubmitError::Db(e) }
+    }
+}
+
+/// Per-principal limits on what may wait and run (`None` in [`Origin`] for admins and an
+/// open service).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quota {
+    /// Jobs a principal may have queued or running at once (default 16).
+    pub max_active_jobs: u64,
+    /// Cell updates (cells × steps) a principal's queued and running jobs may ask for
+    /// together (default 1e13, about 15 h at 180 MLUPS).
+    pub max_active_cell_updates: f64,
+}
+
+impl Default for Quota {
+    fn default() -> Self {
+        Quota { max_active_jobs: 16, max_active_cell_updates: 1e13 }
+    }
+}
+
+/// Who submits: the owner of the new jobs, the quota that applies, and the request's
+/// idempotency key (stored with the jobs, in their transaction).
+#[derive(Clone, Debug, Default)]
+pub struct Origin {
+    /// The principal the jobs belong to.
+    pub owner: String,
+    /// Its quota, if one applies.
+    pub quota: Option<Quota>,
+    /// The request's key, its fingerprint and kind (`job`, `sweep`); its target is filled in
+    /// with what the request makes.
+    pub idempotency: Option<IdempotencyRow>,
 }
 
 /// What a cancellation did.
@@ -225,16 +288,21 @@ impl Jobs {
         self.live.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Queues a validated scenario; returns the stored row.
-    pub fn submit(&self, v: &Validated, derived: Value) -> Result<JobRow, SubmitError> {
-        let mut rows = self.submit_all(&[(v, derived)])?;
+    /// Queues a validated scenario for `origin`; returns the stored row.
+    pub fn submit(
+        &self,
+        v: &Validated,
+        derived: Value,
+        origin: &Origin,
+    ) -> Result<JobRow, SubmitError> {
+        let mut rows = self.submit_batch(&[(v, derived)], origin, |_| None)?;
         rows.pop().ok_or(SubmitError::QueueFull { limit: self.queue_limit })
     }
 
     /// Queues several scenarios at once, all or none: if the queue has no room for every one,
     /// none is queued.
     pub fn submit_all(&self, batch: &[(&Validated, Value)]) -> Result<Vec<JobRow>, SubmitError> {
-        self.submit_batch(batch, |_| None)
+        self.submit_batch(batch, &Origin::default(), |_| None)
     }
 
     /// Most jobs that may wait.
@@ -245,9 +313,12 @@ impl Jobs {
     /// As [`Jobs::submit_all`], storing the sweep row `sweep` makes from the new jobs in the
     /// same transaction as the jobs, before any of them is queued: a crash or a failed write
     /// leaves neither.
+    /// Quotas are checked under the queue's lock, so concurrent submissions of one principal
+    /// cannot pass them together.
     pub fn submit_batch(
         &self,
         batch: &[(&Validated, Value)],
+        origin: &Origin,
         sweep: impl FnOnce(&[JobRow]) -> Option<crate::service::db::SweepRow>,
     ) -> Result<Vec<JobRow>, SubmitError> {
         if self.stopping.load(Ordering::SeqCst) {
@@ -259,10 +330,31 @@ impl Jobs {
         }
         let mut rows = Vec::with_capacity(batch.len());
         for (v, derived) in batch {
-            rows.push(self.new_row(v, derived));
+            rows.push(self.new_row(v, derived, &origin.owner));
+        }
+        if let Some(quota) = origin.quota {
+            let (active, cost) = self.db.active_of(&origin.owner)?;
+            if active + rows.len() as u64 > quota.max_active_jobs {
+                return Err(SubmitError::JobQuota { active, limit: quota.max_active_jobs });
+            }
+            let asked: f64 = rows.iter().map(|r| r.cost).sum();
+            if cost + asked > quota.max_active_cell_updates {
+                return Err(SubmitError::CostQuota {
+                    active: cost,
+                    asked,
+                    limit: quota.max_active_cell_updates,
+                });
+            }
         }
         let sweep_row = sweep(&rows);
-        self.db.insert_all(&rows, sweep_row.as_ref())?;
+        let key = origin.idempotency.clone().map(|mut k| {
+            k.target = match &sweep_row {
+                Some(s) => s.id.clone(),
+                None => rows.first().map(|r| r.id.clone()).unwrap_or_default(),
+            };
+            k
+        });
+        self.db.insert_all(&rows, sweep_row.as_ref(), key.as_ref())?;
         for row in &rows {
             q.push_back(row.id.clone());
         }
@@ -274,8 +366,9 @@ impl Jobs {
         Ok(rows)
     }
 
-    fn new_row(&self, v: &Validated, derived: &Value) -> JobRow {
+    fn new_row(&self, v: &Validated, derived: &Value, owner: &str) -> JobRow {
         let t = now();
+        let cost = derived["estimate"]["cell_updates"].as_f64().unwrap_or(0.0);
         JobRow {
             id: uuid::Uuid::now_v7().to_string(),
             status: JobStatus::Accepted,
@@ -289,6 +382,9 @@ impl Jobs {
             scenario: v.accepted_json().to_string(),
             derived: derived.to_string(),
             summary: None,
+            owner: owner.into(),
+            cost,
+            expired: None,
         }
     }
 
@@ -337,8 +433,20 @@ impl Jobs {
     ) -> Option<(Vec<Event>, broadcast::Receiver<Event>, bool)> {
         let live = self.lock_live();
         let l = live.get(id)?;
-        let past = l.history.iter().filter(|e| e.id > after).cloned().collect();
+        let mut past: Vec<Event> = l.history.iter().filter(|e| e.id > after).cloned().collect();
+        // An ended job's stream always ends with its `done`, whatever id the reader had.
+        if l.done
+            && !past.iter().any(|e| e.kind == "done")
+            && let Some(d) = l.history.iter().rev().find(|e| e.kind == "done")
+        {
+            past.push(d.clone());
+        }
         Some((past, l.tx.subscribe(), l.done))
+    }
+
+    /// The summed speed of the running jobs [cell updates per second].
+    pub fn running_cell_updates_per_s(&self) -> f64 {
+        self.lock_live().values().filter(|l| !l.done).map(|l| l.mlups * 1e6).sum()
     }
 
     /// Resolves when the service starts shutting down (event streams end then).
@@ -577,6 +685,7 @@ impl Watch for JobWatch<'_> {
             let pct = p.percent();
             if let Some(l) = self.jobs.lock_live().get_mut(self.id) {
                 l.progress = pct;
+                l.mlups = p.mlups;
             }
             self.jobs.emit(
                 self.id,

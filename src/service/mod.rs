@@ -1,14 +1,20 @@
 //! `slurry serve`: the HTTP job service. Scenarios are validated, queued, run by a bounded pool
 //! of workers ([`jobs`]) whose state lives in SQLite ([`db`]), and their recordings served with
-//! Range support ([`routes`]). `api/openapi.yaml` is the contract; `slurry submit` is its
-//! client ([`client`]).
+//! Range support ([`routes`]). Every `/v1` route takes a bearer token ([`auth`]) whose principal
+//! owns what it makes, under per-principal quotas; connections are bounded and timed out
+//! ([`net`]); old files expire ([`retention`]); `/metrics` reports it all ([`metrics`]).
+//! `api/openapi.yaml` is the contract; `slurry submit` is its client ([`client`]).
 //!
 //! tokio and axum live in this module only; the solver never runs on a tokio thread.
 
+pub mod auth;
 pub mod client;
 pub mod db;
 pub mod dto;
 pub mod jobs;
+pub mod metrics;
+pub mod net;
+pub mod retention;
 pub mod routes;
 pub mod sweeps;
 
@@ -45,6 +51,12 @@ pub enum ServiceError {
     /// A stored scenario no longer validates or builds.
     #[error("job {0}: stored scenario: {1}")]
     Stored(String, String),
+    /// The configuration is unsafe or contradictory.
+    #[error("{0}")]
+    Config(String),
+    /// The token key could not be opened.
+    #[error(transparent)]
+    Auth(#[from] auth::AuthError),
 }
 
 /// How the service runs.
@@ -68,6 +80,40 @@ pub struct ServiceConfig {
     /// Base URL clients reach the service at, for absolute links (default: from the request's
     /// `Host`).
     pub public_url: Option<String>,
+    /// Require a bearer token on every `/v1` route (default true; `--no-auth` turns it off,
+    /// allowed only on a loopback address).
+    pub auth: bool,
+    /// Per-principal limits (admins are exempt).
+    pub quota: jobs::Quota,
+    /// Origins a browser may call from (`--cors-origin`); `*` for any, only without auth.
+    /// Default: the hosted Foxglove and Lichtblick viewers, which open job recordings.
+    pub cors_origins: Vec<String>,
+    /// Connection timeouts and cap.
+    pub connections: net::ConnLimits,
+    /// What ended jobs' files are kept (default: everything).
+    pub retention: retention::Retention,
+}
+
+/// Origins of the hosted viewers that open a job's recording from its URL.
+pub const VIEWER_ORIGINS: [&str; 2] =
+    ["https://app.foxglove.dev", "https://lichtblick-suite.github.io"];
+
+impl ServiceConfig {
+    /// Refuses what would be unsafe on `addr`: no authentication on a non-loopback address,
+    /// or any origin (`*`) with authentication.
+    pub fn check(&self, addr: SocketAddr) -> Result<(), ServiceError> {
+        if !self.auth && !addr.ip().is_loopback() {
+            return Err(ServiceError::Config(format!(
+                "--no-auth is allowed only on a loopback address, not {addr}: create a token with `slurry token create NAME` instead"
+            )));
+        }
+        if self.auth && self.cors_origins.iter().any(|o| o == "*") {
+            return Err(ServiceError::Config(
+                "--cors-origin '*' is allowed only with --no-auth: name the origins".into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for ServiceConfig {
@@ -86,6 +132,11 @@ impl Default for ServiceConfig {
             max_body_bytes: 1 << 20,
             cancel_on_shutdown: false,
             public_url: None,
+            auth: true,
+            quota: jobs::Quota::default(),
+            cors_origins: VIEWER_ORIGINS.iter().map(|o| o.to_string()).collect(),
+            connections: net::ConnLimits::default(),
+            retention: retention::Retention::default(),
         }
     }
 }
@@ -114,6 +165,7 @@ pub async fn spawn(addr: &str, config: ServiceConfig) -> Result<RunningService, 
         .await
         .map_err(|e| ServiceError::Bind(addr.into(), e))?;
     let local = listener.local_addr().map_err(|e| ServiceError::Bind(addr.into(), e))?;
+    config.check(local)?;
     let (tx, rx) = tokio::sync::oneshot::channel();
     let task = tokio::spawn(serve(listener, config, async move {
         let _ = rx.await;
@@ -128,21 +180,50 @@ pub async fn serve(
     config: ServiceConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServiceError> {
+    let local = listener.local_addr().map_err(|e| ServiceError::Bind("the listener".into(), e))?;
+    config.check(local)?;
+    let keys = Arc::new(auth::Keyring::open(&config.data_dir)?);
     let jobs =
         jobs::Jobs::open(&config.data_dir, config.limits, config.queue_limit, config.threads)?;
     let workers = jobs.start_workers(config.workers);
     let cancel = config.cancel_on_shutdown;
-    let app =
-        routes::router(routes::AppState { jobs: Arc::clone(&jobs), config: Arc::new(config) });
-    let j = Arc::clone(&jobs);
-    let result = axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down: no new connections");
-            // Stop the workers first, so event streams of running jobs can end.
-            j.shutdown(cancel);
+    let limits = config.connections;
+    let keep = config.retention;
+    let app = routes::router(routes::AppState {
+        jobs: Arc::clone(&jobs),
+        config: Arc::new(config),
+        keys,
+        metrics: Arc::new(metrics::Metrics::new()),
+    });
+    // Retention at start and every minute, off the async threads.
+    let janitor = keep.is_on().then(|| {
+        let j = Arc::clone(&jobs);
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(std::time::Duration::from_secs(60));
+            loop {
+                tick.tick().await;
+                let j2 = Arc::clone(&j);
+                let r = tokio::task::spawn_blocking(move || {
+                    retention::apply(&j2, &keep, std::time::SystemTime::now())
+                })
+                .await;
+                if let Ok(Err(e)) = r {
+                    tracing::error!(error = %e, "retention");
+                }
+            }
         })
-        .await;
+    });
+    let j = Arc::clone(&jobs);
+    net::serve(listener, app, limits, async move {
+        shutdown.await;
+        tracing::info!("shutting down: no new connections");
+        // Stop the workers first, so event streams of running jobs can end.
+        j.shutdown(cancel);
+    })
+    .await;
+    if let Some(t) = janitor {
+        t.abort();
+    }
     jobs.shutdown(cancel);
     let joined = tokio::task::spawn_blocking(move || {
         for w in workers {
@@ -153,7 +234,7 @@ pub async fn serve(
     if let Err(e) = joined {
         tracing::error!(error = %e, "joining the workers");
     }
-    result.map_err(|e| ServiceError::Bind("the listener".into(), e))
+    Ok(())
 }
 
 /// Serves on `addr` on a runtime of its own until SIGINT or SIGTERM (the command line's
@@ -173,6 +254,7 @@ pub fn serve_until_signal(
             .await
             .map_err(|e| ServiceError::Bind(addr.into(), e))?;
         let local = listener.local_addr().map_err(|e| ServiceError::Bind(addr.into(), e))?;
+        config.check(local)?;
         started(local, &config);
         serve(listener, config, shutdown_signal()).await
     })

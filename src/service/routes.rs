@@ -4,34 +4,81 @@ use std::collections::VecDeque;
 use std::convert::Infallible;
 use std::sync::Arc;
 
-use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderName, HeaderValue, Method, StatusCode, header};
+use axum::middleware::Next;
 use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
+use axum::{Extension, Router};
 use serde::Deserialize;
 use serde_json::{Value, json};
+use sha2::Digest;
 use tower::ServiceExt;
-use tower_http::cors::{Any, CorsLayer};
+use tower_http::cors::{AllowOrigin, Any, CorsLayer};
 use tower_http::services::ServeFile;
+use tracing::Instrument;
 
 use crate::scenario;
 use crate::service::ServiceConfig;
-use crate::service::db::JobStatus;
+use crate::service::auth::{Keyring, Principal, Scope};
+use crate::service::db::{IdempotencyRow, JobRow, JobStatus};
 use crate::service::dto::{Link, Problem, StatusInfo, derived_of};
-use crate::service::jobs::{Cancelled, Event, Jobs, SubmitError};
+use crate::service::jobs::{Cancelled, Event, Jobs, Origin, SubmitError};
+use crate::service::metrics::{Metrics, route_of};
 
 /// The OpenAPI document as written (`api/openapi.yaml`, in YAML's JSON-compatible flow style).
 pub const OPENAPI: &str = include_str!("../../api/openapi.yaml");
 
-/// The OpenAPI document as JSON: `api/openapi.yaml` without its comment lines.
+/// The OpenAPI document as JSON, self-contained: `api/openapi.yaml` without its comment lines,
+/// with the scenario schema (`api/scenario.schema.json`, which the file refers to) inlined as
+/// `components.schemas.Scenario` and its definitions beside it, so that a client generator or
+/// a fuzzer needs nothing else.
 pub fn openapi_json() -> Result<Value, serde_json::Error> {
     let text: String =
         OPENAPI.lines().filter(|l| !l.trim_start().starts_with('#')).collect::<Vec<_>>().join("\n");
-    serde_json::from_str(&text)
+    let mut doc: Value = serde_json::from_str(&text)?;
+    let mut schema = serde_json::to_value(scenario::json_schema())?;
+    let defs = schema.as_object_mut().and_then(|o| o.remove("$defs"));
+    if let Some(o) = schema.as_object_mut() {
+        o.remove("$schema");
+        o.remove("$id");
+    }
+    let schemas = &mut doc["components"]["schemas"];
+    if let Some(Value::Object(defs)) = defs {
+        for (name, d) in defs {
+            schemas[format!("Scenario{name}")] = d;
+        }
+    }
+    schemas["Scenario"] = schema;
+    // A sweep's base scenario by name: one of the bundled ones.
+    let names: Vec<&str> = scenario::BUNDLED.iter().map(|(n, _)| *n).collect();
+    if let Some(alt) = schemas["SweepRequest"]["properties"]["scenario"]["oneOf"].get_mut(1) {
+        alt["enum"] = json!(names);
+    }
+    retarget_refs(&mut doc);
+    Ok(doc)
+}
+
+/// Points every `$ref` at the inlined scenario schema: the file's `scenario.schema.json` at
+/// `Scenario`, the schema's own `#/$defs/X` at `ScenarioX`.
+fn retarget_refs(v: &mut Value) {
+    match v {
+        Value::Object(o) => {
+            if let Some(Value::String(r)) = o.get_mut("$ref") {
+                if r == "scenario.schema.json" {
+                    *r = "#/components/schemas/Scenario".into();
+                } else if let Some(name) = r.strip_prefix("#/$defs/") {
+                    *r = format!("#/components/schemas/Scenario{name}");
+                }
+            }
+            o.values_mut().for_each(retarget_refs);
+        }
+        Value::Array(a) => a.iter_mut().for_each(retarget_refs),
+        _ => {}
+    }
 }
 
 /// Shared state of the handlers.
@@ -41,6 +88,10 @@ pub struct AppState {
     pub jobs: Arc<Jobs>,
     /// The configuration.
     pub config: Arc<ServiceConfig>,
+    /// The token and link key.
+    pub keys: Arc<Keyring>,
+    /// The metrics.
+    pub metrics: Arc<Metrics>,
 }
 
 /// Media type of MCAP files.
@@ -48,22 +99,11 @@ pub const MCAP_MEDIA_TYPE: &str = "application/vnd.mcap";
 
 /// The service's router.
 pub fn router(state: AppState) -> Router {
-    // Browsers on other origins (a hosted viewer) may read, never submit or delete.
-    let cors = CorsLayer::new()
-        .allow_origin(Any)
-        .allow_methods([Method::GET, Method::HEAD, Method::OPTIONS])
-        .allow_headers([header::RANGE, HeaderName::from_static("last-event-id")])
-        .expose_headers([
-            header::ACCEPT_RANGES,
-            header::CONTENT_RANGE,
-            header::CONTENT_LENGTH,
-            header::ETAG,
-            header::LOCATION,
-        ])
-        .allow_private_network(true);
+    let cors = cors_layer(&state.config.cors_origins);
     let limit = state.config.max_body_bytes;
     Router::new()
         .route("/healthz", get(health))
+        .route("/metrics", get(metrics))
         .route("/v1/openapi.json", get(openapi))
         .route("/v1/scenarios", get(list_scenarios))
         .route("/v1/scenarios/validate", post(validate))
@@ -77,9 +117,198 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/sweeps/{id}", get(get_sweep))
         .route("/v1/sweeps/{id}/artifacts/{name}", get(sweep_artifact))
         .fallback(not_found)
+        .layer(axum::middleware::from_fn_with_state(state.clone(), authenticate))
         .layer(DefaultBodyLimit::max(limit))
         .layer(cors)
+        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
         .with_state(state)
+}
+
+/// CORS for browser clients on `origins` (`*` for any, which [`ServiceConfig::check`] allows
+/// only without authentication): what a dashboard or a viewer needs, reading and submitting
+/// with a bearer token, an idempotency key, a resumed event stream or a range.
+fn cors_layer(origins: &[String]) -> CorsLayer {
+    let allow = if origins.iter().any(|o| o == "*") {
+        AllowOrigin::from(Any)
+    } else {
+        AllowOrigin::list(origins.iter().filter_map(|o| HeaderValue::from_str(o).ok()))
+    };
+    CorsLayer::new()
+        .allow_origin(allow)
+        .allow_methods([Method::GET, Method::HEAD, Method::POST, Method::DELETE, Method::OPTIONS])
+        .allow_headers([
+            header::AUTHORIZATION,
+            header::CONTENT_TYPE,
+            header::RANGE,
+            header::IF_RANGE,
+            HeaderName::from_static("idempotency-key"),
+            HeaderName::from_static("last-event-id"),
+        ])
+        .expose_headers([
+            header::ACCEPT_RANGES,
+            header::CONTENT_RANGE,
+            header::CONTENT_LENGTH,
+            header::ETAG,
+            header::LOCATION,
+            header::RETRY_AFTER,
+            HeaderName::from_static("x-request-id"),
+        ])
+        .allow_private_network(true)
+}
+
+/// The request id: the client's `X-Request-Id` if it is a short token, else a new UUIDv7.
+fn request_id(headers: &HeaderMap) -> String {
+    headers
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .filter(|v| {
+            (1..=64).contains(&v.len())
+                && v.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_.".contains(&b))
+        })
+        .map_or_else(|| uuid::Uuid::now_v7().simple().to_string(), str::to_string)
+}
+
+/// Every request: an id (returned as `X-Request-Id`, and as `requestId` in a problem body),
+/// a log line through `tracing`, and its count, latency and bytes in the metrics.
+async fn observe(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    let id = request_id(req.headers());
+    let route = route_of(req.uri().path());
+    let method = req.method().clone();
+    let start = std::time::Instant::now();
+    let span = tracing::info_span!("request", id = %id, method = %method, route);
+    let mut resp = next.run(req).instrument(span).await;
+    let problem = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|c| c.as_bytes() == b"application/problem+json");
+    if problem {
+        let (mut parts, body) = resp.into_parts();
+        let bytes = axum::body::to_bytes(body, 1 << 20).await.unwrap_or_default();
+        let mut v: Value = serde_json::from_slice(&bytes).unwrap_or_else(|_| json!({}));
+        if let Some(o) = v.as_object_mut() {
+            o.insert("requestId".into(), json!(id));
+        }
+        parts.headers.remove(header::CONTENT_LENGTH);
+        resp = Response::from_parts(parts, Body::from(serde_json::to_vec(&v).unwrap_or_default()));
+    }
+    if let Ok(h) = HeaderValue::from_str(&id) {
+        resp.headers_mut().insert(HeaderName::from_static("x-request-id"), h);
+    }
+    let status = resp.status().as_u16();
+    let bytes = resp
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        .or_else(|| axum::body::HttpBody::size_hint(resp.body()).exact())
+        .unwrap_or(0);
+    let secs = start.elapsed().as_secs_f64();
+    s.metrics.request(route, method.as_str(), status, secs, bytes);
+    tracing::info!(request_id = %id, method = %method, route, status, ms = secs * 1e3, "request");
+    resp
+}
+
+/// The scope a request needs: validating reads, every other write submits.
+fn needed_scope(method: &Method, path: &str) -> Scope {
+    let reads = matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS);
+    if reads || path == "/v1/scenarios/validate" { Scope::Read } else { Scope::Submit }
+}
+
+/// The bearer token of `Authorization`: `None` if absent, `Some(None)` if malformed.
+fn bearer(headers: &HeaderMap) -> Option<Option<String>> {
+    let v = headers.get(header::AUTHORIZATION)?;
+    let token = v.to_str().ok().and_then(|v| {
+        let (scheme, rest) = v.trim().split_once(' ')?;
+        scheme.eq_ignore_ascii_case("bearer").then(|| rest.trim().to_string())
+    });
+    Some(token.filter(|t| !t.is_empty()))
+}
+
+/// The `access` query value of a signed artifact link, with the job id it is for.
+fn signed_link(method: &Method, uri: &axum::http::Uri) -> Option<(String, String)> {
+    if !matches!(*method, Method::GET | Method::HEAD) {
+        return None;
+    }
+    let segs: Vec<&str> = uri.path().split('/').collect();
+    let ["", "v1", "jobs", id, "artifacts", _] = segs.as_slice() else { return None };
+    let id = canonical_id(id)?;
+    let access = uri.query()?.split('&').find_map(|kv| kv.strip_prefix("access="))?;
+    Some((id, access.to_string()))
+}
+
+/// Seconds since the Unix epoch.
+fn unix_now() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs())
+}
+
+/// Every `/v1` route needs a bearer token (unless the service runs with `--no-auth`, whose
+/// one principal is an admin) or, for a job's artifacts, a signed link; the token's scope
+/// must allow the request (403 if not). `/healthz` and `/metrics` are open.
+async fn authenticate(State(s): State<AppState>, mut req: Request, next: Next) -> Response {
+    let path = req.uri().path().to_string();
+    if !(path == "/v1" || path.starts_with("/v1/")) {
+        return next.run(req).await;
+    }
+    let principal = if !s.config.auth {
+        Principal::local()
+    } else {
+        match bearer(req.headers()) {
+            Some(Some(token)) => {
+                let (keys, jobs) = (Arc::clone(&s.keys), Arc::clone(&s.jobs));
+                match blocking(move || keys.verify(jobs.db(), &token)).await {
+                    Ok(Ok(Some(p))) => p,
+                    Ok(Ok(None)) => return Problem::unauthorized(true).into_response(),
+                    Ok(Err(e)) => return Problem::internal(&e).into_response(),
+                    Err(p) => return p.into_response(),
+                }
+            }
+            Some(None) => return Problem::unauthorized(true).into_response(),
+            None => match signed_link(req.method(), req.uri()) {
+                Some((id, access)) if s.keys.check_link(&id, &access, unix_now()) => {
+                    Principal { name: String::new(), scope: Scope::Read, only_job: Some(id) }
+                }
+                Some(_) => return Problem::unauthorized(true).into_response(),
+                None => return Problem::unauthorized(false).into_response(),
+            },
+        }
+    };
+    let need = needed_scope(req.method(), &path);
+    if principal.scope < need {
+        return Problem::forbidden(format!(
+            "this token's scope is {}; {} {path} needs {}",
+            principal.scope.name(),
+            req.method(),
+            need.name()
+        ))
+        .into_response();
+    }
+    req.extensions_mut().insert(principal);
+    next.run(req).await
+}
+
+/// The canonical (lower-case, hyphenated) form of a job or sweep id given in any of the
+/// forms UUIDs are written in; `None` if it is not a UUID.
+pub fn canonical_id(raw: &str) -> Option<String> {
+    uuid::Uuid::try_parse(raw).ok().map(|u| u.hyphenated().to_string())
+}
+
+async fn metrics(State(s): State<AppState>) -> Response {
+    let jobs = Arc::clone(&s.jobs);
+    let counts = blocking(move || {
+        let c = jobs.db().status_counts()?;
+        let q = jobs.db().queued_count()?;
+        Ok::<_, crate::service::db::DbError>((c, q))
+    })
+    .await;
+    match counts {
+        Ok(Ok((c, q))) => (
+            [(header::CONTENT_TYPE, "application/openmetrics-text; version=1.0.0; charset=utf-8")],
+            s.metrics.render(&c, q, s.jobs.running_cell_updates_per_s()),
+        )
+            .into_response(),
+        Ok(Err(e)) => Problem::internal(&e).into_response(),
+        Err(p) => p.into_response(),
+    }
 }
 
 async fn not_found(req: Request) -> Problem {
@@ -96,14 +325,118 @@ async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> 
     tokio::task::spawn_blocking(f).await.map_err(|e| Problem::internal(&e))
 }
 
-/// The job row `id`, read off the async threads; 404 if there is none.
-async fn job_row(s: &AppState, id: &str) -> Result<crate::service::db::JobRow, Problem> {
+/// The job row `raw` (an id in any UUID form), read off the async threads; 404 if there is
+/// none or it is not `p`'s to see (no existence leaks).
+async fn job_row(s: &AppState, p: &Principal, raw: &str) -> Result<JobRow, Problem> {
+    let Some(id) = canonical_id(raw) else { return Err(Problem::no_job(raw)) };
     let jobs = Arc::clone(&s.jobs);
-    let id2 = id.to_string();
-    match blocking(move || jobs.db().get(&id2)).await? {
-        Ok(Some(row)) => Ok(row),
-        Ok(None) => Err(Problem::no_job(id)),
+    match blocking(move || jobs.db().get(&id)).await? {
+        Ok(Some(row)) if p.sees(&row.owner, &row.id) => Ok(row),
+        Ok(_) => Err(Problem::no_job(raw)),
         Err(e) => Err(Problem::internal(&e)),
+    }
+}
+
+/// The `Idempotency-Key` of a request (draft-ietf-httpapi-idempotency-key-header): 1 to 255
+/// printable ASCII characters; 400 if malformed.
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
+    let Some(v) = headers.get("idempotency-key") else { return Ok(None) };
+    let key = v.to_str().ok().map(|k| k.trim().trim_matches('"').to_string());
+    match key {
+        Some(k) if (1..=255).contains(&k.len()) && k.bytes().all(|b| (0x21..0x7f).contains(&b)) => {
+            Ok(Some(k))
+        }
+        _ => Err(Problem::new(
+            StatusCode::BAD_REQUEST,
+            "bad-idempotency-key",
+            "Bad Idempotency-Key",
+            "an Idempotency-Key is 1 to 255 printable ASCII characters",
+        )),
+    }
+}
+
+/// SHA-256 (hex) of a route and the canonical JSON of a body: two requests with the same key
+/// are the same request if these agree.
+fn fingerprint(route: &str, body: &Value) -> String {
+    let mut h = sha2::Sha256::new();
+    h.update(route.as_bytes());
+    h.update([0]);
+    h.update(body.to_string().as_bytes());
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// How long an idempotency key is remembered (24 h).
+const KEY_LIFETIME_S: u64 = 24 * 3600;
+
+/// What a request with a used key gets: the first request's job or sweep (`Ok(Some)`), or
+/// 422 if the body differs.
+async fn replay(
+    s: &AppState,
+    p: &Principal,
+    key: &str,
+    print: &str,
+) -> Result<Option<IdempotencyRow>, Problem> {
+    let since = crate::output::recorder::rfc3339(
+        std::time::SystemTime::now() - std::time::Duration::from_secs(KEY_LIFETIME_S),
+    );
+    let (jobs, owner, key2) = (Arc::clone(&s.jobs), p.name.clone(), key.to_string());
+    let found = blocking(move || jobs.db().idempotency(&owner, &key2, &since))
+        .await?
+        .map_err(|e| Problem::internal(&e))?;
+    match found {
+        Some(row) if row.fingerprint == print => Ok(Some(row)),
+        Some(_) => Err(Problem::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "idempotency-key-reused",
+            "Idempotency-Key reused",
+            format!("the Idempotency-Key {key:?} was used for another request in the last 24 h"),
+        )),
+        None => Ok(None),
+    }
+}
+
+/// What applies to `p`'s submissions.
+fn origin_of(s: &AppState, p: &Principal, key: Option<IdempotencyRow>) -> Origin {
+    Origin {
+        owner: p.name.clone(),
+        quota: (p.scope != Scope::Admin).then_some(s.config.quota),
+        idempotency: key,
+    }
+}
+
+/// The problem a refused submission gets.
+fn submit_problem(e: SubmitError, what: &str) -> Problem {
+    match e {
+        SubmitError::QueueFull { limit } => Problem::unavailable(
+            "queue-full",
+            "Queue full",
+            format!("the queue ({limit} jobs) has no room for {what}; nothing was queued"),
+            30,
+        ),
+        SubmitError::ShuttingDown => Problem::unavailable(
+            "shutting-down",
+            "Shutting down",
+            "the service is stopping; retry later",
+            10,
+        ),
+        SubmitError::CostQuota { asked, limit, .. } if asked > limit => Problem::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "over-quota",
+            "Larger than the quota",
+            format!(
+                "{what} asks for {asked:.3e} cell updates, more than your whole quota ({limit:.3e}); make it coarser or shorter"
+            ),
+        ),
+        e @ (SubmitError::JobQuota { .. } | SubmitError::CostQuota { .. }) => {
+            Problem::too_many(format!("{e}; retry once some have ended"), 60)
+        }
+        SubmitError::KeyInUse => Problem::new(
+            StatusCode::CONFLICT,
+            "idempotency-key-in-use",
+            "Idempotency-Key in use",
+            "a concurrent request with this Idempotency-Key is being processed; retry",
+        ),
+        SubmitError::Db(e) => Problem::internal(&e),
     }
 }
 
@@ -216,36 +549,74 @@ fn parse_body(s: &AppState, body: Result<Bytes, BytesRejection>) -> Result<Value
 
 async fn create_sweep(
     State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Response {
     use crate::service::sweeps::{CreateError, SweepRequest, create};
+    let key = match idempotency_key(&headers) {
+        Ok(k) => k,
+        Err(pr) => return pr.into_response(),
+    };
+    if let Err(pr) = require_json(&headers) {
+        return pr.into_response();
+    }
+    let s2 = s.clone();
+    let value = match blocking(move || parse_body(&s2, body)).await {
+        Ok(Ok(v)) => v,
+        Ok(Err(pr)) | Err(pr) => return pr.into_response(),
+    };
+    let print = fingerprint("/v1/sweeps", &value);
+    let mut stored_key = None;
+    if let Some(k) = &key {
+        match replay(&s, &p, k, &print).await {
+            Ok(Some(row)) => return get_sweep(State(s), Extension(p), Path(row.target)).await,
+            Ok(None) => {}
+            Err(pr) => return pr.into_response(),
+        }
+        stored_key = Some(IdempotencyRow {
+            owner: p.name.clone(),
+            key: k.clone(),
+            fingerprint: print.clone(),
+            kind: "sweep".into(),
+            target: String::new(),
+            created: crate::service::jobs::now(),
+        });
+    }
+    let origin = origin_of(&s, &p, stored_key);
     let s2 = s.clone();
     let made = blocking(move || {
-        require_json(&headers)?;
-        let value = parse_body(&s2, body)?;
         let req: SweepRequest = serde_path_to_error::deserialize(value).map_err(|e| {
             let pointer = scenario::path_to_pointer(e.path());
-            Problem::invalid(&[scenario::Issue {
+            Some(Problem::invalid(&[scenario::Issue {
                 pointer,
                 severity: scenario::Severity::Error,
                 message: e.into_inner().to_string(),
                 value: None,
                 allowed: Some("see SweepRequest in api/openapi.yaml".into()),
-            }])
+            }]))
         })?;
-        create(&s2.jobs, req, derived_of).map_err(|e| match e {
-            CreateError::Invalid(issues) => Problem::invalid(&issues),
-            CreateError::Queue(SubmitError::QueueFull { limit }) => {
-                Problem::unavailable("queue-full", "Queue full", format!("the queue ({limit} jobs) has no room for every point of the sweep; nothing was queued"), 30)
-            }
-            CreateError::Queue(SubmitError::ShuttingDown) => {
-                Problem::unavailable("shutting-down", "Shutting down", "the service is stopping; retry later", 10)
-            }
-            CreateError::Queue(SubmitError::Db(e)) | CreateError::Db(e) => Problem::internal(&e),
+        create(&s2.jobs, req, derived_of, &origin).map_err(|e| match e {
+            CreateError::Invalid(issues) => Some(Problem::invalid(&issues)),
+            // A concurrent request with the same key made its sweep first.
+            CreateError::Queue(SubmitError::KeyInUse) => None,
+            CreateError::Queue(e) => Some(submit_problem(e, "every point of the sweep")),
+            CreateError::Db(e) => Some(Problem::internal(&e)),
         })
     })
     .await;
+    let made = match made {
+        Ok(Err(None)) => {
+            return match replay(&s, &p, key.as_deref().unwrap_or(""), &print).await {
+                Ok(Some(first)) => get_sweep(State(s), Extension(p), Path(first.target)).await,
+                Ok(None) => submit_problem(SubmitError::KeyInUse, "the sweep").into_response(),
+                Err(pr) => pr.into_response(),
+            };
+        }
+        Ok(Err(Some(pr))) => Ok(Err(pr)),
+        Ok(Ok(v)) => Ok(Ok(v)),
+        Err(pr) => Err(pr),
+    };
     match made {
         Ok(Ok((row, status))) => {
             let mut resp = (StatusCode::CREATED, axum::Json(status)).into_response();
@@ -254,7 +625,7 @@ async fn create_sweep(
             }
             resp
         }
-        Ok(Err(p)) | Err(p) => p.into_response(),
+        Ok(Err(pr)) | Err(pr) => pr.into_response(),
     }
 }
 
@@ -262,11 +633,25 @@ fn no_sweep(id: &str) -> Problem {
     Problem::new(StatusCode::NOT_FOUND, "not-found", "No such sweep", format!("no sweep {id}"))
 }
 
-async fn get_sweep(State(s): State<AppState>, Path(id): Path<String>) -> Response {
+/// The sweep row `raw`, if `p` may see it.
+fn sweep_row(
+    jobs: &Jobs,
+    p: &Principal,
+    raw: &str,
+) -> Result<crate::service::db::SweepRow, Problem> {
+    let id = canonical_id(raw).ok_or_else(|| no_sweep(raw))?;
+    let row = jobs.db().get_sweep(&id).map_err(|e| Problem::internal(&e))?;
+    row.filter(|r| p.sees(&r.owner, &r.id)).ok_or_else(|| no_sweep(raw))
+}
+
+async fn get_sweep(
+    State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
+    Path(id): Path<String>,
+) -> Response {
     let jobs = Arc::clone(&s.jobs);
     let r = blocking(move || {
-        let row = jobs.db().get_sweep(&id).map_err(|e| Problem::internal(&e))?;
-        let row = row.ok_or_else(|| no_sweep(&id))?;
+        let row = sweep_row(&jobs, &p, &id)?;
         crate::service::sweeps::status(&jobs, &row).map_err(|e| Problem::internal(&e))
     })
     .await;
@@ -278,6 +663,7 @@ async fn get_sweep(State(s): State<AppState>, Path(id): Path<String>) -> Respons
 
 async fn sweep_artifact(
     State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
     Path((id, name)): Path<(String, String)>,
 ) -> Response {
     let media = match name.as_str() {
@@ -298,8 +684,8 @@ async fn sweep_artifact(
     let jobs = Arc::clone(&s.jobs);
     let threads = s.config.threads;
     let r = blocking(move || {
-        let row = jobs.db().get_sweep(&id).map_err(|e| Problem::internal(&e))?;
-        let row = row.ok_or_else(|| no_sweep(&id))?;
+        let row = sweep_row(&jobs, &p, &id)?;
+        let id = row.id.clone();
         let report = crate::service::sweeps::report(&jobs, &row, threads)
             .map_err(|e| Problem::internal(&e))?;
         let report = report.ok_or_else(|| {
@@ -341,42 +727,83 @@ async fn validate(
 
 async fn submit(
     State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Response {
-    let v = match accept_async(&s, &headers, body).await {
-        Ok(v) => v,
-        Err(p) => return p.into_response(),
+    let key = match idempotency_key(&headers) {
+        Ok(k) => k,
+        Err(pr) => return pr.into_response(),
+    };
+    if let Err(pr) = require_json(&headers) {
+        return pr.into_response();
+    }
+    let s2 = s.clone();
+    let value = match blocking(move || parse_body(&s2, body)).await {
+        Ok(Ok(v)) => v,
+        Ok(Err(pr)) | Err(pr) => return pr.into_response(),
+    };
+    let print = fingerprint("/v1/jobs", &value);
+    let mut stored_key = None;
+    if let Some(k) = &key {
+        match replay(&s, &p, k, &print).await {
+            Ok(Some(row)) => {
+                return match job_row(&s, &p, &row.target).await {
+                    Ok(job) => created(&s, &job),
+                    Err(pr) => pr.into_response(),
+                };
+            }
+            Ok(None) => {}
+            Err(pr) => return pr.into_response(),
+        }
+        stored_key = Some(IdempotencyRow {
+            owner: p.name.clone(),
+            key: k.clone(),
+            fingerprint: print.clone(),
+            kind: "job".into(),
+            target: String::new(),
+            created: crate::service::jobs::now(),
+        });
+    }
+    let s2 = s.clone();
+    let v = match blocking(move || {
+        scenario::from_value(value, s2.jobs.limits()).map_err(|e| Problem::invalid(&e.issues()))
+    })
+    .await
+    {
+        Ok(Ok(v)) => v,
+        Ok(Err(pr)) | Err(pr) => return pr.into_response(),
     };
     let jobs = Arc::clone(&s.jobs);
     let derived = derived_of(&v);
-    let r = tokio::task::spawn_blocking(move || jobs.submit(&v, derived)).await;
+    let origin = origin_of(&s, &p, stored_key);
+    let r = tokio::task::spawn_blocking(move || jobs.submit(&v, derived, &origin)).await;
     match r {
-        Ok(Ok(row)) => {
-            let info = StatusInfo::of(&row, None);
-            let mut resp = (StatusCode::CREATED, axum::Json(info)).into_response();
-            if let Ok(loc) = HeaderValue::from_str(&format!("/v1/jobs/{}", row.id)) {
-                resp.headers_mut().insert(header::LOCATION, loc);
+        Ok(Ok(row)) => created(&s, &row),
+        // A concurrent request with the same key made its job first: answer as it was.
+        Ok(Err(SubmitError::KeyInUse)) => {
+            match replay(&s, &p, key.as_deref().unwrap_or(""), &print).await {
+                Ok(Some(first)) => match job_row(&s, &p, &first.target).await {
+                    Ok(job) => created(&s, &job),
+                    Err(pr) => pr.into_response(),
+                },
+                Ok(None) => submit_problem(SubmitError::KeyInUse, "this job").into_response(),
+                Err(pr) => pr.into_response(),
             }
-            resp
         }
-        Ok(Err(SubmitError::QueueFull { limit })) => Problem::unavailable(
-            "queue-full",
-            "Queue full",
-            format!("{limit} jobs are waiting; retry later"),
-            30,
-        )
-        .into_response(),
-        Ok(Err(SubmitError::ShuttingDown)) => Problem::unavailable(
-            "shutting-down",
-            "Shutting down",
-            "the service is stopping; retry later",
-            10,
-        )
-        .into_response(),
-        Ok(Err(SubmitError::Db(e))) => Problem::internal(&e).into_response(),
+        Ok(Err(e)) => submit_problem(e, "this job").into_response(),
         Err(e) => Problem::internal(&e).into_response(),
     }
+}
+
+/// 201 with the job's status and its `Location`.
+fn created(s: &AppState, row: &JobRow) -> Response {
+    let info = StatusInfo::of(row, s.jobs.progress(&row.id));
+    let mut resp = (StatusCode::CREATED, axum::Json(info)).into_response();
+    if let Ok(loc) = HeaderValue::from_str(&format!("/v1/jobs/{}", row.id)) {
+        resp.headers_mut().insert(header::LOCATION, loc);
+    }
+    resp
 }
 
 #[derive(Deserialize)]
@@ -388,17 +815,30 @@ struct ListQuery {
 
 async fn list_jobs(
     State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
     q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Response {
-    let Ok(Query(q)) = q else {
+    let q = match q {
+        Ok(Query(q)) => q,
+        Err(e) => {
+            return Problem::new(
+                StatusCode::BAD_REQUEST,
+                "bad-request",
+                "Bad request",
+                format!("bad query string: {}", e.body_text()),
+            )
+            .into_response();
+        }
+    };
+    if let Some(l) = q.limit.filter(|l| !(1..=1000).contains(l)) {
         return Problem::new(
             StatusCode::BAD_REQUEST,
             "bad-request",
             "Bad request",
-            "bad query string",
+            format!("limit {l} is outside 1 to 1000"),
         )
         .into_response();
-    };
+    }
     let status = match q.status.as_deref() {
         None => None,
         Some(name) => match JobStatus::parse(name) {
@@ -414,13 +854,15 @@ async fn list_jobs(
             }
         },
     };
-    let limit = q.limit.unwrap_or(50).clamp(1, 1000);
+    let limit = q.limit.unwrap_or(50);
     let offset = q.offset.unwrap_or(0);
     let jobs = Arc::clone(&s.jobs);
-    let listed = match blocking(move || jobs.db().list(status, limit, offset)).await {
-        Ok(l) => l,
-        Err(p) => return p.into_response(),
-    };
+    let owner = p.owner_filter().map(str::to_string);
+    let listed =
+        match blocking(move || jobs.db().list(status, owner.as_deref(), limit, offset)).await {
+            Ok(l) => l,
+            Err(p) => return p.into_response(),
+        };
     match listed {
         Ok((rows, total)) => {
             let jobs: Vec<StatusInfo> =
@@ -431,7 +873,7 @@ async fn list_jobs(
                 "self",
                 "application/json",
             )];
-            if offset + u64::from(limit) < total {
+            if offset.saturating_add(u64::from(limit)) < total {
                 links.push(Link::new(
                     format!("/v1/jobs?limit={limit}&offset={}{filter}", offset + u64::from(limit)),
                     "next",
@@ -454,20 +896,32 @@ async fn list_jobs(
     }
 }
 
-async fn get_job(State(s): State<AppState>, Path(id): Path<String>) -> Response {
-    match job_row(&s, &id).await {
-        Ok(row) => axum::Json(StatusInfo::of(&row, s.jobs.progress(&id))).into_response(),
+async fn get_job(
+    State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
+    Path(id): Path<String>,
+) -> Response {
+    match job_row(&s, &p, &id).await {
+        Ok(row) => axum::Json(StatusInfo::of(&row, s.jobs.progress(&row.id))).into_response(),
         Err(p) => p.into_response(),
     }
 }
 
-async fn delete_job(State(s): State<AppState>, Path(id): Path<String>) -> Response {
+async fn delete_job(
+    State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
+    Path(id): Path<String>,
+) -> Response {
+    let id = match job_row(&s, &p, &id).await {
+        Ok(row) => row.id,
+        Err(pr) => return pr.into_response(),
+    };
     let jobs = Arc::clone(&s.jobs);
     let id2 = id.clone();
     let r = tokio::task::spawn_blocking(move || jobs.cancel(&id2)).await;
     match r {
         Ok(Ok(Some(Cancelled::Removed))) => StatusCode::NO_CONTENT.into_response(),
-        Ok(Ok(Some(how))) => match job_row(&s, &id).await {
+        Ok(Ok(Some(how))) => match job_row(&s, &p, &id).await {
             Ok(row) => {
                 let mut info = StatusInfo::of(&row, s.jobs.progress(&id));
                 let code = if how == Cancelled::Requested {
@@ -501,29 +955,55 @@ struct Stream {
     stop: tokio::sync::watch::Receiver<bool>,
 }
 
-async fn events(State(s): State<AppState>, Path(id): Path<String>, headers: HeaderMap) -> Response {
-    let after = headers
-        .get("last-event-id")
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.trim().parse::<u64>().ok())
-        .unwrap_or(0);
+/// The `Last-Event-ID` of a resumed stream: 0 if absent, 400 unless a decimal integer.
+fn last_event_id(headers: &HeaderMap) -> Result<u64, Problem> {
+    let Some(v) = headers.get("last-event-id") else { return Ok(0) };
+    let text = v.to_str().unwrap_or("").trim();
+    if text.is_empty() {
+        return Ok(0);
+    }
+    if text.bytes().all(|b| b.is_ascii_digit()) {
+        // Beyond every id there can be: resume after all of them.
+        return Ok(text.parse::<u64>().unwrap_or(u64::MAX));
+    }
+    Err(Problem::new(
+        StatusCode::BAD_REQUEST,
+        "bad-last-event-id",
+        "Bad Last-Event-ID",
+        format!("Last-Event-ID {text:?} is not an event id (a decimal integer)"),
+    ))
+}
+
+async fn events(
+    State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Response {
+    let after = match last_event_id(&headers) {
+        Ok(a) => a,
+        Err(pr) => return pr.into_response(),
+    };
+    let row = match job_row(&s, &p, &id).await {
+        Ok(r) => r,
+        Err(pr) => return pr.into_response(),
+    };
+    let id = row.id.clone();
     let (buf, rx) = match s.jobs.subscribe(&id, after) {
         Some((past, rx, done)) => (VecDeque::from(past), (!done).then_some(rx)),
-        None => match job_row(&s, &id).await {
-            // Ended before this process started: its final state, as two events.
-            Ok(row) => {
-                let st = json!({"status": row.status.name(), "message": row.message});
-                let first = s.jobs.first_event_id();
-                let evs = [
-                    Event { id: first, kind: "status", data: st.clone() },
-                    Event { id: first + 1, kind: "done", data: st },
-                ];
-                // (Jobs that have not ended always have a live stream.)
-                let past: VecDeque<Event> = evs.into_iter().filter(|e| e.id > after).collect();
-                (past, None)
-            }
-            Err(p) => return p.into_response(),
-        },
+        // Ended before this process started: its final state, as two events; `done` always.
+        None => {
+            let st = json!({"status": row.status.name(), "message": row.message});
+            let first = s.jobs.first_event_id();
+            let evs = [
+                Event { id: first, kind: "status", data: st.clone() },
+                Event { id: first + 1, kind: "done", data: st },
+            ];
+            // (Jobs that have not ended always have a live stream.)
+            let past: VecDeque<Event> =
+                evs.into_iter().filter(|e| e.id > after || e.kind == "done").collect();
+            (past, None)
+        }
     };
     let stop = s.jobs.stopping();
     let state = Stream { jobs: Arc::clone(&s.jobs), id, buf, rx, last: after, ended: false, stop };
@@ -533,10 +1013,12 @@ async fn events(State(s): State<AppState>, Path(id): Path<String>, headers: Head
                 return None;
             }
             if let Some(e) = st.buf.pop_front() {
-                if e.id <= st.last {
+                // Events the reader has seen are skipped; `done` never is, so a stream whose
+                // job has ended always ends with it, whatever Last-Event-ID said.
+                if e.id <= st.last && e.kind != "done" {
                     continue;
                 }
-                st.last = e.id;
+                st.last = st.last.max(e.id);
                 st.ended = e.kind == "done";
                 return Some((Ok::<_, Infallible>(sse_event(&e)), st));
             }
@@ -602,17 +1084,39 @@ fn not_ready(id: &str, status: JobStatus) -> Problem {
     )
 }
 
+/// 410 for a job whose files retention removed.
+fn expired(row: &JobRow, when: &str) -> Problem {
+    Problem::new(
+        StatusCode::GONE,
+        "expired",
+        "Files expired",
+        format!(
+            "job {} ended {}; its files were removed at {when} (retention)",
+            row.id,
+            row.status.name()
+        ),
+    )
+}
+
+/// How long a signed artifact link in `/results` stays valid (7 days).
+const LINK_LIFETIME_S: u64 = 7 * 24 * 3600;
+
 async fn results(
     State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Response {
-    let row = match job_row(&s, &id).await {
+    let row = match job_row(&s, &p, &id).await {
         Ok(r) => r,
         Err(p) => return p.into_response(),
     };
+    let id = row.id.clone();
     if !row.status.is_final() {
         return not_ready(&id, row.status).into_response();
+    }
+    if let Some(when) = &row.expired {
+        return expired(&row, when).into_response();
     }
     let base = format!("/v1/jobs/{id}/artifacts");
     let dir = s.jobs.job_dir(&id);
@@ -622,7 +1126,14 @@ async fn results(
         let mut l = Link::new(format!("{base}/run.mcap"), "enclosure", MCAP_MEDIA_TYPE);
         l.title = Some("the run's MCAP recording".into());
         links.push(l);
-        let url = format!("{}{base}/run.mcap", base_url(&s, &headers));
+        // A viewer cannot send a bearer token: with authentication on, the link carries a
+        // signature that lets it read this job's artifacts for a week.
+        let url = if s.config.auth {
+            let sig = s.keys.sign_link(&id, unix_now() + LINK_LIFETIME_S);
+            format!("{}{base}/run.mcap?access={sig}", base_url(&s, &headers))
+        } else {
+            format!("{}{base}/run.mcap", base_url(&s, &headers))
+        };
         viewer = json!({
             "foxglove": format!("https://app.foxglove.dev/view?ds=remote-file&ds.url={}", encode_component(&url)),
             "lichtblick": format!("https://lichtblick-suite.github.io/lichtblick/?ds=remote-file&ds.url={}", encode_component(&url)),
@@ -647,8 +1158,9 @@ async fn results(
 
 async fn artifact(
     State(s): State<AppState>,
+    Extension(p): Extension<Principal>,
     Path((id, name)): Path<(String, String)>,
-    req: Request,
+    mut req: Request,
 ) -> Response {
     let media = match name.as_str() {
         "run.mcap" => MCAP_MEDIA_TYPE,
@@ -663,12 +1175,16 @@ async fn artifact(
             .into_response();
         }
     };
-    let row = match job_row(&s, &id).await {
+    let row = match job_row(&s, &p, &id).await {
         Ok(r) => r,
         Err(p) => return p.into_response(),
     };
+    let id = row.id.clone();
     if !row.status.is_final() {
         return not_ready(&id, row.status).into_response();
+    }
+    if let Some(when) = &row.expired {
+        return expired(&row, when).into_response();
     }
     let path = s.jobs.job_dir(&id).join(&name);
     if !path.exists() {
@@ -680,11 +1196,18 @@ async fn artifact(
         )
         .into_response();
     }
+    let etag = std::fs::metadata(&path).ok().map(|m| validators(&m));
+    if let Some((etag, modified)) = &etag {
+        sanitize_range(req.headers_mut(), etag, modified);
+    }
     match ServeFile::new(&path).oneshot(req).await {
         Ok(r) => {
             let mut r = r.map(Body::new);
             if r.status().is_success() {
                 r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(media));
+                if let Some(tag) = etag.and_then(|(t, _)| HeaderValue::from_str(&t).ok()) {
+                    r.headers_mut().insert(header::ETAG, tag);
+                }
             }
             r
         }
@@ -692,9 +1215,93 @@ async fn artifact(
     }
 }
 
+/// A file's strong entity tag (its length and modification time) and its `Last-Modified`.
+fn validators(m: &std::fs::Metadata) -> (String, String) {
+    let mtime = m.modified().unwrap_or(std::time::UNIX_EPOCH);
+    let ns = mtime.duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    (format!("\"{:x}-{ns:x}\"", m.len()), httpdate::fmt_http_date(mtime))
+}
+
+/// Makes a request's range headers mean what RFC 9110 says before the file service sees
+/// them: a `Range` of another unit than bytes, or of several ranges, is ignored (the whole
+/// file, 200; §14.2 lets a server ignore any Range); an `If-Range` whose validator is not the
+/// file's current entity tag or `Last-Modified`, exactly, drops the `Range` (§13.1.5: the
+/// whole, changed file).
+fn sanitize_range(h: &mut HeaderMap, etag: &str, modified: &str) {
+    let single_bytes = h.get(header::RANGE).and_then(|v| v.to_str().ok()).is_some_and(|v| {
+        let v = v.trim();
+        v.len() > 6 && v[..6].eq_ignore_ascii_case("bytes=") && !v.contains(',')
+    });
+    if !single_bytes {
+        h.remove(header::RANGE);
+    }
+    if let Some(v) = h.remove(header::IF_RANGE) {
+        let v = v.to_str().unwrap_or("").trim();
+        let fresh = if v.starts_with('"') { v == etag } else { v == modified };
+        if !fresh {
+            h.remove(header::RANGE);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ranges_are_kept_only_when_single_bytes_and_fresh() {
+        let range = |r: &str, if_range: Option<&str>| {
+            let mut h = HeaderMap::new();
+            h.insert(header::RANGE, HeaderValue::from_str(r).expect("value"));
+            if let Some(v) = if_range {
+                h.insert(header::IF_RANGE, HeaderValue::from_str(v).expect("value"));
+            }
+            sanitize_range(&mut h, "\"a-1\"", "Mon, 21 Dec 2026 10:00:00 GMT");
+            assert!(h.get(header::IF_RANGE).is_none());
+            h.get(header::RANGE).map(|v| v.to_str().expect("str").to_string())
+        };
+        assert_eq!(range("bytes=0-9", None).as_deref(), Some("bytes=0-9"));
+        assert_eq!(range("items=0-1", None), None);
+        assert_eq!(range("bytes=0-1,5-6", None), None);
+        assert_eq!(range("bytes=0-9", Some("\"a-1\"")).as_deref(), Some("bytes=0-9"));
+        assert_eq!(range("bytes=0-9", Some("\"stale\"")), None);
+        assert_eq!(range("bytes=0-9", Some("W/\"a-1\"")), None, "weak tags never match");
+        assert!(range("bytes=0-9", Some("Mon, 21 Dec 2026 10:00:00 GMT")).is_some());
+        assert_eq!(range("bytes=0-9", Some("Sun, 20 Dec 2026 10:00:00 GMT")), None);
+    }
+
+    #[test]
+    fn ids_are_canonical_whatever_their_form() {
+        let id = "0193e1a2-7b3c-7def-8abc-0123456789ab";
+        for raw in [id, &id.to_uppercase(), &format!("{{{id}}}"), &id.replace('-', "")] {
+            assert_eq!(canonical_id(raw).as_deref(), Some(id), "{raw}");
+        }
+        assert_eq!(canonical_id("../etc/passwd"), None);
+    }
+
+    #[test]
+    fn the_served_document_is_self_contained() {
+        let v = openapi_json().expect("document");
+        fn refs(v: &Value, out: &mut Vec<String>) {
+            match v {
+                Value::Object(o) => {
+                    if let Some(Value::String(r)) = o.get("$ref") {
+                        out.push(r.clone());
+                    }
+                    o.values().for_each(|x| refs(x, out));
+                }
+                Value::Array(a) => a.iter().for_each(|x| refs(x, out)),
+                _ => {}
+            }
+        }
+        let mut all = Vec::new();
+        refs(&v, &mut all);
+        assert!(all.len() > 20);
+        for r in all {
+            let pointer = r.strip_prefix('#').unwrap_or_else(|| panic!("{r} is not local"));
+            assert!(v.pointer(pointer).is_some_and(Value::is_object), "{r} resolves to nothing");
+        }
+    }
 
     #[test]
     fn urls_are_percent_encoded() {

@@ -11,7 +11,7 @@ use serde_json::{Value, json};
 
 use crate::scenario::{self, Issue, Severity, Validated};
 use crate::service::db::{DbError, JobStatus, SweepRow};
-use crate::service::jobs::{Jobs, SubmitError, now};
+use crate::service::jobs::{Jobs, Origin, SubmitError, now};
 use crate::sweep::{
     Axis, PointStatus, Probe, ReferenceChoice, RunFacts, Sweep, SweepError, SweepReport,
 };
@@ -113,6 +113,7 @@ pub fn create(
     jobs: &Jobs,
     req: SweepRequest,
     derived: impl Fn(&Validated) -> Value,
+    origin: &Origin,
 ) -> Result<(SweepRow, Value), CreateError> {
     let base = match &req.scenario {
         Value::String(name) => match scenario::bundled(name) {
@@ -214,7 +215,7 @@ pub fn create(
     };
     let mut made = None;
     // The sweep row is written with its jobs, in one transaction, before any job is queued.
-    jobs.submit_batch(&with_derived, |rows| {
+    jobs.submit_batch(&with_derived, origin, |rows| {
         for ((k, _), row) in batch.iter().zip(rows) {
             points[*k].job = Some(row.id.clone());
         }
@@ -223,6 +224,7 @@ pub fn create(
             created: now(),
             plan: serde_json::to_string(&plan).unwrap_or_default(),
             points: serde_json::to_string(&points).unwrap_or_default(),
+            owner: origin.owner.clone(),
         };
         made = Some(row.clone());
         Some(row)

@@ -2,6 +2,7 @@
 //! compiles one test executable instead of one per file. `cargo test --test suite MODULE::`
 //! runs one module.
 
+mod access;
 mod checkpoint;
 mod common;
 mod extremes;

@@ -12,13 +12,13 @@ use serde_json::{Value, json};
 use slurry::scenario::{self, ValidationLimits};
 use slurry::service::{RunningService, ServiceConfig, spawn};
 
-fn data_dir(tag: &str) -> PathBuf {
+pub fn data_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("slurry-service-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
 }
 
-fn config(dir: &std::path::Path) -> ServiceConfig {
+pub fn config(dir: &std::path::Path) -> ServiceConfig {
     ServiceConfig {
         data_dir: dir.to_path_buf(),
         workers: 2,
@@ -28,12 +28,16 @@ fn config(dir: &std::path::Path) -> ServiceConfig {
         max_body_bytes: 64 << 10,
         cancel_on_shutdown: true,
         public_url: None,
+        // These tests drive the open (loopback) service; tests/suite/access.rs the guarded one.
+        auth: false,
+        cors_origins: vec!["*".into()],
+        ..ServiceConfig::default()
     }
 }
 
 /// The settling disk with IMB coupling, which stays stable on the coarse grids these service
 /// tests use (IBM at D/h = 6.25 is not: its hydrodynamic force turns unstable within 50 steps).
-fn settling(sets: &[&str]) -> Value {
+pub fn settling(sets: &[&str]) -> Value {
     let mut v =
         scenario::parse_value(scenario::bundled("settling-disk").expect("bundled")).expect("json");
     scenario::apply_override(&mut v, "coupling.method=\"imb\"").expect("imb");
@@ -44,12 +48,12 @@ fn settling(sets: &[&str]) -> Value {
 }
 
 /// 100 steps on 50 × 150 cells: a fraction of a second.
-fn quick() -> Value {
+pub fn quick() -> Value {
     settling(&["domain.spacing=0.0004", "time.duration=0.16", "output.fields_every=10"])
 }
 
 /// Thousands of steps on 100 × 300 cells: runs long enough to be caught running.
-fn long() -> Value {
+pub fn long() -> Value {
     settling(&["domain.spacing=0.0002", "time.duration=20", "output.every=5"])
 }
 
@@ -61,6 +65,11 @@ struct Api {
 impl Api {
     fn new(s: &RunningService) -> Self {
         Api { base: format!("http://{}", s.addr), http: reqwest::Client::new() }
+    }
+
+    fn with_token(s: &RunningService, token: Option<&str>) -> Self {
+        let http = slurry::service::client::http_client(token).expect("client");
+        Api { base: format!("http://{}", s.addr), http }
     }
 
     async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
@@ -432,8 +441,21 @@ async fn the_openapi_contract_is_what_the_server_does() {
     cfg.workers = 1;
     cfg.queue_limit = 1;
     cfg.max_body_bytes = 8 << 10;
+    cfg.auth = true;
+    cfg.cors_origins = vec!["https://dash.example".into()];
+    cfg.quota.max_active_jobs = 1;
+    let mint = |name: &str, scope| {
+        std::fs::create_dir_all(&dir).expect("dir");
+        let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+        let keys = slurry::service::auth::Keyring::open(&dir).expect("key");
+        keys.create_token(&db, name, scope, "2026-12-21T00:00:00Z").expect("token").0
+    };
+    use slurry::service::auth::Scope;
+    let (root, ann, reader) =
+        (mint("ops", Scope::Admin), mint("ann", Scope::Submit), mint("ann", Scope::Read));
     let s = spawn("127.0.0.1:0", cfg).await.expect("start");
-    let api = Api::new(&s);
+    // The admin drives the contract; no quota applies to it.
+    let api = Api::with_token(&s, Some(&root));
     let served: Value = api.get("/v1/openapi.json").await.json().await.expect("json");
     assert_eq!(served, spec);
 
@@ -473,6 +495,56 @@ async fn the_openapi_contract_is_what_the_server_does() {
     }
     let (st, b) = json_of(api.get("/healthz").await).await;
     check("/healthz", "get", st, b.as_ref(), &mut seen);
+    let r = api.get("/metrics").await;
+    check("/metrics", "get", r.status().as_u16(), None, &mut seen);
+    // Without a token every /v1 operation is 401.
+    let anon = Api::new(&s);
+    let unknown = "01890000-0000-7000-8000-000000000000";
+    for (path, ops) in spec["paths"].as_object().expect("paths") {
+        if !path.starts_with("/v1/") {
+            continue;
+        }
+        let url =
+            format!("{}{}", anon.base, path.replace("{id}", unknown).replace("{name}", "run.mcap"));
+        for method in ops.as_object().expect("ops").keys() {
+            let m = reqwest::Method::from_bytes(method.to_uppercase().as_bytes()).expect("method");
+            let r = anon.http.request(m, &url).json(&quick()).send().await.expect("anon");
+            let st = r.status().as_u16();
+            let b: Option<Value> = r.json().await.ok();
+            assert_eq!(st, 401, "{method} {path}");
+            check(path, method, st, b.as_ref(), &mut seen);
+        }
+    }
+    // A read token may not submit or cancel (403); over the job quota a principal gets 429.
+    let read = Api::with_token(&s, Some(&reader));
+    let own = Api::with_token(&s, Some(&ann));
+    let sweep_body =
+        json!({"scenario": quick(), "vary": [{"key": "time.duration", "values": [0.16]}]});
+    for (path, body) in [("/v1/jobs", quick()), ("/v1/sweeps", sweep_body.clone())] {
+        let (st, b) = json_of(read.post(path, &body).await).await;
+        assert_eq!(st, 403);
+        check(path, "post", st, b.as_ref(), &mut seen);
+    }
+    let anns = own.submit(&long()).await;
+    // Running, so the queue has room and only the quota refuses.
+    api.events_until(&anns, None, |k, v| k == "status" && v["status"] == "running").await;
+    for (path, body) in [("/v1/jobs", quick()), ("/v1/sweeps", sweep_body.clone())] {
+        let (st, b) = json_of(own.post(path, &body).await).await;
+        assert_eq!(st, 429, "{path}");
+        check(path, "post", st, b.as_ref(), &mut seen);
+        // A malformed Idempotency-Key is 400.
+        let r = own.http.post(format!("{}{path}", own.base)).header("idempotency-key", "a b");
+        let (st, b) = json_of(r.json(&body).send().await.expect("post")).await;
+        assert_eq!(st, 400, "{path}");
+        check(path, "post", st, b.as_ref(), &mut seen);
+    }
+    let r = read.http.delete(format!("{}/v1/jobs/{anns}", read.base)).send().await.expect("del");
+    let (st, b) = json_of(r).await;
+    assert_eq!(st, 403);
+    check("/v1/jobs/{id}", "delete", st, b.as_ref(), &mut seen);
+    let r = api.http.delete(format!("{}/v1/jobs/{anns}", api.base)).send().await.expect("del");
+    assert!(r.status().is_success());
+    api.wait_done(&anns).await;
     let (st, b) = json_of(api.get("/v1/openapi.json").await).await;
     check("/v1/openapi.json", "get", st, b.as_ref(), &mut seen);
     let (st, b) = json_of(api.get("/v1/scenarios").await).await;
@@ -509,8 +581,6 @@ async fn the_openapi_contract_is_what_the_server_does() {
     api.events_until(&running, None, |k, v| k == "status" && v["status"] == "running").await;
     // A sweep of one point takes the queue's one place: its job is the queued one, and its
     // files wait for it.
-    let sweep_body =
-        json!({"scenario": quick(), "vary": [{"key": "time.duration", "values": [0.16]}]});
     let (st, b) = json_of(api.post("/v1/sweeps", &sweep_body).await).await;
     check("/v1/sweeps", "post", st, b.as_ref(), &mut seen);
     let b = b.expect("sweep");
@@ -548,7 +618,6 @@ async fn the_openapi_contract_is_what_the_server_does() {
         let (st, b) = json_of(api.get(&format!("/v1/jobs{q}")).await).await;
         check("/v1/jobs", "get", st, b.as_ref(), &mut seen);
     }
-    let unknown = "01890000-0000-7000-8000-000000000000";
     for id in [done.as_str(), unknown] {
         let (st, b) = json_of(api.get(&format!("/v1/jobs/{id}")).await).await;
         check("/v1/jobs/{id}", "get", st, b.as_ref(), &mut seen);
@@ -560,6 +629,10 @@ async fn the_openapi_contract_is_what_the_server_does() {
     let r = api.get(&format!("/v1/jobs/{done}/events")).await;
     check("/v1/jobs/{id}/events", "get", r.status().as_u16(), None, &mut seen);
     let (st, b) = json_of(api.get(&format!("/v1/jobs/{unknown}/events")).await).await;
+    check("/v1/jobs/{id}/events", "get", st, b.as_ref(), &mut seen);
+    let r =
+        api.http.get(format!("{}/v1/jobs/{done}/events", api.base)).header("last-event-id", "x");
+    let (st, b) = json_of(r.send().await.expect("events")).await;
     check("/v1/jobs/{id}/events", "get", st, b.as_ref(), &mut seen);
     let art = |id: &str, name: &str| format!("{}/v1/jobs/{id}/artifacts/{name}", api.base);
     for (id, name, range) in [
@@ -584,6 +657,17 @@ async fn the_openapi_contract_is_what_the_server_does() {
             check("/v1/jobs/{id}/artifacts/{name}", "head", h.status().as_u16(), None, &mut seen);
         }
     }
+    // Retention removed the finished job's files: 410, its status stays.
+    let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+    assert!(db.expire(&done, "2026-12-21T00:00:00Z").expect("expire"));
+    drop(db);
+    let (st, b) = json_of(api.get(&format!("/v1/jobs/{done}/results")).await).await;
+    check("/v1/jobs/{id}/results", "get", st, b.as_ref(), &mut seen);
+    let (st, b) = json_of(api.get(&format!("/v1/jobs/{done}/artifacts/run.mcap")).await).await;
+    check("/v1/jobs/{id}/artifacts/{name}", "get", st, b.as_ref(), &mut seen);
+    let h = api.http.head(art(&done, "run.mcap")).send().await.expect("head");
+    check("/v1/jobs/{id}/artifacts/{name}", "head", h.status().as_u16(), None, &mut seen);
+    assert_eq!((st, h.status().as_u16()), (410, 410));
     for id in [queued.as_str(), running.as_str(), done.as_str(), unknown] {
         let r = api.http.delete(format!("{}/v1/jobs/{id}", api.base)).send().await.expect("delete");
         let (st, b) = json_of(r).await;
@@ -784,6 +868,7 @@ fn serve_child(dir: &std::path::Path, port: u16) -> Killed {
     let url = format!("http://127.0.0.1:{port}");
     let child = std::process::Command::new(bin)
         .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--workers", "1", "--threads", "2"])
+        .arg("--no-auth")
         .arg("--data-dir")
         .arg(dir)
         .stderr(std::process::Stdio::null())

@@ -62,7 +62,7 @@ fn sides(b: &BoundariesSpec) -> [(Side, &BoundarySpec); 4] {
 pub(super) fn boundaries(c: &mut Collector, b: &BoundariesSpec) -> f64 {
     let sides = sides(b);
     for ((s1, b1), (s2, b2)) in [(sides[0], sides[1]), (sides[2], sides[3])] {
-        let (p1, p2) = (*b1 == BoundarySpec::Periodic, *b2 == BoundarySpec::Periodic);
+        let (p1, p2) = (*b1 == BoundarySpec::Periodic {}, *b2 == BoundarySpec::Periodic {});
         if p1 != p2 {
             let (lonely, other) = if p1 { (s1, s2) } else { (s2, s1) };
             c.error(
@@ -106,7 +106,7 @@ pub(super) fn boundaries(c: &mut Collector, b: &BoundariesSpec) -> f64 {
                     );
                 }
             }
-            BoundarySpec::Periodic => {}
+            BoundarySpec::Periodic {} => {}
         }
     }
     peak
@@ -124,15 +124,15 @@ pub(super) fn walls_across(b: &BoundariesSpec, axis: usize) -> bool {
 /// Whether the domain is not periodic along `axis` (0 = x).
 pub(super) fn open_along(b: &BoundariesSpec, axis: usize) -> bool {
     if axis == 0 {
-        !matches!(b.left, BoundarySpec::Periodic)
+        !matches!(b.left, BoundarySpec::Periodic {})
     } else {
-        !matches!(b.bottom, BoundarySpec::Periodic)
+        !matches!(b.bottom, BoundarySpec::Periodic {})
     }
 }
 
 /// Whether x and y are periodic.
 pub(super) fn periodic(b: &BoundariesSpec) -> [bool; 2] {
-    [matches!(b.left, BoundarySpec::Periodic), matches!(b.bottom, BoundarySpec::Periodic)]
+    [matches!(b.left, BoundarySpec::Periodic {}), matches!(b.bottom, BoundarySpec::Periodic {})]
 }
 
 /// The side conditions in lattice units on an `nx × ny` lattice (inlet profiles sampled at the
@@ -147,7 +147,7 @@ pub(super) fn to_lattice(
     let convert = |side: Side, spec: &BoundarySpec| -> Boundary {
         let len = if matches!(side, Side::Left | Side::Right) { ny } else { nx };
         match spec {
-            BoundarySpec::Periodic => Boundary::Periodic,
+            BoundarySpec::Periodic {} => Boundary::Periodic,
             BoundarySpec::Wall { velocity } => Boundary::Wall { velocity: vel(*velocity) },
             BoundarySpec::VelocityInlet { velocity, profile } => {
                 let u = vel(*velocity);

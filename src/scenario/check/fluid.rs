@@ -150,7 +150,7 @@ pub(super) fn flow(
         }
         let all_periodic = [&b.left, &b.right, &b.bottom, &b.top]
             .iter()
-            .all(|s| matches!(s, crate::scenario::schema::BoundarySpec::Periodic));
+            .all(|s| matches!(s, crate::scenario::schema::BoundarySpec::Periodic {}));
         if !all_periodic {
             c.error(
                 ptr,
@@ -167,7 +167,7 @@ pub(super) fn flow(
     let peak_velocity = given.unwrap_or(peak);
 
     let mut poiseuille_axis = None;
-    if fl.initial == InitialSpec::Poiseuille {
+    if fl.initial == (InitialSpec::Poiseuille {}) {
         let axis = if fl.body_force[0] != 0.0 && fl.body_force[1] == 0.0 {
             Some(0)
         } else if fl.body_force[1] != 0.0 && fl.body_force[0] == 0.0 {
@@ -201,7 +201,7 @@ pub(super) fn initial_state(
     let vel = |v: [f64; 2]| [units.velocity_to_lattice(v[0]), units.velocity_to_lattice(v[1])];
     match (&fl.initial, flow.poiseuille_axis) {
         (InitialSpec::Uniform { velocity }, _) => InitialState::Uniform(vel(*velocity)),
-        (InitialSpec::Poiseuille, Some(axis)) => InitialState::Poiseuille {
+        (InitialSpec::Poiseuille {}, Some(axis)) => InitialState::Poiseuille {
             axis,
             accel: accel[axis],
             nu: nu_l,

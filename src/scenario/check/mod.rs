@@ -28,12 +28,32 @@ use super::schema::{ScenarioFile, VERSION};
 use crate::lbm::FluidParams;
 use crate::units::{UnitSystem, cell_reynolds};
 
+/// Longest scenario `name` [characters] (200).
+pub const MAX_NAME_CHARS: usize = 200;
+/// Longest scenario `description` [characters] (4000).
+pub const MAX_DESCRIPTION_CHARS: usize = 4000;
+
 /// Validates a parsed scenario. Returns the typed scenario (with its warnings), or every issue
 /// found (errors and warnings) when at least one is an error.
 pub fn validate(file: ScenarioFile, limits: &ValidationLimits) -> Result<Validated, Vec<Issue>> {
     let mut c = Collector::default();
     if file.version != VERSION {
         c.error("/version", "unsupported scenario version", json!(file.version), "1");
+    }
+    for (pointer, text, max) in [
+        ("/name", &file.name, MAX_NAME_CHARS),
+        ("/description", &file.description, MAX_DESCRIPTION_CHARS),
+    ] {
+        if let Some(t) = text
+            && t.chars().count() > max
+        {
+            c.error(
+                pointer,
+                "too long",
+                json!(format!("{} characters", t.chars().count())),
+                &format!("at most {max} characters"),
+            );
+        }
     }
     let lattice = domain::lattice(&mut c, &file.domain);
     let props = fluid::properties(&mut c, &file.fluid);

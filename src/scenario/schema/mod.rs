@@ -22,11 +22,13 @@ pub const VERSION: u32 = 1;
 pub struct ScenarioFile {
     /// Format version; must be 1.
     pub version: u32,
-    /// Short name of the scene (default: none).
+    /// Short name of the scene, at most 200 characters (default: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(length(max = 200))]
     pub name: Option<String>,
-    /// Free-text description (default: none).
+    /// Free-text description, at most 4000 characters (default: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(length(max = 4000))]
     pub description: Option<String>,
     /// The rectangular fluid domain and its lattice.
     pub domain: DomainSpec,
@@ -86,10 +88,13 @@ impl CheckpointSpec {
 #[serde(deny_unknown_fields)]
 pub struct DomainSpec {
     /// Width along x [m]; a whole number of `spacing`s.
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub width: f64,
     /// Height along y [m]; a whole number of `spacing`s.
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub height: f64,
     /// Lattice spacing h [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub spacing: f64,
     /// Conditions on the four sides (default: walls).
     #[serde(default)]
@@ -119,7 +124,7 @@ pub struct BoundariesSpec {
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum BoundarySpec {
     /// Periodic with the opposite side, which must be periodic too.
-    Periodic,
+    Periodic {},
     /// No-slip wall (half-way bounce-back), optionally sliding along itself.
     Wall {
         /// Wall velocity [m/s]; only the tangential component may be non-zero (default 0).
@@ -165,8 +170,10 @@ pub enum ProfileSpec {
 pub struct FluidSpec {
     /// Density ρ [kg/m³] (default 1000).
     #[serde(default = "default_density")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub density: f64,
     /// Kinematic viscosity ν [m²/s].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub viscosity: f64,
     /// Collision model (default `trt`).
     #[serde(default)]
@@ -246,20 +253,19 @@ fn default_s_q() -> f64 {
     1.9
 }
 
-/// Initial fluid state.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq)]
+/// Initial fluid state (default: at rest).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema, PartialEq)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum InitialSpec {
-    /// At rest, uniform reference pressure.
-    #[default]
-    Rest,
+    /// At rest, uniform reference pressure (default).
+    Rest {},
     /// Uniform velocity [m/s].
     Uniform {
         /// Velocity [m/s].
         velocity: [f64; 2],
     },
     /// The developed Poiseuille profile of the body force between the two walls across it.
-    Poiseuille,
+    Poiseuille {},
     /// The doubly periodic shear layer (Minion & Brown 1997, J. Comput. Phys. 138:734):
     /// `u_x = U tanh((y/H − ¼)/δ)` below mid-height and `U tanh((¾ − y/H)/δ)` above,
     /// `u_y = ε U sin(2π x/W)`; periodic sides all round.
@@ -273,6 +279,12 @@ pub enum InitialSpec {
         #[serde(default = "default_shear_perturbation")]
         perturbation: f64,
     },
+}
+
+impl Default for InitialSpec {
+    fn default() -> Self {
+        InitialSpec::Rest {}
+    }
 }
 
 fn default_shear_thickness() -> f64 {
