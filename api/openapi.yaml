@@ -140,6 +140,52 @@
             "application/json": {
               "schema": {
                 "$ref": "scenario.schema.json"
+              },
+              "examples": {
+                "settling-disk-coarse": {
+                  "summary": "A coarse settling disk (about 100 steps)",
+                  "value": {
+                    "version": 1,
+                    "name": "settling-disk-coarse",
+                    "description": "The settling disk of Wan & Turek on a coarse grid (50 x 150 cells), 0.16 s: about 100 steps.",
+                    "domain": {
+                      "width": 0.02,
+                      "height": 0.06,
+                      "spacing": 0.0004
+                    },
+                    "fluid": {
+                      "density": 1000.0,
+                      "viscosity": 1e-05,
+                      "collision": "trt",
+                      "expected_peak_velocity": 0.057
+                    },
+                    "time": {
+                      "tau": 0.8,
+                      "duration": 0.16
+                    },
+                    "particles": [
+                      {
+                        "type": "disk",
+                        "position": [
+                          0.01,
+                          0.04
+                        ],
+                        "radius": 0.00125,
+                        "density": 1250.0
+                      }
+                    ],
+                    "coupling": {
+                      "method": "imb"
+                    },
+                    "gravity": [
+                      0.0,
+                      -9.81
+                    ],
+                    "output": {
+                      "every": 10
+                    }
+                  }
+                }
               }
             }
           }
@@ -212,6 +258,52 @@
             "application/json": {
               "schema": {
                 "$ref": "scenario.schema.json"
+              },
+              "examples": {
+                "settling-disk-coarse": {
+                  "summary": "A coarse settling disk (about 100 steps)",
+                  "value": {
+                    "version": 1,
+                    "name": "settling-disk-coarse",
+                    "description": "The settling disk of Wan & Turek on a coarse grid (50 x 150 cells), 0.16 s: about 100 steps.",
+                    "domain": {
+                      "width": 0.02,
+                      "height": 0.06,
+                      "spacing": 0.0004
+                    },
+                    "fluid": {
+                      "density": 1000.0,
+                      "viscosity": 1e-05,
+                      "collision": "trt",
+                      "expected_peak_velocity": 0.057
+                    },
+                    "time": {
+                      "tau": 0.8,
+                      "duration": 0.16
+                    },
+                    "particles": [
+                      {
+                        "type": "disk",
+                        "position": [
+                          0.01,
+                          0.04
+                        ],
+                        "radius": 0.00125,
+                        "density": 1250.0
+                      }
+                    ],
+                    "coupling": {
+                      "method": "imb"
+                    },
+                    "gravity": [
+                      0.0,
+                      -9.81
+                    ],
+                    "output": {
+                      "every": 10
+                    }
+                  }
+                }
               }
             }
           }
@@ -232,6 +324,37 @@
                 "schema": {
                   "$ref": "#/components/schemas/StatusInfo"
                 }
+              }
+            },
+            "links": {
+              "GetJob": {
+                "operationId": "getJob",
+                "parameters": {
+                  "id": "$response.body#/jobID"
+                },
+                "description": "The job's status."
+              },
+              "JobEvents": {
+                "operationId": "jobEvents",
+                "parameters": {
+                  "id": "$response.body#/jobID"
+                },
+                "description": "Its event stream."
+              },
+              "JobResults": {
+                "operationId": "jobResults",
+                "parameters": {
+                  "id": "$response.body#/jobID"
+                },
+                "description": "Its results, once it has ended."
+              },
+              "GetRecording": {
+                "operationId": "getArtifact",
+                "parameters": {
+                  "id": "$response.body#/jobID",
+                  "name": "run.mcap"
+                },
+                "description": "Its recording, once it has ended."
               }
             }
           },
@@ -345,7 +468,8 @@
             "schema": {
               "type": "integer",
               "minimum": 0,
-              "default": 0
+              "default": 0,
+              "maximum": 9223372036854775807
             }
           }
         ],
@@ -503,11 +627,33 @@
         ],
         "responses": {
           "200": {
-            "description": "The event stream; each event's data is JSON.",
+            "description": "The event stream (text/event-stream): each event has an id (a decimal integer, increasing), a type and JSON data: status {status, message}; progress {progress, step, steps, sim_time_s, mlups, eta_s}; warning {level, subsystem, message, sim_time_s}; done {status, message}, always last once the job has ended.",
             "content": {
               "text/event-stream": {
                 "schema": {
-                  "type": "string"
+                  "type": "object",
+                  "required": [
+                    "event",
+                    "data"
+                  ],
+                  "properties": {
+                    "id": {
+                      "type": "string",
+                      "pattern": "^[0-9]+$"
+                    },
+                    "event": {
+                      "enum": [
+                        "status",
+                        "progress",
+                        "warning",
+                        "done"
+                      ]
+                    },
+                    "data": {
+                      "type": "string",
+                      "contentMediaType": "application/json"
+                    }
+                  }
                 }
               }
             }
@@ -779,6 +925,63 @@
             "application/json": {
               "schema": {
                 "$ref": "#/components/schemas/SweepRequest"
+              },
+              "examples": {
+                "two-spacings": {
+                  "summary": "The coarse settling disk at two spacings",
+                  "value": {
+                    "scenario": {
+                      "version": 1,
+                      "name": "settling-disk-coarse",
+                      "description": "The settling disk of Wan & Turek on a coarse grid (50 x 150 cells), 0.16 s: about 100 steps.",
+                      "domain": {
+                        "width": 0.02,
+                        "height": 0.06,
+                        "spacing": 0.0004
+                      },
+                      "fluid": {
+                        "density": 1000.0,
+                        "viscosity": 1e-05,
+                        "collision": "trt",
+                        "expected_peak_velocity": 0.057
+                      },
+                      "time": {
+                        "tau": 0.8,
+                        "duration": 0.16
+                      },
+                      "particles": [
+                        {
+                          "type": "disk",
+                          "position": [
+                            0.01,
+                            0.04
+                          ],
+                          "radius": 0.00125,
+                          "density": 1250.0
+                        }
+                      ],
+                      "coupling": {
+                        "method": "imb"
+                      },
+                      "gravity": [
+                        0.0,
+                        -9.81
+                      ],
+                      "output": {
+                        "every": 10
+                      }
+                    },
+                    "vary": [
+                      {
+                        "key": "domain.spacing",
+                        "values": [
+                          0.0004,
+                          0.0005
+                        ]
+                      }
+                    ]
+                  }
+                }
               }
             }
           }
@@ -799,6 +1002,23 @@
                 "schema": {
                   "$ref": "#/components/schemas/SweepStatus"
                 }
+              }
+            },
+            "links": {
+              "GetSweep": {
+                "operationId": "getSweep",
+                "parameters": {
+                  "id": "$response.body#/sweepID"
+                },
+                "description": "The sweep's status."
+              },
+              "GetSweepReport": {
+                "operationId": "getSweepArtifact",
+                "parameters": {
+                  "id": "$response.body#/sweepID",
+                  "name": "sweep.json"
+                },
+                "description": "Its report, once every job has ended."
               }
             }
           },

@@ -32,13 +32,16 @@ const LINE_BYTES: usize = 64;
 pub(crate) fn padded_stride(nx: usize, bytes: usize) -> usize {
     let per_line = (LINE_BYTES / bytes).max(1);
     let lines = nx.div_ceil(per_line).max(1);
-    (lines | 1) * per_line
+    (lines | 1).saturating_mul(per_line)
 }
 
 /// Bytes of one population buffer of an `nx × ny` lattice in a float of `float_bytes` bytes,
 /// padding included ([`Distributions::bytes`] of such a buffer).
 pub fn buffer_bytes(nx: usize, ny: usize, float_bytes: usize) -> u64 {
-    (padded_stride(nx, float_bytes) * ny * Q * float_bytes) as u64
+    // Saturating: validation asks this of any lattice, before it is known to fit.
+    (padded_stride(nx, float_bytes) as u64)
+        .saturating_mul(ny as u64)
+        .saturating_mul((Q * float_bytes) as u64)
 }
 
 impl<T: Real> Distributions<T> {

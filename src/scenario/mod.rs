@@ -12,6 +12,7 @@ mod model;
 pub mod overrides;
 pub mod plan;
 pub mod schema;
+pub mod strict;
 
 use serde_json::Value;
 use thiserror::Error;
@@ -163,7 +164,7 @@ fn error_pointer(path: &serde_path_to_error::Path, message: &str) -> String {
 
 /// Deserialises a JSON value into the wire type, naming the offending field on failure.
 pub fn parse_file(value: Value) -> Result<ScenarioFile, ScenarioError> {
-    serde_path_to_error::deserialize(value).map_err(|e| {
+    serde_path_to_error::deserialize(strict::Strict(value)).map_err(|e| {
         let message = e.inner().to_string();
         let pointer = error_pointer(e.path(), &message);
         ScenarioError::Parse { pointer, message }

@@ -78,13 +78,14 @@ impl OutputPlan {
 /// 460 per disk in `/particles` and 280 per disk in `/scene/particles`; the grids in full.
 pub fn recording_bytes(plan: &OutputPlan, nx: usize, ny: usize, steps: u64, disks: u64) -> u64 {
     let frames = steps / plan.every + 1;
-    let per_frame = if plan.stats { 350 } else { 0 }
-        + if plan.particles { 460 * disks } else { 0 }
-        + if plan.scene { 280 * disks } else { 0 };
+    let per_frame = (if plan.stats { 350u64 } else { 0 })
+        .saturating_add(if plan.particles { disks.saturating_mul(460) } else { 0 })
+        .saturating_add(if plan.scene { disks.saturating_mul(280) } else { 0 });
     let (cols, rows) = plan.grid_shape(nx, ny);
     // Every `fields_every` steps from 0, and the last step when it is not one of those.
     let last = u64::from(!steps.is_multiple_of(plan.fields_every));
     let grids = if plan.fields.is_empty() { 0 } else { steps / plan.fields_every + 1 + last };
-    let grid_bytes = (cols * rows * 4 * plan.fields.len()) as u64;
+    let grid_bytes =
+        (cols as u64).saturating_mul(rows as u64).saturating_mul(4 * plan.fields.len() as u64);
     frames.saturating_mul(per_frame).saturating_add(grids.saturating_mul(grid_bytes))
 }

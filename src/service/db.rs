@@ -571,7 +571,13 @@ impl JobStore {
 
     /// Deletes a job's row.
     pub fn delete(&self, id: &str) -> Result<(), DbError> {
-        self.with(|c| c.execute("DELETE FROM jobs WHERE id = ?1", [id]).map(|_| ()))
+        // A key that made it is forgotten with it: the same request again makes a new job.
+        self.with(|c| {
+            let tx = c.transaction()?;
+            tx.execute("DELETE FROM idempotency WHERE target = ?1", [id])?;
+            tx.execute("DELETE FROM jobs WHERE id = ?1", [id])?;
+            tx.commit()
+        })
     }
 
     /// After a restart: every job that was running is queued again to resume (its restart

@@ -137,7 +137,7 @@ fn run_warnings(row: &JobRow) -> Vec<Value> {
 /// and returned by validation).
 pub fn derived_of(v: &Validated) -> Value {
     let d = &v.derived;
-    let cells = (d.nx * d.ny) as u64;
+    let cells = (d.nx as u64).saturating_mul(d.ny as u64);
     let particles = v.particles.as_ref().map_or(0, |p| p.disks.len());
     let mlups = estimate_mlups(v);
     json!({
@@ -147,8 +147,8 @@ pub fn derived_of(v: &Validated) -> Value {
             "cells": cells,
             "particles": particles,
             "memory_bytes": d.lattice_bytes,
-            "cell_updates": cells * d.steps,
-            "expected_wall_time_s": (cells * d.steps) as f64 / (mlups * 1e6),
+            "cell_updates": cells.saturating_mul(d.steps),
+            "expected_wall_time_s": cells as f64 * d.steps as f64 / (mlups * 1e6),
             "assumed_mlups": mlups,
         },
         "warnings": v.warnings.iter().filter(|w| w.severity == Severity::Warning).collect::<Vec<&Issue>>(),

@@ -341,7 +341,8 @@ async fn job_row(s: &AppState, p: &Principal, raw: &str) -> Result<JobRow, Probl
 /// printable ASCII characters; 400 if malformed.
 fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
     let Some(v) = headers.get("idempotency-key") else { return Ok(None) };
-    let key = v.to_str().ok().map(|k| k.trim().trim_matches('"').to_string());
+    // The value as sent, quotes and all (the draft's sf-string form is one such key).
+    let key = v.to_str().ok().map(|k| k.trim().to_string());
     match key {
         Some(k) if (1..=255).contains(&k.len()) && k.bytes().all(|b| (0x21..0x7f).contains(&b)) => {
             Ok(Some(k))
@@ -570,7 +571,7 @@ async fn create_sweep(
     let mut stored_key = None;
     if let Some(k) = &key {
         match replay(&s, &p, k, &print).await {
-            Ok(Some(row)) => return get_sweep(State(s), Extension(p), Path(row.target)).await,
+            Ok(Some(row)) => return replayed_sweep(s, p, row.target).await,
             Ok(None) => {}
             Err(pr) => return pr.into_response(),
         }
@@ -586,7 +587,8 @@ async fn create_sweep(
     let origin = origin_of(&s, &p, stored_key);
     let s2 = s.clone();
     let made = blocking(move || {
-        let req: SweepRequest = serde_path_to_error::deserialize(value).map_err(|e| {
+        let req: SweepRequest = serde_path_to_error::deserialize(scenario::strict::Strict(value))
+            .map_err(|e| {
             let pointer = scenario::path_to_pointer(e.path());
             Some(Problem::invalid(&[scenario::Issue {
                 pointer,
@@ -608,7 +610,7 @@ async fn create_sweep(
     let made = match made {
         Ok(Err(None)) => {
             return match replay(&s, &p, key.as_deref().unwrap_or(""), &print).await {
-                Ok(Some(first)) => get_sweep(State(s), Extension(p), Path(first.target)).await,
+                Ok(Some(first)) => replayed_sweep(s, p, first.target).await,
                 Ok(None) => submit_problem(SubmitError::KeyInUse, "the sweep").into_response(),
                 Err(pr) => pr.into_response(),
             };
@@ -631,6 +633,18 @@ async fn create_sweep(
 
 fn no_sweep(id: &str) -> Problem {
     Problem::new(StatusCode::NOT_FOUND, "not-found", "No such sweep", format!("no sweep {id}"))
+}
+
+/// What the first request with an idempotency key got: 201 and the sweep's status.
+async fn replayed_sweep(s: AppState, p: Principal, id: String) -> Response {
+    let mut r = get_sweep(State(s), Extension(p), Path(id.clone())).await;
+    if r.status() == StatusCode::OK {
+        *r.status_mut() = StatusCode::CREATED;
+        if let Ok(loc) = HeaderValue::from_str(&format!("/v1/sweeps/{id}")) {
+            r.headers_mut().insert(header::LOCATION, loc);
+        }
+    }
+    r
 }
 
 /// The sweep row `raw`, if `p` may see it.
@@ -854,6 +868,15 @@ async fn list_jobs(
             }
         },
     };
+    if let Some(o) = q.offset.filter(|o| i64::try_from(*o).is_err()) {
+        return Problem::new(
+            StatusCode::BAD_REQUEST,
+            "bad-request",
+            "Bad request",
+            format!("offset {o} is beyond 2^63 − 1"),
+        )
+        .into_response();
+    }
     let limit = q.limit.unwrap_or(50);
     let offset = q.offset.unwrap_or(0);
     let jobs = Arc::clone(&s.jobs);

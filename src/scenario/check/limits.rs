@@ -131,10 +131,11 @@ pub(super) fn memory(
 /// IMB the solid map's list of covered cells (a cell and its index per covered cell, up to
 /// `π (r/h + 1)²` cells a disk).
 fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize) -> u64 {
-    let cells = (nx as u64) * (ny as u64);
+    let cells = (nx as u64).saturating_mul(ny as u64);
     let (buffers, per_cell) = buffers_and_bytes_per_cell(file, precision);
-    let mut bytes = buffers * crate::lbm::distributions::buffer_bytes(nx, ny, precision.bytes())
-        + per_cell * cells;
+    let mut bytes = buffers
+        .saturating_mul(crate::lbm::distributions::buffer_bytes(nx, ny, precision.bytes()))
+        .saturating_add(per_cell.saturating_mul(cells));
     if file.coupling.method == CouplingMethodSpec::Imb && file.domain.spacing > 0.0 {
         let h = file.domain.spacing;
         let covered: f64 = file
@@ -162,7 +163,8 @@ fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize
             .sum();
         let per_covered = crate::lbm::SOLID_MAP_BYTES_PER_COVERED_CELL as u64;
         // `as` saturates a non-finite or huge estimate; the lattice bounds it anyway.
-        bytes += (covered.min(cells as f64) as u64) * per_covered;
+        bytes =
+            bytes.saturating_add((covered.min(cells as f64) as u64).saturating_mul(per_covered));
     }
     bytes
 }

@@ -72,7 +72,7 @@ pub(super) fn plan(
         None => (steps / 100).max(1).div_ceil(every) * every,
     };
     let (nx, ny) = lattice.unwrap_or((1, 1));
-    let cells = |s: u64| (nx as u64).div_ceil(s) * (ny as u64).div_ceil(s);
+    let cells = |s: u64| (nx as u64).div_ceil(s).saturating_mul((ny as u64).div_ceil(s));
     let fields_stride = match o.fields_stride {
         Some(0) => {
             c.error("/output/fields_stride", "must be at least 1", json!(0), "≥ 1");
@@ -80,13 +80,12 @@ pub(super) fn plan(
         }
         Some(s) => s,
         None if o.fields.is_some() => 1,
-        None => (1..).find(|&s| cells(s) <= DEFAULT_FIELD_CELLS).unwrap_or(1) as u32,
+        None => u32::try_from(smallest_stride(nx, ny, DEFAULT_FIELD_CELLS)).unwrap_or(u32::MAX),
     };
-    let bytes = cells(u64::from(fields_stride)) * 4 * fields.len() as u64;
+    let per_cell = 4 * fields.len().max(1) as u64;
+    let bytes = cells(u64::from(fields_stride)).saturating_mul(per_cell);
     if lattice.is_some() && bytes > MAX_FIELD_MESSAGE_BYTES {
-        let fit = (1..)
-            .find(|&s| cells(s) * 4 * fields.len() as u64 <= MAX_FIELD_MESSAGE_BYTES)
-            .unwrap_or(1);
+        let fit = smallest_stride(nx, ny, MAX_FIELD_MESSAGE_BYTES / per_cell);
         c.error(
             "/output/fields_stride",
             format!(
@@ -128,4 +127,39 @@ pub(super) fn plan(
         );
     }
     plan
+}
+
+/// The smallest stride `s` with `⌈nx/s⌉·⌈ny/s⌉ ≤ limit` (at least 1), by bisection: the
+/// count only falls as `s` grows, and a lattice of any size (validation sees it before its
+/// memory is checked) takes a few dozen steps.
+fn smallest_stride(nx: usize, ny: usize, limit: u64) -> u64 {
+    let cells = |s: u64| (nx as u64).div_ceil(s).saturating_mul((ny as u64).div_ceil(s));
+    let (mut lo, mut hi) = (1u64, (nx.max(ny) as u64).max(1));
+    if cells(lo) <= limit {
+        return 1;
+    }
+    // cells(hi) is 1 ≤ limit (when limit ≥ 1): the answer lies in (lo, hi].
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if cells(mid) <= limit { hi = mid } else { lo = mid }
+    }
+    hi
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stride_is_the_smallest_that_fits_whatever_the_lattice() {
+        let cells = |nx: u64, ny: u64, s: u64| nx.div_ceil(s) * ny.div_ceil(s);
+        for (nx, ny, limit) in [(200, 600, 10_000), (1, 1, 1), (1000, 1, 7), (513, 257, 4096)] {
+            let linear = (1..).find(|&s| cells(nx, ny, s) <= limit).expect("some stride fits");
+            assert_eq!(smallest_stride(nx as usize, ny as usize, limit), linear, "{nx}×{ny}");
+        }
+        // A lattice of 1.8e19 cells along one side (a spacing of 5e-324 m): at once.
+        let s = smallest_stride(usize::MAX, 1, 1 << 20);
+        assert!((usize::MAX as u64).div_ceil(s) <= 1 << 20);
+        assert!((usize::MAX as u64).div_ceil(s - 1) > 1 << 20);
+    }
 }

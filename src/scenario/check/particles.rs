@@ -19,7 +19,7 @@ pub(super) fn disk_count(items: &[ParticleSpec]) -> u64 {
             ParticleSpec::Lattice { count, .. } => u64::from(count[0]) * u64::from(count[1]),
             ParticleSpec::Fill { count, .. } => u64::from(*count),
         })
-        .sum()
+        .fold(0, u64::saturating_add)
 }
 
 /// Expands the particle list, each disk tagged with the pointer of the item it came from; a
