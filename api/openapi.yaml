@@ -810,6 +810,12 @@
                   "type": "string",
                   "contentEncoding": "binary"
                 }
+              },
+              "application/json": {
+                "schema": {
+                  "type": "string",
+                  "description": "A byte range of summary.json."
+                }
               }
             }
           },

@@ -981,11 +981,8 @@ struct Stream {
 /// The `Last-Event-ID` of a resumed stream: 0 if absent, 400 unless a decimal integer.
 fn last_event_id(headers: &HeaderMap) -> Result<u64, Problem> {
     let Some(v) = headers.get("last-event-id") else { return Ok(0) };
-    let text = v.to_str().unwrap_or("").trim();
-    if text.is_empty() {
-        return Ok(0);
-    }
-    if text.bytes().all(|b| b.is_ascii_digit()) {
+    let text = v.to_str().unwrap_or("");
+    if !text.is_empty() && text.bytes().all(|b| b.is_ascii_digit()) {
         // Beyond every id there can be: resume after all of them.
         return Ok(text.parse::<u64>().unwrap_or(u64::MAX));
     }
