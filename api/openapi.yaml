@@ -803,18 +803,12 @@
             }
           },
           "206": {
-            "description": "The requested range, with Content-Range.",
+            "description": "The requested range, with Content-Range (run.mcap only: summary.json is always sent whole, Accept-Ranges: none).",
             "content": {
               "application/vnd.mcap": {
                 "schema": {
                   "type": "string",
                   "contentEncoding": "binary"
-                }
-              },
-              "application/json": {
-                "schema": {
-                  "type": "string",
-                  "description": "A byte range of summary.json."
                 }
               }
             }

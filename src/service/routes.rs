@@ -396,6 +396,55 @@ async fn replay(
     }
 }
 
+/// A submission's body as `POST /v1/jobs` and `POST /v1/sweeps` both read it: the JSON, the
+/// request's `Idempotency-Key`, the fingerprint of route and body, and the key's row to store
+/// with what it makes.
+struct Intake {
+    value: Value,
+    key: Option<String>,
+    print: String,
+    stored: Option<IdempotencyRow>,
+}
+
+/// Go on with a new submission, or answer as the key's first request did (the id it made).
+enum Admit {
+    New(Intake),
+    Replay(String),
+}
+
+/// Reads a submission: the key (400 if malformed), the media type (415), the body (400, 413),
+/// and, with a key already used by `p` with the same body, what that request made (422 if the
+/// body differs).
+async fn intake(
+    s: &AppState,
+    p: &Principal,
+    headers: &HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+    route: &str,
+    kind: &str,
+) -> Result<Admit, Problem> {
+    let key = idempotency_key(headers)?;
+    require_json(headers)?;
+    let s2 = s.clone();
+    let value = blocking(move || parse_body(&s2, body)).await??;
+    let print = fingerprint(route, &value);
+    let mut stored = None;
+    if let Some(k) = &key {
+        if let Some(first) = replay(s, p, k, &print).await? {
+            return Ok(Admit::Replay(first.target));
+        }
+        stored = Some(IdempotencyRow {
+            owner: p.name.clone(),
+            key: k.clone(),
+            fingerprint: print.clone(),
+            kind: kind.into(),
+            target: String::new(),
+            created: crate::service::jobs::now(),
+        });
+    }
+    Ok(Admit::New(Intake { value, key, print, stored }))
+}
+
 /// What applies to `p`'s submissions.
 fn origin_of(s: &AppState, p: &Principal, key: Option<IdempotencyRow>) -> Origin {
     Origin {
@@ -555,36 +604,13 @@ async fn create_sweep(
     body: Result<Bytes, BytesRejection>,
 ) -> Response {
     use crate::service::sweeps::{CreateError, SweepRequest, create};
-    let key = match idempotency_key(&headers) {
-        Ok(k) => k,
-        Err(pr) => return pr.into_response(),
-    };
-    if let Err(pr) = require_json(&headers) {
-        return pr.into_response();
-    }
-    let s2 = s.clone();
-    let value = match blocking(move || parse_body(&s2, body)).await {
-        Ok(Ok(v)) => v,
-        Ok(Err(pr)) | Err(pr) => return pr.into_response(),
-    };
-    let print = fingerprint("/v1/sweeps", &value);
-    let mut stored_key = None;
-    if let Some(k) = &key {
-        match replay(&s, &p, k, &print).await {
-            Ok(Some(row)) => return replayed_sweep(s, p, row.target).await,
-            Ok(None) => {}
+    let Intake { value, key, print, stored } =
+        match intake(&s, &p, &headers, body, "/v1/sweeps", "sweep").await {
+            Ok(Admit::New(i)) => i,
+            Ok(Admit::Replay(target)) => return replayed_sweep(s, p, target).await,
             Err(pr) => return pr.into_response(),
-        }
-        stored_key = Some(IdempotencyRow {
-            owner: p.name.clone(),
-            key: k.clone(),
-            fingerprint: print.clone(),
-            kind: "sweep".into(),
-            target: String::new(),
-            created: crate::service::jobs::now(),
-        });
-    }
-    let origin = origin_of(&s, &p, stored_key);
+        };
+    let origin = origin_of(&s, &p, stored);
     let s2 = s.clone();
     let made = blocking(move || {
         let req: SweepRequest = serde_path_to_error::deserialize(scenario::strict::Strict(value))
@@ -745,40 +771,12 @@ async fn submit(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Response {
-    let key = match idempotency_key(&headers) {
-        Ok(k) => k,
-        Err(pr) => return pr.into_response(),
-    };
-    if let Err(pr) = require_json(&headers) {
-        return pr.into_response();
-    }
-    let s2 = s.clone();
-    let value = match blocking(move || parse_body(&s2, body)).await {
-        Ok(Ok(v)) => v,
-        Ok(Err(pr)) | Err(pr) => return pr.into_response(),
-    };
-    let print = fingerprint("/v1/jobs", &value);
-    let mut stored_key = None;
-    if let Some(k) = &key {
-        match replay(&s, &p, k, &print).await {
-            Ok(Some(row)) => {
-                return match job_row(&s, &p, &row.target).await {
-                    Ok(job) => created(&s, &job),
-                    Err(pr) => pr.into_response(),
-                };
-            }
-            Ok(None) => {}
+    let Intake { value, key, print, stored } =
+        match intake(&s, &p, &headers, body, "/v1/jobs", "job").await {
+            Ok(Admit::New(i)) => i,
+            Ok(Admit::Replay(target)) => return replayed_job(&s, &p, &target).await,
             Err(pr) => return pr.into_response(),
-        }
-        stored_key = Some(IdempotencyRow {
-            owner: p.name.clone(),
-            key: k.clone(),
-            fingerprint: print.clone(),
-            kind: "job".into(),
-            target: String::new(),
-            created: crate::service::jobs::now(),
-        });
-    }
+        };
     let s2 = s.clone();
     let v = match blocking(move || {
         scenario::from_value(value, s2.jobs.limits()).map_err(|e| Problem::invalid(&e.issues()))
@@ -790,23 +788,28 @@ async fn submit(
     };
     let jobs = Arc::clone(&s.jobs);
     let derived = derived_of(&v);
-    let origin = origin_of(&s, &p, stored_key);
+    let origin = origin_of(&s, &p, stored);
     let r = tokio::task::spawn_blocking(move || jobs.submit(&v, derived, &origin)).await;
     match r {
         Ok(Ok(row)) => created(&s, &row),
         // A concurrent request with the same key made its job first: answer as it was.
         Ok(Err(SubmitError::KeyInUse)) => {
             match replay(&s, &p, key.as_deref().unwrap_or(""), &print).await {
-                Ok(Some(first)) => match job_row(&s, &p, &first.target).await {
-                    Ok(job) => created(&s, &job),
-                    Err(pr) => pr.into_response(),
-                },
+                Ok(Some(first)) => replayed_job(&s, &p, &first.target).await,
                 Ok(None) => submit_problem(SubmitError::KeyInUse, "this job").into_response(),
                 Err(pr) => pr.into_response(),
             }
         }
         Ok(Err(e)) => submit_problem(e, "this job").into_response(),
         Err(e) => Problem::internal(&e).into_response(),
+    }
+}
+
+/// What the first request with an idempotency key got: 201 and the job's status.
+async fn replayed_job(s: &AppState, p: &Principal, id: &str) -> Response {
+    match job_row(s, p, id).await {
+        Ok(job) => created(s, &job),
+        Err(pr) => pr.into_response(),
     }
 }
 
@@ -1220,11 +1223,19 @@ async fn artifact(
     if let Some((etag, modified)) = &etag {
         sanitize_range(req.headers_mut(), etag, modified);
     }
+    // The summary is a few kilobytes of JSON: always whole (a range of it is no JSON).
+    let whole = name == "summary.json";
+    if whole {
+        req.headers_mut().remove(header::RANGE);
+    }
     match ServeFile::new(&path).oneshot(req).await {
         Ok(r) => {
             let mut r = r.map(Body::new);
             if r.status().is_success() {
                 r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(media));
+                if whole {
+                    r.headers_mut().insert(header::ACCEPT_RANGES, HeaderValue::from_static("none"));
+                }
                 if let Some(tag) = etag.and_then(|(t, _)| HeaderValue::from_str(&t).ok()) {
                     r.headers_mut().insert(header::ETAG, tag);
                 }
