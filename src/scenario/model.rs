@@ -75,6 +75,13 @@ pub struct Derived {
     pub lattice_bytes: u64,
 }
 
+impl Derived {
+    /// Cell updates the run asks for: cells × steps (saturating).
+    pub fn cell_updates(&self) -> u64 {
+        (self.nx as u64).saturating_mul(self.ny as u64).saturating_mul(self.steps)
+    }
+}
+
 /// When a run writes a checkpoint (scenario keys `checkpoint.every`, `checkpoint.interval_s`):
 /// after every `every` steps, or after the first step at least `interval_s` seconds of wall
 /// time after the last checkpoint, whichever comes first; neither: the caller's default.

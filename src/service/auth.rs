@@ -126,7 +126,8 @@ fn random<const N: usize>() -> Result<[u8; N], AuthError> {
     Ok(b)
 }
 
-fn hex(bytes: &[u8]) -> String {
+/// Lower-case hex of `bytes`.
+pub(crate) fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 

@@ -368,7 +368,6 @@ impl Jobs {
 
     fn new_row(&self, v: &Validated, derived: &Value, owner: &str) -> JobRow {
         let t = now();
-        let cost = derived["estimate"]["cell_updates"].as_f64().unwrap_or(0.0);
         JobRow {
             id: uuid::Uuid::now_v7().to_string(),
             status: JobStatus::Accepted,
@@ -383,7 +382,7 @@ impl Jobs {
             derived: derived.to_string(),
             summary: None,
             owner: owner.into(),
-            cost,
+            cost: v.derived.cell_updates() as f64,
             expired: None,
         }
     }

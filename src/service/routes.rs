@@ -363,7 +363,7 @@ fn fingerprint(route: &str, body: &Value) -> String {
     h.update(route.as_bytes());
     h.update([0]);
     h.update(body.to_string().as_bytes());
-    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    crate::service::auth::hex(&h.finalize())
 }
 
 /// How long an idempotency key is remembered (24 h).
@@ -633,18 +633,6 @@ async fn create_sweep(
         })
     })
     .await;
-    let made = match made {
-        Ok(Err(None)) => {
-            return match replay(&s, &p, key.as_deref().unwrap_or(""), &print).await {
-                Ok(Some(first)) => replayed_sweep(s, p, first.target).await,
-                Ok(None) => submit_problem(SubmitError::KeyInUse, "the sweep").into_response(),
-                Err(pr) => pr.into_response(),
-            };
-        }
-        Ok(Err(Some(pr))) => Ok(Err(pr)),
-        Ok(Ok(v)) => Ok(Ok(v)),
-        Err(pr) => Err(pr),
-    };
     match made {
         Ok(Ok((row, status))) => {
             let mut resp = (StatusCode::CREATED, axum::Json(status)).into_response();
@@ -653,7 +641,12 @@ async fn create_sweep(
             }
             resp
         }
-        Ok(Err(pr)) | Err(pr) => pr.into_response(),
+        Ok(Err(None)) => match replay(&s, &p, key.as_deref().unwrap_or(""), &print).await {
+            Ok(Some(first)) => replayed_sweep(s, p, first.target).await,
+            Ok(None) => submit_problem(SubmitError::KeyInUse, "the sweep").into_response(),
+            Err(pr) => pr.into_response(),
+        },
+        Ok(Err(Some(pr))) | Err(pr) => pr.into_response(),
     }
 }
 
@@ -1121,6 +1114,19 @@ fn expired(row: &JobRow, when: &str) -> Problem {
     )
 }
 
+/// The row of a job whose results can be served: 404 as [`job_row`], 409 while it has not
+/// ended, 410 once retention removed its files.
+async fn ended_row(s: &AppState, p: &Principal, raw: &str) -> Result<JobRow, Problem> {
+    let row = job_row(s, p, raw).await?;
+    if !row.status.is_final() {
+        return Err(not_ready(&row.id, row.status));
+    }
+    if let Some(when) = &row.expired {
+        return Err(expired(&row, when));
+    }
+    Ok(row)
+}
+
 /// How long a signed artifact link in `/results` stays valid (7 days).
 const LINK_LIFETIME_S: u64 = 7 * 24 * 3600;
 
@@ -1130,17 +1136,11 @@ async fn results(
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Response {
-    let row = match job_row(&s, &p, &id).await {
+    let row = match ended_row(&s, &p, &id).await {
         Ok(r) => r,
         Err(p) => return p.into_response(),
     };
     let id = row.id.clone();
-    if !row.status.is_final() {
-        return not_ready(&id, row.status).into_response();
-    }
-    if let Some(when) = &row.expired {
-        return expired(&row, when).into_response();
-    }
     let base = format!("/v1/jobs/{id}/artifacts");
     let dir = s.jobs.job_dir(&id);
     let mut links = Vec::new();
@@ -1198,17 +1198,11 @@ async fn artifact(
             .into_response();
         }
     };
-    let row = match job_row(&s, &p, &id).await {
+    let row = match ended_row(&s, &p, &id).await {
         Ok(r) => r,
         Err(p) => return p.into_response(),
     };
     let id = row.id.clone();
-    if !row.status.is_final() {
-        return not_ready(&id, row.status).into_response();
-    }
-    if let Some(when) = &row.expired {
-        return expired(&row, when).into_response();
-    }
     let path = s.jobs.job_dir(&id).join(&name);
     if !path.exists() {
         return Problem::new(
