@@ -74,8 +74,11 @@ enum Command {
     },
     /// Print the scenario JSON Schema (the source of api/scenario.schema.json).
     Schema,
-    /// Run the HTTP job service (api/openapi.yaml).
+    /// Run the HTTP job service (api/openapi.yaml), with its workers (--workers 0: the API
+    /// alone).
     Serve(ServeArgs),
+    /// Run jobs of a service from its job store, with no HTTP (one of many machines).
+    Worker(RunnerArgs),
     /// Check that a service answers `/healthz`, and with a token that it accepts it (exit 0
     /// healthy, 1 not).
     Health {
@@ -103,23 +106,20 @@ enum TokenCommand {
         /// jobs, no quota).
         #[arg(long, default_value = "submit", value_parser = slurry::service::auth::Scope::NAMES)]
         scope: String,
-        /// The service's data dir.
-        #[arg(long, default_value = "./slurry-data")]
-        data_dir: PathBuf,
+        #[command(flatten)]
+        db: DbArgs,
     },
     /// List the tokens (id, principal, scope, created, revoked), never their secrets.
     List {
-        /// The service's data dir.
-        #[arg(long, default_value = "./slurry-data")]
-        data_dir: PathBuf,
+        #[command(flatten)]
+        db: DbArgs,
     },
     /// Revoke a token by its id (the hex after `slurry_`).
     Revoke {
         /// The token's id.
         id: String,
-        /// The service's data dir.
-        #[arg(long, default_value = "./slurry-data")]
-        data_dir: PathBuf,
+        #[command(flatten)]
+        db: DbArgs,
     },
 }
 
@@ -295,26 +295,35 @@ struct SweepArgs {
     max_memory_mib: u64,
 }
 
+/// Where a service keeps its state and files, and how its workers run (`serve`, `worker`).
 #[derive(Args)]
-struct ServeArgs {
-    /// Address to listen on.
-    #[arg(long, default_value = "127.0.0.1:8080")]
-    addr: String,
-    /// Directory of the job database and files.
+struct RunnerArgs {
+    /// Directory of the job database and files (the defaults of --database and
+    /// --artifacts).
     #[arg(long, default_value = "./slurry-data")]
     data_dir: PathBuf,
-    /// Jobs run at once.
+    /// The job store: sqlite://PATH (default DATA_DIR/jobs.sqlite) or
+    /// postgres://USER@HOST[:PORT]/DATABASE, shared by every process of one service.
+    #[arg(long, env = "SLURRY_DATABASE", value_name = "URL")]
+    database: Option<String>,
+    /// The job files: file:///DIR or DIR (default DATA_DIR/jobs), the same directory for
+    /// every process of one service.
+    #[arg(long, value_name = "URL")]
+    artifacts: Option<String>,
+    /// Jobs run at once by this process (0: none, an API process only).
     #[arg(long, default_value_t = 2)]
     workers: usize,
-    /// Jobs that may wait; beyond, submissions get 503.
-    #[arg(long, default_value_t = 64)]
-    queue_limit: usize,
     /// Solver threads shared by the running jobs (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Largest request body [KiB].
-    #[arg(long, default_value_t = 1024)]
-    max_body_kib: usize,
+    /// Seconds a running job stays claimed without a heartbeat: a job whose process died
+    /// is resumed by another this long after.
+    #[arg(long, default_value_t = 10.0)]
+    lease_s: f64,
+    /// On SIGINT/SIGTERM cancel running jobs (their recordings end cleanly) instead of
+    /// letting them finish.
+    #[arg(long)]
+    cancel_on_shutdown: bool,
     /// Largest lattice memory per job [MiB].
     #[arg(long, default_value_t = 2048)]
     max_memory_mib: u64,
@@ -327,10 +336,32 @@ struct ServeArgs {
     /// Largest recording per job, uncompressed [MiB].
     #[arg(long, default_value_t = 8192)]
     max_recording_mib: u64,
-    /// On SIGINT/SIGTERM cancel running jobs (their recordings end cleanly) instead of
-    /// letting them finish.
-    #[arg(long)]
-    cancel_on_shutdown: bool,
+}
+
+/// The job store a token command works on.
+#[derive(Args)]
+struct DbArgs {
+    /// The service's data dir.
+    #[arg(long, default_value = "./slurry-data")]
+    data_dir: PathBuf,
+    /// The service's job store (default sqlite://DATA_DIR/jobs.sqlite).
+    #[arg(long, env = "SLURRY_DATABASE", value_name = "URL")]
+    database: Option<String>,
+}
+
+#[derive(Args)]
+struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: String,
+    #[command(flatten)]
+    runner: RunnerArgs,
+    /// Jobs that may wait; beyond, submissions get 503.
+    #[arg(long, default_value_t = 64)]
+    queue_limit: usize,
+    /// Largest request body [KiB].
+    #[arg(long, default_value_t = 1024)]
+    max_body_kib: usize,
     /// Base URL clients use to reach the service, for absolute links (default: from the
     /// request's Host header).
     #[arg(long)]
@@ -413,6 +444,7 @@ fn run_cli(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Serve(a) => commands::serve(a),
+        Command::Worker(a) => commands::worker(a),
         Command::Health { server, token } => {
             let ok = slurry::service::client::block_on(slurry::service::client::healthy(
                 &server,

@@ -8,7 +8,9 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 
-use crate::{ResumeArgs, RunArgs, RunOptions, ServeArgs, SubmitArgs, ValidateArgs};
+use crate::{
+    DbArgs, ResumeArgs, RunArgs, RunOptions, RunnerArgs, ServeArgs, SubmitArgs, ValidateArgs,
+};
 use slurry::coupling::RunStatus;
 use slurry::output::{Checkpoint, RecorderInfo, Traced};
 use slurry::run::{self, LoadError, Pipeline, console::Console};
@@ -212,22 +214,60 @@ pub(crate) fn recover(file: &Path, out: Option<PathBuf>) -> Result<ExitCode> {
 }
 
 /// `slurry serve`.
-pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
-    let config = ServiceConfig {
-        data_dir: a.data_dir,
-        workers: a.workers,
-        queue_limit: a.queue_limit,
-        threads: a
+/// The service configuration of `serve` and `worker` flags (the rest default).
+fn runner_config(r: RunnerArgs) -> Result<ServiceConfig> {
+    let artifacts = match r.artifacts {
+        None => None,
+        Some(u) if u.starts_with("s3://") => anyhow::bail!(
+            "--artifacts {u}: this build keeps job files in a directory (file:///DIR or DIR), shared by every process"
+        ),
+        Some(u) => match u.strip_prefix("file://") {
+            Some(p) if p.starts_with('/') => Some(PathBuf::from(p)),
+            Some(_) => anyhow::bail!("--artifacts {u}: file:///ABSOLUTE/DIR (three slashes)"),
+            None if u.contains("://") => {
+                anyhow::bail!("--artifacts {u}: file:///DIR or a directory")
+            }
+            None => Some(PathBuf::from(u)),
+        },
+    };
+    Ok(ServiceConfig {
+        data_dir: r.data_dir,
+        database: r.database,
+        artifacts,
+        lease: seconds("--lease-s", r.lease_s)?,
+        workers: r.workers,
+        threads: r
             .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
         limits: ValidationLimits {
-            max_lattice_bytes: a.max_memory_mib << 20,
-            max_steps: a.max_steps,
-            max_particles: a.max_particles,
-            max_recording_bytes: a.max_recording_mib << 20,
+            max_lattice_bytes: r.max_memory_mib << 20,
+            max_steps: r.max_steps,
+            max_particles: r.max_particles,
+            max_recording_bytes: r.max_recording_mib << 20,
         },
+        cancel_on_shutdown: r.cancel_on_shutdown,
+        ..ServiceConfig::default()
+    })
+}
+
+/// Where a configuration keeps its jobs, for the start messages.
+fn describe_stores(config: &ServiceConfig) -> String {
+    let s = config.stores();
+    // A database URL may carry a password: only its scheme and what follows the `@`.
+    let db = match s.database.split_once("://") {
+        Some((scheme, rest)) if scheme.starts_with("postgres") => {
+            format!("{scheme}://{}", rest.rsplit_once('@').map_or(rest, |(_, h)| h))
+        }
+        _ => s.database.clone(),
+    };
+    format!("jobs in {db}, files in {}", s.artifacts.display())
+}
+
+/// `slurry serve`.
+pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
+    let config = ServiceConfig {
+        queue_limit: a.queue_limit,
         max_body_bytes: a.max_body_kib << 10,
-        cancel_on_shutdown: a.cancel_on_shutdown,
         public_url: a.public_url,
         auth: !a.no_auth,
         quota: Quota {
@@ -249,22 +289,42 @@ pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
             max_connections: a.max_connections.max(1),
         },
         retention: Retention { max_age: a.retain, max_disk_bytes: a.max_disk_mib.map(|m| m << 20) },
+        ..runner_config(a.runner)?
     };
     slurry::service::serve_until_signal(&a.addr, config, |local, config| {
         eprintln!(
-            "slurry {} serving on http://{local} (data in {}, {} workers)",
+            "slurry {} serving on http://{local} ({}; {} workers)",
             env!("CARGO_PKG_VERSION"),
-            config.data_dir.display(),
+            describe_stores(config),
             config.workers
         );
         if config.auth {
+            let at = match &config.database {
+                Some(_) => "--database URL".to_string(),
+                None => format!("--data-dir {}", config.data_dir.display()),
+            };
             eprintln!(
-                "every /v1 route needs a bearer token: make one with `slurry token create NAME --data-dir {}`",
-                config.data_dir.display()
+                "every /v1 route needs a bearer token: make one with `slurry token create NAME {at}`"
             );
         } else {
             eprintln!("no authentication (--no-auth): anyone who reaches {local} acts as admin");
         }
+    })?;
+    eprintln!("stopped");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `slurry worker`.
+pub(crate) fn worker(a: RunnerArgs) -> Result<ExitCode> {
+    let config = runner_config(a)?;
+    slurry::service::work_until_signal(config, |name, config| {
+        eprintln!(
+            "slurry {} worker {name} ({}; {} workers, {} solver threads)",
+            env!("CARGO_PKG_VERSION"),
+            describe_stores(config),
+            config.workers.max(1),
+            config.threads
+        );
     })?;
     eprintln!("stopped");
     Ok(ExitCode::SUCCESS)
@@ -282,26 +342,32 @@ fn seconds(flag: &str, s: f64) -> Result<std::time::Duration> {
 pub(crate) fn token(t: crate::TokenCommand) -> Result<ExitCode> {
     use slurry::service::auth::{Keyring, Scope};
     use slurry::service::db::JobStore;
-    let open = |dir: &Path| -> Result<JobStore> {
-        std::fs::create_dir_all(dir)?;
-        Ok(JobStore::open(&dir.join("jobs.sqlite"))?)
+    let open = |d: &DbArgs| -> Result<Box<dyn JobStore>> {
+        let url = match &d.database {
+            Some(u) => u.clone(),
+            None => {
+                std::fs::create_dir_all(&d.data_dir)?;
+                format!("sqlite://{}", d.data_dir.join("jobs.sqlite").display())
+            }
+        };
+        Ok(slurry::service::db::open(&url)?)
     };
     match t {
-        crate::TokenCommand::Create { name, scope, data_dir } => {
+        crate::TokenCommand::Create { name, scope, db: d } => {
             let scope = Scope::parse(&scope)
                 .ok_or_else(|| anyhow::anyhow!("--scope {scope}: read, submit or admin"))?;
-            let db = open(&data_dir)?;
-            let keys = Keyring::open(&data_dir)?;
+            let db = open(&d)?;
+            let keys = Keyring::for_store(db.as_ref(), &d.data_dir)?;
             let (token, id) =
-                keys.create_token(&db, &name, scope, &slurry::service::jobs::now())?;
+                keys.create_token(db.as_ref(), &name, scope, &slurry::service::jobs::now())?;
             eprintln!(
                 "token {id} for {name} ({}); it is shown once, keep it secret:",
                 scope.name()
             );
             outln!("{token}");
         }
-        crate::TokenCommand::List { data_dir } => {
-            for t in open(&data_dir)?.tokens()? {
+        crate::TokenCommand::List { db } => {
+            for t in open(&db)?.tokens()? {
                 outln!(
                     "{}  {:<20} {:<7} {}{}",
                     t.id,
@@ -312,9 +378,9 @@ pub(crate) fn token(t: crate::TokenCommand) -> Result<ExitCode> {
                 );
             }
         }
-        crate::TokenCommand::Revoke { id, data_dir } => {
-            if !open(&data_dir)?.revoke_token(&id)? {
-                anyhow::bail!("no token {id} in {}", data_dir.display());
+        crate::TokenCommand::Revoke { id, db } => {
+            if !open(&db)?.revoke_token(&id)? {
+                anyhow::bail!("no token {id}");
             }
             eprintln!("token {id} revoked");
         }

@@ -17,6 +17,8 @@ use hmac::{Hmac, KeyInit, Mac};
 use sha2::Sha256;
 use thiserror::Error;
 
+#[cfg(test)]
+use crate::service::db::SqliteStore;
 use crate::service::db::{DbError, JobStore, TokenRow};
 
 type HmacSha256 = Hmac<Sha256>;
@@ -132,6 +134,18 @@ pub(crate) fn hex(bytes: &[u8]) -> String {
 }
 
 impl Keyring {
+    /// The key of a service whose state is in `db`: kept in the database if several
+    /// machines share it (the first process to start makes it), else in data dir `dir`.
+    pub fn for_store(db: &dyn JobStore, dir: &Path) -> Result<Self, AuthError> {
+        if !db.is_shared() {
+            return Self::open(dir);
+        }
+        let key = db.shared_key(&random::<32>()?)?;
+        let key: [u8; 32] =
+            key.try_into().map_err(|_| AuthError::BadKey(dir.join("(database)")))?;
+        Ok(Keyring { key })
+    }
+
     /// Opens the key of data dir `dir`, making it (mode 0600) if there is none.
     pub fn open(dir: &Path) -> Result<Self, AuthError> {
         let path = dir.join("auth.key");
@@ -176,7 +190,7 @@ impl Keyring {
     /// (shown once; it cannot be recovered) and its id.
     pub fn create_token(
         &self,
-        db: &JobStore,
+        db: &dyn JobStore,
         name: &str,
         scope: Scope,
         now: &str,
@@ -202,7 +216,7 @@ impl Keyring {
 
     /// The principal `token` authenticates, if any (unknown, malformed, revoked and wrong
     /// tokens alike give `None`).
-    pub fn verify(&self, db: &JobStore, token: &str) -> Result<Option<Principal>, AuthError> {
+    pub fn verify(&self, db: &dyn JobStore, token: &str) -> Result<Option<Principal>, AuthError> {
         let Some((id, secret)) = token.strip_prefix("slurry_").and_then(|t| t.split_once('_'))
         else {
             return Ok(None);
@@ -256,11 +270,11 @@ impl Keyring {
 mod tests {
     use super::*;
 
-    fn store(tag: &str) -> (std::path::PathBuf, JobStore, Keyring) {
+    fn store(tag: &str) -> (std::path::PathBuf, SqliteStore, Keyring) {
         let dir = std::env::temp_dir().join(format!("slurry-auth-{}-{tag}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("dir");
-        let db = JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+        let db = SqliteStore::open(&dir.join("jobs.sqlite")).expect("db");
         let keys = Keyring::open(&dir).expect("key");
         (dir, db, keys)
     }

@@ -1,24 +1,60 @@
-//! Job state in an embedded SQLite database (`jobs.sqlite` in the data dir): one row per job,
-//! every change of state in one transaction, WAL journal with full sync, so a crash leaves
-//! either the old or the new row, never half of one.
+//! Job state: one [`JobStore`] trait, two stores behind it. [`SqliteStore`] is the embedded
+//! default (`sqlite://./slurry-data/jobs.sqlite`, WAL journal with full sync, several
+//! processes of one machine may share it); [`PgStore`] is PostgreSQL (`postgres://…`), the
+//! queue and source of truth of a service spread over many machines. Both keep the same
+//! tables, made and upgraded by versioned migrations at open, and answer the same tests.
+//!
+//! The queue is the `jobs` table itself: a worker *claims* the oldest queued job (on
+//! PostgreSQL with `FOR UPDATE SKIP LOCKED`, so concurrent workers never take the same one)
+//! and holds it by a *lease* it renews; a job whose lease has run out (its process died or
+//! lost the database) is queued again by whichever process sees it first, to resume from its
+//! checkpoint. Every change of state is one statement or one transaction, so a crash leaves
+//! the old or the new row, never half of one.
 
-use std::path::Path;
-use std::sync::Mutex;
+mod postgres;
+mod sql;
+mod sqlite;
 
-use rusqlite::{Connection, OptionalExtension, params};
+pub use postgres::PgStore;
+pub use sqlite::SqliteStore;
+
 use thiserror::Error;
 
 /// A database failure.
 #[derive(Debug, Error)]
-#[error("job database: {0}")]
-pub struct DbError(#[from] rusqlite::Error);
+pub enum DbError {
+    /// SQLite failed.
+    #[error("job database: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    /// PostgreSQL failed.
+    #[error("job database: {0}")]
+    Postgres(#[from] ::postgres::Error),
+    /// The `--database` URL names no store this build has.
+    #[error("--database {0:?}: sqlite://PATH or postgres://USER@HOST[:PORT]/DATABASE")]
+    Url(String),
+    /// The database was made by a newer version of this program.
+    #[error("job database: schema version {found} is newer than this program's ({known})")]
+    Newer {
+        /// The database's version.
+        found: i64,
+        /// The newest this program knows.
+        known: i64,
+    },
+}
 
 impl DbError {
     /// Whether a uniqueness constraint refused the write (an idempotency key used by a
-    /// concurrent request).
+    /// concurrent request, an event id taken by a concurrent writer).
     pub fn is_conflict(&self) -> bool {
-        matches!(&self.0, rusqlite::Error::SqliteFailure(e, _)
-            if e.code == rusqlite::ErrorCode::ConstraintViolation)
+        match self {
+            DbError::Sqlite(rusqlite::Error::SqliteFailure(e, _)) => {
+                e.code == rusqlite::ErrorCode::ConstraintViolation
+            }
+            DbError::Postgres(e) => {
+                e.code() == Some(&::postgres::error::SqlState::UNIQUE_VIOLATION)
+            }
+            _ => false,
+        }
     }
 }
 
@@ -153,570 +189,236 @@ pub struct IdempotencyRow {
     pub created: String,
 }
 
-/// The job table.
-pub struct JobStore {
-    conn: Mutex<Connection>,
+/// One event of a job's stream as stored (`GET /v1/jobs/{id}/events` reads them, from any
+/// process).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EventRow {
+    /// Sequence number within the job, from 1 (the SSE `id`).
+    pub id: u64,
+    /// `status`, `progress`, `warning` or `done`.
+    pub kind: String,
+    /// The JSON payload.
+    pub data: String,
 }
 
-const COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, scenario, derived, summary, owner, cost, expired";
-
-const LIST_COLUMNS: &str = "id, status, message, progress, created, started, finished, updated, name, '' AS scenario, derived, NULL AS summary, owner, cost, expired";
-
-fn row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
-    let status: String = r.get(1)?;
-    Ok(JobRow {
-        id: r.get(0)?,
-        status: JobStatus::parse(&status).unwrap_or(JobStatus::Failed),
-        message: r.get(2)?,
-        progress: r.get(3)?,
-        created: r.get(4)?,
-        started: r.get(5)?,
-        finished: r.get(6)?,
-        updated: r.get(7)?,
-        name: r.get(8)?,
-        scenario: r.get(9)?,
-        derived: r.get(10)?,
-        summary: r.get(11)?,
-        owner: r.get(12)?,
-        cost: r.get(13)?,
-        expired: r.get(14)?,
-    })
+/// What a worker process holds, as its heartbeat found it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Held {
+    /// The running jobs whose lease it renewed.
+    pub jobs: Vec<String>,
+    /// Those of them a user asked to cancel.
+    pub cancelled: Vec<String>,
 }
 
-fn token_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<TokenRow> {
-    Ok(TokenRow {
-        id: r.get(0)?,
-        name: r.get(1)?,
-        scope: r.get(2)?,
-        mac: r.get(3)?,
-        created: r.get(4)?,
-        revoked: r.get(5)?,
-    })
+/// Jobs whose lease had run out, as [`JobStore::reclaim`] left them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Reclaimed {
+    /// Queued again, to resume from their checkpoint (oldest first).
+    pub queued: Vec<String>,
+    /// Failed: interrupted more often than allowed.
+    pub failed: Vec<String>,
+    /// Dismissed: cancelled by a user before their worker stopped.
+    pub dismissed: Vec<String>,
 }
 
-/// Adds `column` (with its SQL declaration) to `table` if a database made by an earlier
-/// version lacks it.
-fn add_column(c: &Connection, table: &str, column: &str, decl: &str) -> rusqlite::Result<()> {
-    let has = c
-        .prepare(&format!("SELECT 1 FROM pragma_table_info('{table}') WHERE name = ?1"))?
-        .exists([column])?;
-    if !has {
-        c.execute_batch(&format!("ALTER TABLE {table} ADD COLUMN {column} {decl}"))?;
-    }
-    Ok(())
-}
+/// Where jobs, sweeps, tokens, idempotency keys and events are kept. Every method is one
+/// statement or one transaction; all block (call them off async threads). Times are RFC 3339
+/// text; leases are Unix milliseconds from the caller's clock (the machines' clocks are
+/// assumed synchronised to well within a lease).
+pub trait JobStore: Send + Sync {
+    /// Whether several machines may share this store (PostgreSQL): the token key then lives
+    /// in it rather than in a file of the data dir.
+    fn is_shared(&self) -> bool;
 
-impl JobStore {
-    /// Opens (or creates) the database at `path`.
-    pub fn open(path: &Path) -> Result<Self, DbError> {
-        let conn = Connection::open(path)?;
-        conn.pragma_update(None, "journal_mode", "WAL")?;
-        conn.pragma_update(None, "synchronous", "FULL")?;
-        conn.busy_timeout(std::time::Duration::from_secs(5))?;
-        conn.execute_batch(
-            "CREATE TABLE IF NOT EXISTS jobs (
-                id TEXT PRIMARY KEY,
-                status TEXT NOT NULL,
-                message TEXT NOT NULL,
-                progress INTEGER NOT NULL,
-                created TEXT NOT NULL,
-                started TEXT,
-                finished TEXT,
-                updated TEXT NOT NULL,
-                name TEXT,
-                scenario TEXT NOT NULL,
-                derived TEXT NOT NULL,
-                summary TEXT
-            );
-            CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status, id);
-            CREATE TABLE IF NOT EXISTS sweeps (
-                id TEXT PRIMARY KEY,
-                created TEXT NOT NULL,
-                plan TEXT NOT NULL,
-                points TEXT NOT NULL
-            );
-            CREATE TABLE IF NOT EXISTS tokens (
-                id TEXT PRIMARY KEY,
-                name TEXT NOT NULL,
-                scope TEXT NOT NULL,
-                mac BLOB NOT NULL,
-                created TEXT NOT NULL,
-                revoked INTEGER NOT NULL DEFAULT 0
-            );
-            CREATE TABLE IF NOT EXISTS idempotency (
-                owner TEXT NOT NULL,
-                key TEXT NOT NULL,
-                fingerprint TEXT NOT NULL,
-                kind TEXT NOT NULL,
-                target TEXT NOT NULL,
-                created TEXT NOT NULL,
-                PRIMARY KEY (owner, key)
-            );",
-        )?;
-        // Columns that databases made by earlier versions lack.
-        add_column(&conn, "jobs", "restarts", "INTEGER NOT NULL DEFAULT 0")?;
-        add_column(&conn, "jobs", "owner", "TEXT NOT NULL DEFAULT ''")?;
-        add_column(&conn, "jobs", "cost", "REAL NOT NULL DEFAULT 0")?;
-        add_column(&conn, "jobs", "expired", "TEXT")?;
-        add_column(&conn, "sweeps", "owner", "TEXT NOT NULL DEFAULT ''")?;
-        conn.execute_batch("CREATE INDEX IF NOT EXISTS jobs_owner ON jobs(owner, status)")?;
-        Ok(JobStore { conn: Mutex::new(conn) })
-    }
-
-    fn with<T>(
-        &self,
-        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
-    ) -> Result<T, DbError> {
-        let mut c = self.conn.lock().unwrap_or_else(|p| p.into_inner());
-        Ok(f(&mut c)?)
-    }
-
-    /// Inserts a new job.
-    pub fn insert(&self, j: &JobRow) -> Result<(), DbError> {
-        self.insert_all(std::slice::from_ref(j), None, None)
-    }
-
-    /// Inserts several jobs, the sweep that runs them if any, and the idempotency key that
-    /// made them if any, in one transaction. A key already stored for the same owner fails
-    /// the whole insert (a constraint error: see [`DbError::is_conflict`]).
-    pub fn insert_all(
+    /// Inserts several jobs (each with its first event, `accepted`), the sweep that runs them
+    /// if any, and the idempotency key that made them if any, in one transaction. A key already stored for the same owner fails
+    /// the whole insert (a conflict: see [`DbError::is_conflict`]).
+    fn insert_all(
         &self,
         jobs: &[JobRow],
         sweep: Option<&SweepRow>,
         key: Option<&IdempotencyRow>,
-    ) -> Result<(), DbError> {
-        self.with(|c| {
-            let tx = c.transaction()?;
-            if let Some(k) = key {
-                tx.execute(
-                    "INSERT INTO idempotency (owner, key, fingerprint, kind, target, created)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-                    params![k.owner, k.key, k.fingerprint, k.kind, k.target, k.created],
-                )?;
-            }
-            for j in jobs {
-                tx.execute(
-                    &format!("INSERT INTO jobs ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)"),
-                    params![
-                        j.id,
-                        j.status.name(),
-                        j.message,
-                        j.progress,
-                        j.created,
-                        j.started,
-                        j.finished,
-                        j.updated,
-                        j.name,
-                        j.scenario,
-                        j.derived,
-                        j.summary,
-                        j.owner,
-                        j.cost,
-                        j.expired
-                    ],
-                )?;
-            }
-            if let Some(s) = sweep {
-                tx.execute(
-                    "INSERT INTO sweeps (id, created, plan, points, owner) VALUES (?1, ?2, ?3, ?4, ?5)",
-                    params![s.id, s.created, s.plan, s.points, s.owner],
-                )?;
-            }
-            tx.commit()
-        })
+    ) -> Result<(), DbError>;
+
+    /// Inserts one job.
+    fn insert(&self, j: &JobRow) -> Result<(), DbError> {
+        self.insert_all(std::slice::from_ref(j), None, None)
     }
 
     /// The sweep `id`.
-    pub fn get_sweep(&self, id: &str) -> Result<Option<SweepRow>, DbError> {
-        self.with(|c| {
-            c.query_row(
-                "SELECT id, created, plan, points, owner FROM sweeps WHERE id = ?1",
-                [id],
-                |r| {
-                    Ok(SweepRow {
-                        id: r.get(0)?,
-                        created: r.get(1)?,
-                        plan: r.get(2)?,
-                        points: r.get(3)?,
-                        owner: r.get(4)?,
-                    })
-                },
-            )
-            .optional()
-        })
-    }
+    fn get_sweep(&self, id: &str) -> Result<Option<SweepRow>, DbError>;
 
     /// The job `id`.
-    pub fn get(&self, id: &str) -> Result<Option<JobRow>, DbError> {
-        self.with(|c| {
-            c.query_row(&format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"), [id], row).optional()
-        })
-    }
+    fn get(&self, id: &str) -> Result<Option<JobRow>, DbError>;
 
     /// Jobs, newest first, optionally of one status and one owner (`None`: every owner);
-    /// `limit` rows after skipping `offset` (without their `scenario` and `summary`).
-    pub fn list(
+    /// `limit` rows after skipping `offset` (without their `scenario` and `summary`), and
+    /// how many match.
+    fn list(
         &self,
         status: Option<JobStatus>,
         owner: Option<&str>,
         limit: u32,
         offset: u64,
-    ) -> Result<(Vec<JobRow>, u64), DbError> {
-        self.with(|c| {
-            let s = status.map(JobStatus::name);
-            let filter = "(?1 IS NULL OR status = ?1) AND (?2 IS NULL OR owner = ?2)";
-            let total: i64 = c.query_row(
-                &format!("SELECT COUNT(*) FROM jobs WHERE {filter}"),
-                params![s, owner],
-                |r| r.get(0),
-            )?;
-            let offset = i64::try_from(offset).unwrap_or(i64::MAX);
-            // Without the scenario and summary texts: a page stays small.
-            let mut q = c.prepare(&format!(
-                "SELECT {LIST_COLUMNS} FROM jobs WHERE {filter} ORDER BY id DESC LIMIT ?3 OFFSET ?4"
-            ))?;
-            let rows =
-                q.query_map(params![s, owner, limit, offset], row)?.collect::<Result<_, _>>()?;
-            Ok((rows, total.max(0) as u64))
-        })
-    }
+    ) -> Result<(Vec<JobRow>, u64), DbError>;
 
     /// How many jobs `owner` has queued or running, and the cell updates they ask for.
-    pub fn active_of(&self, owner: &str) -> Result<(u64, f64), DbError> {
-        self.with(|c| {
-            c.query_row(
-                "SELECT COUNT(*), COALESCE(SUM(cost), 0) FROM jobs
-                 WHERE owner = ?1 AND status IN ('accepted', 'running')",
-                [owner],
-                |r| Ok((r.get::<_, i64>(0)?.max(0) as u64, r.get::<_, f64>(1)?)),
-            )
-        })
-    }
+    fn active_of(&self, owner: &str) -> Result<(u64, f64), DbError>;
 
     /// Jobs by status, for the metrics.
-    pub fn status_counts(&self) -> Result<Vec<(String, u64)>, DbError> {
-        self.with(|c| {
-            let mut q = c.prepare("SELECT status, COUNT(*) FROM jobs GROUP BY status")?;
-            let rows = q
-                .query_map([], |r| Ok((r.get(0)?, r.get::<_, i64>(1)?.max(0) as u64)))?
-                .collect::<Result<_, _>>()?;
-            Ok(rows)
-        })
-    }
+    fn status_counts(&self) -> Result<Vec<(String, u64)>, DbError>;
+
+    /// Number of queued jobs.
+    fn queued_count(&self) -> Result<u64, DbError>;
 
     /// Ended jobs whose files are still there, oldest end first: (id, finished).
-    pub fn ended_unexpired(&self) -> Result<Vec<(String, String)>, DbError> {
-        self.with(|c| {
-            let mut q = c.prepare(
-                "SELECT id, finished FROM jobs WHERE finished IS NOT NULL AND expired IS NULL
-                 AND status IN ('successful', 'failed', 'dismissed') ORDER BY finished, id",
-            )?;
-            let rows =
-                q.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<Result<_, _>>()?;
-            Ok(rows)
-        })
-    }
+    fn ended_unexpired(&self) -> Result<Vec<(String, String)>, DbError>;
 
     /// Marks an ended job's files removed; false if it is not an ended job.
-    pub fn expire(&self, id: &str, now: &str) -> Result<bool, DbError> {
-        self.with(|c| {
-            let n = c.execute(
-                "UPDATE jobs SET expired = ?2, updated = ?2 WHERE id = ?1 AND expired IS NULL
-                 AND status IN ('successful', 'failed', 'dismissed')",
-                params![id, now],
-            )?;
-            Ok(n == 1)
-        })
-    }
+    fn expire(&self, id: &str, now: &str) -> Result<bool, DbError>;
 
     /// Stores a new token.
-    pub fn insert_token(&self, t: &TokenRow) -> Result<(), DbError> {
-        self.with(|c| {
-            c.execute(
-                "INSERT INTO tokens (id, name, scope, mac, created, revoked) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-                params![t.id, t.name, t.scope, t.mac, t.created, t.revoked],
-            )
-            .map(|_| ())
-        })
-    }
+    fn insert_token(&self, t: &TokenRow) -> Result<(), DbError>;
 
     /// The token whose public part is `id`.
-    pub fn token(&self, id: &str) -> Result<Option<TokenRow>, DbError> {
-        self.with(|c| {
-            c.query_row(
-                "SELECT id, name, scope, mac, created, revoked FROM tokens WHERE id = ?1",
-                [id],
-                token_row,
-            )
-            .optional()
-        })
-    }
+    fn token(&self, id: &str) -> Result<Option<TokenRow>, DbError>;
 
     /// Every token, oldest first.
-    pub fn tokens(&self) -> Result<Vec<TokenRow>, DbError> {
-        self.with(|c| {
-            let mut q = c.prepare(
-                "SELECT id, name, scope, mac, created, revoked FROM tokens ORDER BY created, id",
-            )?;
-            let rows = q.query_map([], token_row)?.collect::<Result<_, _>>()?;
-            Ok(rows)
-        })
-    }
+    fn tokens(&self) -> Result<Vec<TokenRow>, DbError>;
 
     /// Revokes the token `id`; false if there is none.
-    pub fn revoke_token(&self, id: &str) -> Result<bool, DbError> {
-        self.with(|c| {
-            c.execute("UPDATE tokens SET revoked = 1 WHERE id = ?1", [id]).map(|n| n == 1)
-        })
-    }
+    fn revoke_token(&self, id: &str) -> Result<bool, DbError>;
+
+    /// The service's MAC key: the stored one, or `candidate`, stored, if there is none yet
+    /// (the first process to ask decides).
+    fn shared_key(&self, candidate: &[u8]) -> Result<Vec<u8>, DbError>;
 
     /// The stored use of `key` by `owner`, if it was used after `since` (RFC 3339); older
     /// uses are forgotten.
-    pub fn idempotency(
+    fn idempotency(
         &self,
         owner: &str,
         key: &str,
         since: &str,
-    ) -> Result<Option<IdempotencyRow>, DbError> {
-        self.with(|c| {
-            c.execute("DELETE FROM idempotency WHERE created < ?1", [since])?;
-            c.query_row(
-                "SELECT owner, key, fingerprint, kind, target, created FROM idempotency
-                 WHERE owner = ?1 AND key = ?2",
-                [owner, key],
-                |r| {
-                    Ok(IdempotencyRow {
-                        owner: r.get(0)?,
-                        key: r.get(1)?,
-                        fingerprint: r.get(2)?,
-                        kind: r.get(3)?,
-                        target: r.get(4)?,
-                        created: r.get(5)?,
-                    })
-                },
-            )
-            .optional()
-        })
-    }
+    ) -> Result<Option<IdempotencyRow>, DbError>;
 
-    /// Ids of queued jobs, oldest first.
-    pub fn queued(&self) -> Result<Vec<String>, DbError> {
-        self.with(|c| {
-            let mut q = c.prepare("SELECT id FROM jobs WHERE status = 'accepted' ORDER BY id")?;
-            let ids = q.query_map([], |r| r.get(0))?.collect::<Result<_, _>>()?;
-            Ok(ids)
-        })
-    }
+    /// Claims the oldest queued job (jobs queued again after an interruption first) for
+    /// `worker`, leased until `lease_until_ms`: it is `running` from `now`. `None` if none
+    /// is queued; concurrent claims never take the same job.
+    fn claim(
+        &self,
+        worker: &str,
+        now: &str,
+        lease_until_ms: i64,
+    ) -> Result<Option<JobRow>, DbError>;
 
-    /// Moves a job to `running` if it is still queued; false if it was not.
-    pub fn start(&self, id: &str, now: &str) -> Result<bool, DbError> {
-        self.start_with(id, "running", now)
-    }
+    /// Renews every lease `worker` holds until `lease_until_ms`, and says which jobs those
+    /// are and which of them a user asked to cancel.
+    fn heartbeat(&self, worker: &str, lease_until_ms: i64) -> Result<Held, DbError>;
 
-    /// [`JobStore::start`] with its own message (a job resumed from a checkpoint says from
-    /// which step).
-    pub fn start_with(&self, id: &str, message: &str, now: &str) -> Result<bool, DbError> {
-        self.with(|c| {
-            let n = c.execute(
-                "UPDATE jobs SET status = 'running', message = ?3, started = ?2, updated = ?2
-                 WHERE id = ?1 AND status = 'accepted'",
-                params![id, now, message],
-            )?;
-            Ok(n == 1)
-        })
-    }
+    /// Running jobs whose lease ran out before `now_ms`: queued again (their restart
+    /// counted), failed once interrupted more than `max_restarts` times, or dismissed if a
+    /// user had asked to cancel them.
+    fn reclaim(&self, now_ms: i64, now: &str, max_restarts: u32) -> Result<Reclaimed, DbError>;
+
+    /// Asks the worker running job `id` to stop it; false if it is not running.
+    fn request_cancel(&self, id: &str) -> Result<bool, DbError>;
+
+    /// Sets a running job's message.
+    fn set_message(&self, id: &str, message: &str, now: &str) -> Result<(), DbError>;
 
     /// Records progress of a running job.
-    pub fn progress(&self, id: &str, progress: u8, now: &str) -> Result<(), DbError> {
-        self.with(|c| {
-            c.execute(
-                "UPDATE jobs SET progress = ?2, updated = ?3 WHERE id = ?1 AND status = 'running'",
-                params![id, progress, now],
-            )
-            .map(|_| ())
-        })
-    }
+    fn progress(&self, id: &str, progress: u8, now: &str) -> Result<(), DbError>;
 
-    /// Ends a job with `status`, its message and summary.
-    pub fn finish(
+    /// Ends a job `worker` runs with `status`, its message and summary; false (and nothing
+    /// written) if `worker` no longer holds it.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
         &self,
         id: &str,
+        worker: &str,
         status: JobStatus,
         message: &str,
         progress: u8,
         summary: Option<&str>,
         now: &str,
-    ) -> Result<(), DbError> {
-        self.with(|c| {
-            c.execute(
-                "UPDATE jobs SET status = ?2, message = ?3, progress = ?4, summary = ?5,
-                 finished = ?6, updated = ?6 WHERE id = ?1",
-                params![id, status.name(), message, progress, summary, now],
-            )
-            .map(|_| ())
-        })
-    }
+    ) -> Result<bool, DbError>;
 
     /// Dismisses a queued job; false if it was no longer queued.
-    pub fn dismiss_queued(&self, id: &str, now: &str) -> Result<bool, DbError> {
-        self.with(|c| {
-            let n = c.execute(
-                "UPDATE jobs SET status = 'dismissed', message = 'dismissed before it started',
-                 finished = ?2, updated = ?2 WHERE id = ?1 AND status = 'accepted'",
-                params![id, now],
-            )?;
-            Ok(n == 1)
-        })
-    }
+    fn dismiss_queued(&self, id: &str, now: &str) -> Result<bool, DbError>;
 
-    /// Deletes a job's row.
-    pub fn delete(&self, id: &str) -> Result<(), DbError> {
-        // A key that made it is forgotten with it: the same request again makes a new job.
-        self.with(|c| {
-            let tx = c.transaction()?;
-            tx.execute("DELETE FROM idempotency WHERE target = ?1", [id])?;
-            tx.execute("DELETE FROM jobs WHERE id = ?1", [id])?;
-            tx.commit()
-        })
-    }
+    /// Deletes a job's row, its events and the idempotency key that made it (the same
+    /// request again makes a new job).
+    fn delete(&self, id: &str) -> Result<(), DbError>;
 
-    /// After a restart: every job that was running is queued again to resume (its restart
-    /// counted), or, once it has been interrupted `max_restarts` times, failed with reason
-    /// `interrupted`. Returns the ids queued again (oldest first) and the ids failed.
-    pub fn restart_running(
-        &self,
-        now: &str,
-        max_restarts: u32,
-    ) -> Result<(Vec<String>, Vec<String>), DbError> {
-        self.with(|c| {
-            let tx = c.transaction()?;
-            let rows: Vec<(String, u32)> = {
-                let mut q = tx.prepare(
-                    "SELECT id, restarts FROM jobs WHERE status = 'running' ORDER BY id",
-                )?;
-                q.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<Result<_, _>>()?
-            };
-            let (mut again, mut failed) = (Vec::new(), Vec::new());
-            for (id, restarts) in rows {
-                if restarts + 1 > max_restarts {
-                    let message = format!(
-                        "interrupted: the service stopped while it ran, {} times",
-                        restarts + 1
-                    );
-                    tx.execute(
-                        "UPDATE jobs SET status = 'failed', message = ?2, restarts = restarts + 1,
-                         finished = ?3, updated = ?3 WHERE id = ?1",
-                        params![id, message, now],
-                    )?;
-                    failed.push(id);
-                } else {
-                    tx.execute(
-                        "UPDATE jobs SET status = 'accepted', restarts = restarts + 1,
-                         message = 'queued to resume after the service restarted', updated = ?2
-                         WHERE id = ?1",
-                        params![id, now],
-                    )?;
-                    again.push(id);
-                }
-            }
-            tx.commit()?;
-            Ok((again, failed))
-        })
-    }
+    /// Appends an event to job `id`'s stream; returns its sequence number.
+    fn append_event(&self, id: &str, kind: &str, data: &str) -> Result<u64, DbError>;
 
-    /// Number of queued jobs.
-    pub fn queued_count(&self) -> Result<u64, DbError> {
-        self.with(|c| {
-            c.query_row("SELECT COUNT(*) FROM jobs WHERE status = 'accepted'", [], |r| {
-                r.get::<_, i64>(0).map(|n| n.max(0) as u64)
-            })
-        })
+    /// Job `id`'s events after `after` (and its `done`, whatever `after` is), at most
+    /// `limit`, in order.
+    fn events(&self, id: &str, after: u64, limit: u32) -> Result<Vec<EventRow>, DbError>;
+
+    /// Forgets an ended job's progress events (its status changes and warnings stay).
+    fn prune_progress(&self, id: &str) -> Result<(), DbError>;
+}
+
+/// Opens the store `url` names: `sqlite://PATH` (a relative or, with a third slash, an
+/// absolute path) or `postgres://…` / `postgresql://…` (libpq's URL form), running its
+/// migrations.
+pub fn open(url: &str) -> Result<Box<dyn JobStore>, DbError> {
+    if let Some(path) = url.strip_prefix("sqlite://") {
+        if path.is_empty() {
+            return Err(DbError::Url(url.into()));
+        }
+        let path = std::path::Path::new(path);
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| {
+                DbError::Sqlite(rusqlite::Error::SqliteFailure(
+                    rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_CANTOPEN),
+                    Some(format!("{}: {e}", parent.display())),
+                ))
+            })?;
+        }
+        Ok(Box::new(SqliteStore::open(path)?))
+    } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+        Ok(Box::new(PgStore::open(url)?))
+    } else {
+        Err(DbError::Url(url.into()))
     }
 }
 
+/// The store tests both stores pass (`sqlite::tests`, `postgres::tests`).
 #[cfg(test)]
-mod tests {
-    use super::*;
+pub(crate) mod conformance;
 
-    fn job(id: &str) -> JobRow {
-        JobRow {
-            id: id.into(),
-            status: JobStatus::Accepted,
-            message: "queued".into(),
-            progress: 0,
-            created: "2026-01-01T00:00:00Z".into(),
-            started: None,
-            finished: None,
-            updated: "2026-01-01T00:00:00Z".into(),
-            name: Some("x".into()),
-            scenario: "{}".into(),
-            derived: "{}".into(),
-            summary: None,
-            owner: "ann".into(),
-            cost: 10.0,
-            expired: None,
-        }
-    }
+/// What becomes of a running job whose lease ran out.
+pub(crate) enum Lapse {
+    /// Queued again, to resume.
+    Queue,
+    /// Ended with this status and message.
+    End(JobStatus, String),
+}
 
-    #[test]
-    fn jobs_survive_reopening_and_running_ones_resume_a_bounded_number_of_times() {
-        let dir = std::env::temp_dir().join(format!("slurry-db-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join("jobs.sqlite");
-        let _ = std::fs::remove_file(&path);
-        {
-            let db = JobStore::open(&path).expect("open");
-            for id in ["a", "b", "c"] {
-                db.insert(&job(id)).expect("insert");
-            }
-            assert!(db.start("a", "t1").expect("start"));
-            assert!(!db.start("a", "t1").expect("start twice"));
-            assert!(db.start("b", "t1").expect("start"));
-            db.finish("b", JobStatus::Successful, "completed", 100, Some("{}"), "t2").expect("end");
-        }
-        let db = JobStore::open(&path).expect("reopen");
-        // A running job is queued again to resume, at most three times.
-        let none: Vec<String> = Vec::new();
-        for round in 1..=3 {
-            let (again, failed) = db.restart_running("t3", 3).expect("restart");
-            assert_eq!((again, &failed), (vec!["a".to_string()], &none), "round {round}");
-            let a = db.get("a").expect("get").expect("a");
-            assert_eq!(a.status, JobStatus::Accepted);
-            assert!(a.message.contains("resume"), "{}", a.message);
-            assert!(db.start("a", "t3").expect("start"));
-        }
-        let (again, failed) = db.restart_running("t4", 3).expect("restart");
-        assert_eq!((again, failed), (none, vec!["a".to_string()]));
-        let a = db.get("a").expect("get").expect("a");
-        assert_eq!(a.status, JobStatus::Failed);
-        assert!(
-            a.message.starts_with("interrupted") && a.message.contains("4 times"),
-            "{}",
-            a.message
-        );
-        assert_eq!(db.get("b").expect("get").expect("b").status, JobStatus::Successful);
-        assert_eq!(db.queued().expect("queued"), vec!["c".to_string()]);
-        let (rows, total) = db.list(None, None, 2, 0).expect("list");
-        assert_eq!((rows.len(), total), (2, 3));
-        assert_eq!(rows[0].id, "c");
-        let (rows, total) = db.list(Some(JobStatus::Successful), None, 10, 0).expect("list");
-        assert_eq!((rows.len(), total), (1, 1));
-        assert_eq!(db.list(None, Some("ann"), 10, 0).expect("list").1, 3);
-        assert_eq!(db.list(None, Some("bob"), 10, 0).expect("list").1, 0);
-        // a failed and c queued: one active job of cost 10.
-        assert_eq!(db.active_of("ann").expect("active"), (1, 10.0));
-        assert_eq!(db.active_of("bob").expect("active"), (0, 0.0));
-        // Retention: only ended jobs, oldest end first, once.
-        let ended: Vec<String> =
-            db.ended_unexpired().expect("ended").into_iter().map(|(id, _)| id).collect();
-        assert_eq!(ended, vec!["b".to_string(), "a".to_string()]);
-        assert!(db.expire("b", "t5").expect("expire"));
-        assert!(!db.expire("b", "t5").expect("expire twice"));
-        assert!(!db.expire("c", "t5").expect("a queued job is never expired"));
-        assert_eq!(db.get("b").expect("get").expect("b").expired.as_deref(), Some("t5"));
-        assert!(db.dismiss_queued("c", "t4").expect("dismiss"));
-        db.delete("c").expect("delete");
-        assert!(db.get("c").expect("get").is_none());
-        std::fs::remove_dir_all(&dir).expect("clean");
+/// The fate of a lapsed job interrupted `restarts` times before: dismissed if a user had
+/// asked to cancel it, failed once this interruption is more than `max_restarts`, else
+/// queued again.
+pub(crate) fn lapse(restarts: u32, cancelled: bool, max_restarts: u32) -> Lapse {
+    if cancelled {
+        Lapse::End(
+            JobStatus::Dismissed,
+            "cancelled; the process running it stopped before it could end it".into(),
+        )
+    } else if restarts + 1 > max_restarts {
+        Lapse::End(
+            JobStatus::Failed,
+            format!("interrupted: the process running it stopped, {} times", restarts + 1),
+        )
+    } else {
+        Lapse::Queue
     }
+}
+
+/// Files a lapsed job that ended under its status.
+pub(crate) fn sort_ended(out: &mut Reclaimed, status: JobStatus, id: String) {
+    if status == JobStatus::Dismissed { out.dismissed.push(id) } else { out.failed.push(id) }
 }

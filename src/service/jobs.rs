@@ -1,17 +1,23 @@
-//! The job queue and its workers. Jobs wait in a FIFO queue (mirrored in the database);
-//! `workers` OS threads take them one at a time and run the solver inside one shared rayon
-//! pool sized to the machine, so the kernels of concurrent jobs share the cores instead of
-//! oversubscribing them. No solver work runs on a tokio thread: workers report through the
-//! database and a broadcast channel per job.
+//! The job queue and its workers. The queue is the job store itself ([`JobStore`]): a
+//! submission is a row, and any process's workers claim queued rows under a lease that a
+//! heartbeat thread renews every [`HEARTBEAT`]; a job whose process died is queued again
+//! when its lease lapses and resumes from its checkpoint. So one process (`slurry serve`),
+//! API processes without workers (`--workers 0`) and worker processes (`slurry worker`) on
+//! many machines all run the same code against one database.
+//!
+//! `workers` OS threads per process take jobs one at a time and run the solver inside one
+//! shared rayon pool sized to the machine, so the kernels of concurrent jobs share the cores
+//! instead of oversubscribing them. No solver work runs on a tokio thread. Workers report
+//! through the store: status, progress (at most 4 events a second) and warnings are stored
+//! events that any API process streams.
 
-use std::collections::{HashMap, VecDeque};
-use std::path::{Path, PathBuf};
+use std::collections::HashMap;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
-use std::time::{Instant, SystemTime};
+use std::time::{Duration, Instant, SystemTime};
 
 use serde_json::{Value, json};
-use tokio::sync::broadcast;
 
 use crate::coupling::{Control, Frame, Observer, RunStatus};
 use crate::lbm::Precision;
@@ -19,51 +25,29 @@ use crate::output::recorder::rfc3339;
 use crate::output::{LogEntry, RecorderInfo};
 use crate::run::{Pipeline, Progress, RunError, Watch};
 use crate::scenario::{self, Validated, ValidationLimits};
-use crate::service::db::{DbError, IdempotencyRow, JobRow, JobStatus, JobStore};
-
-/// One event of a job's stream (`GET /v1/jobs/{id}/events`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Event {
-    /// Sequence number within the job, from 1 (the SSE `id`).
-    pub id: u64,
-    /// `status`, `progress`, `warning` or `done`.
-    pub kind: &'static str,
-    /// The event's JSON payload.
-    pub data: Value,
-}
-
-/// Events kept per job for `Last-Event-ID` resumption.
-const HISTORY: usize = 2000;
+use crate::service::db::{self, DbError, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed};
 
 /// A job's checkpoint file, in its directory.
 const CHECKPOINT: &str = "run.checkpoint";
 
-/// Times a job may be interrupted by the service stopping before it is failed (3).
+/// Times a job may be interrupted (its process stopped or lost its lease) before it is
+/// failed (3).
 pub const MAX_RESTARTS: u32 = 3;
 
+/// How often a process renews its leases and looks for cancellations and lapsed leases
+/// (1 s): a `DELETE` reaches the worker running the job, on any machine, within about this.
+pub const HEARTBEAT: Duration = Duration::from_secs(1);
+
+/// How long an idle worker waits before it looks for queued jobs again when no submission
+/// of its own process woke it (0.5 s).
+pub const CLAIM_POLL: Duration = Duration::from_millis(500);
+
+/// A job this process runs.
 struct Live {
     cancel: Arc<AtomicBool>,
-    tx: broadcast::Sender<Event>,
-    history: VecDeque<Event>,
-    next_id: u64,
     progress: u8,
-    /// The running job's latest speed [MLUPS] (0 when not running).
+    /// The job's latest speed [MLUPS].
     mlups: f64,
-    done: bool,
-}
-
-impl Live {
-    fn new(first_id: u64) -> Self {
-        Live {
-            cancel: Arc::new(AtomicBool::new(false)),
-            tx: broadcast::channel(256).0,
-            history: VecDeque::new(),
-            next_id: first_id,
-            progress: 0,
-            mlups: 0.0,
-            done: false,
-        }
-    }
 }
 
 /// Why a submission was refused.
@@ -171,27 +155,37 @@ pub fn estimate_mlups(v: &Validated) -> f64 {
     }
 }
 
+/// Where a process keeps job state and files, and how it holds jobs.
+#[derive(Clone, Debug)]
+pub struct Stores {
+    /// The job store's URL (`sqlite://PATH`, `postgres://…`).
+    pub database: String,
+    /// The directory of the job files (one directory per job), shared by every process.
+    pub artifacts: PathBuf,
+    /// How long a claimed job stays leased without a heartbeat [s] (default 10): a job whose
+    /// process died is queued again this long after its last heartbeat.
+    pub lease: Duration,
+}
+
 /// The queue, the workers' shared state and the per-job event streams.
 pub struct Jobs {
-    db: JobStore,
+    db: Box<dyn JobStore>,
     dir: PathBuf,
     limits: ValidationLimits,
     queue_limit: usize,
-    queue: Mutex<VecDeque<String>>,
-    wake: Condvar,
+    lease: Duration,
+    /// This process's name in leases: host, pid and a random part.
+    worker: String,
+    /// Bumped on each submission of this process, to wake its idle workers.
+    wake: (Mutex<u64>, Condvar),
+    /// Serialises this process's submissions, so its quota checks see each other's rows.
+    submitting: Mutex<()>,
     live: Mutex<HashMap<String, Live>>,
     stopping: AtomicBool,
     stop_tx: tokio::sync::watch::Sender<bool>,
-    first_event_id: u64,
+    /// Told whenever this process stores an event, so its streams need not wait for a poll.
+    events: tokio::sync::Notify,
     pool: rayon::ThreadPool,
-}
-
-/// The first event id of this process: its start time in ms, shifted left by 20 bits, so the
-/// ids of a later process are all larger and a `Last-Event-ID` from before a restart replays
-/// everything the new process has.
-fn first_event_id() -> u64 {
-    let ms = SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_millis());
-    ((ms as u64) << 20) + 1
 }
 
 /// Now as RFC 3339.
@@ -199,75 +193,66 @@ pub fn now() -> String {
     rfc3339(SystemTime::now())
 }
 
+/// Now in Unix milliseconds (the lease clock).
+fn now_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}
+
 impl Jobs {
-    /// Opens the data dir (database and job files) and re-queues the jobs that were waiting.
-    /// Jobs that were running when the process died are queued first to resume from their
-    /// last checkpoint (or from the start, without one); a job interrupted [`MAX_RESTARTS`]
-    /// times is failed, `interrupted`, and its partial recording repaired to `run.mcap`.
+    /// Opens the job store and the job files' directory. Jobs whose lease has lapsed (their
+    /// process died) are queued again at once to resume from their last checkpoint (or from
+    /// the start, without one); a job interrupted more than [`MAX_RESTARTS`] times is failed,
+    /// `interrupted`, and its partial recording repaired to `run.mcap`.
     pub fn open(
-        dir: &Path,
+        stores: &Stores,
         limits: ValidationLimits,
         queue_limit: usize,
         threads: usize,
     ) -> Result<Arc<Self>, crate::service::ServiceError> {
-        std::fs::create_dir_all(dir.join("jobs"))
+        let dir = &stores.artifacts;
+        std::fs::create_dir_all(dir)
             .map_err(|e| crate::service::ServiceError::Io(dir.to_path_buf(), e))?;
-        let db = JobStore::open(&dir.join("jobs.sqlite"))?;
-        let (again, failed) = db.restart_running(&now(), MAX_RESTARTS)?;
-        for id in &again {
-            tracing::warn!(job = %id, "job was running when the service stopped: queued to resume from its last checkpoint");
-        }
-        for id in &failed {
-            tracing::warn!(job = %id, "job was interrupted {MAX_RESTARTS} times: failed");
-            // What it recorded stays downloadable: the partial file, repaired.
-            let d = dir.join("jobs").join(id);
-            let partial = d.join("run.mcap.partial");
-            if partial.exists() {
-                match crate::output::recover(&partial, &d.join("run.mcap")) {
-                    Ok(_) => {
-                        let _ = std::fs::remove_file(&partial);
-                    }
-                    Err(e) => tracing::error!(job = %id, error = %e, "repairing the recording"),
-                }
-            }
-            let _ = std::fs::remove_file(d.join(CHECKPOINT));
-        }
-        // The interrupted jobs first, in the order they were submitted.
-        let rest: Vec<String> = db.queued()?.into_iter().filter(|id| !again.contains(id)).collect();
-        let mut queued = again;
-        queued.extend(rest);
+        let db = db::open(&stores.database)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .thread_name(|i| format!("slurry-solver-{i}"))
             .build()
             .map_err(|e| crate::service::ServiceError::Pool(e.to_string()))?;
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|h| h.trim().to_string())
+            .unwrap_or_else(|_| "host".into());
+        let tag = uuid::Uuid::now_v7().simple().to_string();
+        let worker = format!("{host}:{}:{}", std::process::id(), &tag[tag.len() - 8..]);
         let jobs = Arc::new(Jobs {
             db,
             dir: dir.to_path_buf(),
             limits,
             queue_limit,
-            queue: Mutex::new(queued.clone().into()),
-            wake: Condvar::new(),
+            lease: stores.lease,
+            worker,
+            wake: (Mutex::new(0), Condvar::new()),
+            submitting: Mutex::new(()),
             live: Mutex::new(HashMap::new()),
             stopping: AtomicBool::new(false),
             stop_tx: tokio::sync::watch::channel(false).0,
-            first_event_id: first_event_id(),
+            events: tokio::sync::Notify::new(),
             pool,
         });
-        // Re-queued jobs get their event stream back.
-        for id in &queued {
-            jobs.emit(
-                id,
-                "status",
-                json!({"status": "accepted", "message": "queued (again, after a restart)"}),
-            );
-        }
+        let r = jobs.db.reclaim(now_ms(), &now(), MAX_RESTARTS)?;
+        jobs.reclaimed(r);
         Ok(jobs)
     }
 
     /// The database.
-    pub fn db(&self) -> &JobStore {
-        &self.db
+    pub fn db(&self) -> &dyn JobStore {
+        self.db.as_ref()
+    }
+
+    /// This process's name in the leases it holds.
+    pub fn worker_name(&self) -> &str {
+        &self.worker
     }
 
     /// The validation limits every submission is held to.
@@ -277,15 +262,18 @@ impl Jobs {
 
     /// The directory of job `id`'s files.
     pub fn job_dir(&self, id: &str) -> PathBuf {
-        self.dir.join("jobs").join(id)
-    }
-
-    fn lock_queue(&self) -> std::sync::MutexGuard<'_, VecDeque<String>> {
-        self.queue.lock().unwrap_or_else(|p| p.into_inner())
+        self.dir.join(id)
     }
 
     fn lock_live(&self) -> std::sync::MutexGuard<'_, HashMap<String, Live>> {
         self.live.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Wakes this process's idle workers.
+    fn wake_workers(&self) {
+        let (count, cv) = &self.wake;
+        *count.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+        cv.notify_all();
     }
 
     /// Queues a validated scenario for `origin`; returns the stored row.
@@ -311,10 +299,10 @@ impl Jobs {
     }
 
     /// As [`Jobs::submit_all`], storing the sweep row `sweep` makes from the new jobs in the
-    /// same transaction as the jobs, before any of them is queued: a crash or a failed write
-    /// leaves neither.
-    /// Quotas are checked under the queue's lock, so concurrent submissions of one principal
-    /// cannot pass them together.
+    /// same transaction as the jobs: a crash or a failed write leaves neither.
+    /// Quotas are checked under a lock of this process, so its concurrent submissions of one
+    /// principal cannot pass them together (API processes on other machines are not
+    /// serialised with it: there a burst may pass a quota by the jobs submitted at once).
     pub fn submit_batch(
         &self,
         batch: &[(&Validated, Value)],
@@ -324,8 +312,9 @@ impl Jobs {
         if self.stopping.load(Ordering::SeqCst) {
             return Err(SubmitError::ShuttingDown);
         }
-        let mut q = self.lock_queue();
-        if q.len() + batch.len() > self.queue_limit {
+        let guard = self.submitting.lock().unwrap_or_else(|p| p.into_inner());
+        let queued = self.db.queued_count()?;
+        if queued.saturating_add(batch.len() as u64) > self.queue_limit as u64 {
             return Err(SubmitError::QueueFull { limit: self.queue_limit });
         }
         let mut rows = Vec::with_capacity(batch.len());
@@ -354,15 +343,11 @@ impl Jobs {
             };
             k
         });
+        // Each job with its `accepted` event: a worker claiming it at once reports after it.
         self.db.insert_all(&rows, sweep_row.as_ref(), key.as_ref())?;
-        for row in &rows {
-            q.push_back(row.id.clone());
-        }
-        drop(q);
-        for row in &rows {
-            self.emit(&row.id, "status", json!({"status": "accepted", "message": "queued"}));
-            self.wake.notify_one();
-        }
+        drop(guard);
+        self.events.notify_waiters();
+        self.wake_workers();
         Ok(rows)
     }
 
@@ -387,28 +372,18 @@ impl Jobs {
         }
     }
 
-    /// Publishes an event of job `id` to its subscribers and its history.
-    fn emit(&self, id: &str, kind: &'static str, data: Value) {
-        let mut live = self.lock_live();
-        let first = self.first_event_id;
-        let l = live.entry(id.to_string()).or_insert_with(|| Live::new(first));
-        let e = Event { id: l.next_id, kind, data };
-        l.next_id += 1;
-        if kind == "done" {
-            l.done = true;
-            // An ended job keeps only its status changes and warnings for late readers.
-            l.history.retain(|e| e.kind != "progress");
+    /// Stores an event of job `id` (an ended job's progress events are then forgotten) and
+    /// tells this process's streams.
+    fn emit(&self, id: &str, kind: &str, data: Value) {
+        if let Err(e) = self.db.append_event(id, kind, &data.to_string()) {
+            tracing::warn!(job = %id, error = %e, "storing an event");
         }
-        if l.history.len() == HISTORY {
-            // Keep the first (status) events; drop the oldest progress.
-            if let Some(k) = l.history.iter().position(|e| e.kind == "progress") {
-                l.history.remove(k);
-            } else {
-                l.history.pop_front();
-            }
+        if kind == "done"
+            && let Err(e) = self.db.prune_progress(id)
+        {
+            tracing::warn!(job = %id, error = %e, "forgetting progress events");
         }
-        l.history.push_back(e.clone());
-        let _ = l.tx.send(e);
+        self.events.notify_waiters();
     }
 
     /// Publishes the recording's `/log` entries as `warning` events.
@@ -423,29 +398,14 @@ impl Jobs {
         }
     }
 
-    /// The events of job `id` after `after`, a receiver for the ones to come, and whether the
-    /// stream has ended; `None` if the job has no live stream (it ended before a restart).
-    pub fn subscribe(
-        &self,
-        id: &str,
-        after: u64,
-    ) -> Option<(Vec<Event>, broadcast::Receiver<Event>, bool)> {
-        let live = self.lock_live();
-        let l = live.get(id)?;
-        let mut past: Vec<Event> = l.history.iter().filter(|e| e.id > after).cloned().collect();
-        // An ended job's stream always ends with its `done`, whatever id the reader had.
-        if l.done
-            && !past.iter().any(|e| e.kind == "done")
-            && let Some(d) = l.history.iter().rev().find(|e| e.kind == "done")
-        {
-            past.push(d.clone());
-        }
-        Some((past, l.tx.subscribe(), l.done))
+    /// Told when this process stores an event (streams of other processes' jobs poll).
+    pub fn events_stored(&self) -> &tokio::sync::Notify {
+        &self.events
     }
 
-    /// The summed speed of the running jobs [cell updates per second].
+    /// The summed speed of the jobs this process runs [cell updates per second].
     pub fn running_cell_updates_per_s(&self) -> f64 {
-        self.lock_live().values().filter(|l| !l.done).map(|l| l.mlups * 1e6).sum()
+        self.lock_live().values().map(|l| l.mlups * 1e6).sum()
     }
 
     /// Resolves when the service starts shutting down (event streams end then).
@@ -453,25 +413,18 @@ impl Jobs {
         self.stop_tx.subscribe()
     }
 
-    /// The id events of a job get when its stream is rebuilt from the database.
-    pub fn first_event_id(&self) -> u64 {
-        self.first_event_id
-    }
-
-    /// The live progress of a running job, percent.
+    /// The live progress of a job this process runs, percent.
     pub fn progress(&self, id: &str) -> Option<u8> {
         self.lock_live().get(id).map(|l| l.progress)
     }
 
-    /// Cancels job `id` (see [`Cancelled`]); `None` if there is no such job.
+    /// Cancels job `id` (see [`Cancelled`]); `None` if there is no such job. A running job is
+    /// stopped by the process that runs it, on whatever machine, at its next heartbeat.
     pub fn cancel(&self, id: &str) -> Result<Option<Cancelled>, DbError> {
         let Some(row) = self.db.get(id)? else { return Ok(None) };
         match row.status {
             JobStatus::Accepted => {
-                let mut q = self.lock_queue();
                 if self.db.dismiss_queued(id, &now())? {
-                    q.retain(|j| j != id);
-                    drop(q);
                     self.emit(id, "status", json!({"status": "dismissed"}));
                     self.emit(
                         id,
@@ -480,11 +433,14 @@ impl Jobs {
                     );
                     return Ok(Some(Cancelled::Dismissed));
                 }
-                drop(q);
                 // It started meanwhile: cancel it running.
                 self.cancel(id)
             }
             JobStatus::Running => {
+                if !self.db.request_cancel(id)? {
+                    // It ended meanwhile.
+                    return self.cancel(id);
+                }
                 if let Some(l) = self.lock_live().get(id) {
                     l.cancel.store(true, Ordering::SeqCst);
                 }
@@ -492,7 +448,6 @@ impl Jobs {
             }
             _ => {
                 self.db.delete(id)?;
-                self.lock_live().remove(id);
                 let dir = self.job_dir(id);
                 if dir.exists()
                     && let Err(e) = std::fs::remove_dir_all(&dir)
@@ -504,9 +459,10 @@ impl Jobs {
         }
     }
 
-    /// Starts `n` worker threads.
+    /// Starts `n` worker threads (none for an API-only process) and the heartbeat thread
+    /// that holds their jobs.
     pub fn start_workers(self: &Arc<Self>, n: usize) -> Vec<std::thread::JoinHandle<()>> {
-        (0..n.max(1))
+        let mut threads: Vec<_> = (0..n)
             .map(|k| {
                 let jobs = Arc::clone(self);
                 std::thread::Builder::new()
@@ -514,7 +470,15 @@ impl Jobs {
                     .spawn(move || jobs.work())
                     .unwrap_or_else(|e| panic!("cannot start a worker thread: {e}"))
             })
-            .collect()
+            .collect();
+        let jobs = Arc::clone(self);
+        threads.push(
+            std::thread::Builder::new()
+                .name("slurry-heartbeat".into())
+                .spawn(move || jobs.keep())
+                .unwrap_or_else(|e| panic!("cannot start the heartbeat thread: {e}")),
+        );
+        threads
     }
 
     /// Stops taking jobs; with `cancel`, running jobs stop at their next reported step (their
@@ -527,44 +491,140 @@ impl Jobs {
                 l.cancel.store(true, Ordering::SeqCst);
             }
         }
-        self.wake.notify_all();
+        self.wake_workers();
+    }
+
+    /// The heartbeat: every [`HEARTBEAT`], renews this process's leases, passes on
+    /// cancellations, stops runs whose lease another process took over, and queues again
+    /// (or ends) jobs whose lease lapsed. Ends once the process stops and runs nothing.
+    fn keep(&self) {
+        loop {
+            let lease_ms = i64::try_from(self.lease.as_millis()).unwrap_or(i64::MAX);
+            match self.db.heartbeat(&self.worker, now_ms().saturating_add(lease_ms)) {
+                Ok(held) => {
+                    for (id, l) in self.lock_live().iter() {
+                        if held.cancelled.contains(id) || !held.jobs.contains(id) {
+                            // Cancelled by a user, or no longer ours (a lapsed lease another
+                            // process reclaimed): stop it.
+                            l.cancel.store(true, Ordering::SeqCst);
+                        }
+                    }
+                }
+                Err(e) => tracing::warn!(error = %e, "renewing the leases"),
+            }
+            match self.db.reclaim(now_ms(), &now(), MAX_RESTARTS) {
+                Ok(r) => self.reclaimed(r),
+                Err(e) => tracing::warn!(error = %e, "reclaiming lapsed leases"),
+            }
+            if self.stopping.load(Ordering::SeqCst) && self.lock_live().is_empty() {
+                return;
+            }
+            let (count, cv) = &self.wake;
+            let g = count.lock().unwrap_or_else(|p| p.into_inner());
+            let _ = cv.wait_timeout(g, HEARTBEAT);
+        }
+    }
+
+    /// Reports what [`JobStore::reclaim`] did: queued jobs' streams say so and workers wake;
+    /// ended jobs' partial recordings (where this process reaches them) are repaired.
+    fn reclaimed(&self, r: Reclaimed) {
+        for id in &r.queued {
+            tracing::warn!(job = %id, "the process running the job stopped: queued to resume from its last checkpoint");
+            self.emit(
+                id,
+                "status",
+                json!({"status": "accepted", "message": "queued to resume: the process running it stopped"}),
+            );
+        }
+        let ended = r.failed.iter().map(|id| (id, JobStatus::Failed));
+        for (id, status) in ended.chain(r.dismissed.iter().map(|id| (id, JobStatus::Dismissed))) {
+            tracing::warn!(job = %id, status = status.name(), "the process running the job stopped");
+            // What it recorded stays downloadable: the partial file, repaired.
+            let d = self.job_dir(id);
+            let partial = d.join("run.mcap.partial");
+            if partial.exists() {
+                match crate::output::recover(&partial, &d.join("run.mcap")) {
+                    Ok(_) => {
+                        let _ = std::fs::remove_file(&partial);
+                    }
+                    Err(e) => tracing::error!(job = %id, error = %e, "repairing the recording"),
+                }
+            }
+            let _ = std::fs::remove_file(d.join(CHECKPOINT));
+            let message = match self.db.get(id) {
+                Ok(Some(row)) => row.message,
+                _ => String::new(),
+            };
+            let data = json!({"status": status.name(), "message": message});
+            self.emit(id, "status", data.clone());
+            self.emit(id, "done", data);
+        }
+        if !r.queued.is_empty() {
+            self.wake_workers();
+        }
     }
 
     fn work(&self) {
         loop {
-            let id = {
-                let mut q = self.lock_queue();
-                loop {
-                    if self.stopping.load(Ordering::SeqCst) {
-                        return;
-                    }
-                    if let Some(id) = q.pop_front() {
-                        break id;
-                    }
-                    q = self.wake.wait(q).unwrap_or_else(|p| p.into_inner());
+            if self.stopping.load(Ordering::SeqCst) {
+                return;
+            }
+            let seen = *self.wake.0.lock().unwrap_or_else(|p| p.into_inner());
+            let lease_ms = i64::try_from(self.lease.as_millis()).unwrap_or(i64::MAX);
+            match self.db.claim(&self.worker, &now(), now_ms().saturating_add(lease_ms)) {
+                Ok(Some(row)) => self.run_claimed(row),
+                Ok(None) => {
+                    let (count, cv) = &self.wake;
+                    let g = count.lock().unwrap_or_else(|p| p.into_inner());
+                    let _ = cv.wait_timeout_while(g, CLAIM_POLL, |g| *g == seen);
                 }
-            };
-            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(&id)));
-            let failure = match ran {
-                Ok(Ok(())) => None,
-                Ok(Err(e)) => Some(e.to_string()),
-                Err(_) => Some("the solver panicked".to_string()),
-            };
-            if let Some(e) = failure {
-                tracing::error!(job = %id, error = %e, "job failed in the service");
-                let msg = "internal error (see the service log)";
-                let progress = self.progress(&id).unwrap_or(0);
-                if let Err(e) = self.db.finish(&id, JobStatus::Failed, msg, progress, None, &now())
-                {
-                    tracing::error!(job = %id, error = %e, "recording the failure");
+                Err(e) => {
+                    tracing::error!(error = %e, "claiming a job");
+                    let (count, cv) = &self.wake;
+                    let g = count.lock().unwrap_or_else(|p| p.into_inner());
+                    let _ = cv.wait_timeout(g, HEARTBEAT);
                 }
-                self.emit(&id, "status", json!({"status": "failed", "message": msg}));
-                self.emit(&id, "done", json!({"status": "failed", "message": msg}));
             }
         }
     }
 
-    fn run(&self, id: &str) -> Result<(), crate::service::ServiceError> {
+    /// Runs a job this process has claimed, and ends it.
+    fn run_claimed(&self, row: JobRow) {
+        let id = row.id.clone();
+        let cancel = Arc::new(AtomicBool::new(false));
+        self.lock_live().insert(
+            id.clone(),
+            Live { cancel: Arc::clone(&cancel), progress: row.progress, mlups: 0.0 },
+        );
+        let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(&row, cancel)));
+        let failure = match ran {
+            Ok(Ok(())) => None,
+            Ok(Err(e)) => Some(e.to_string()),
+            Err(_) => Some("the solver panicked".to_string()),
+        };
+        let progress = self.progress(&id).unwrap_or(0);
+        self.lock_live().remove(&id);
+        if let Some(e) = failure {
+            tracing::error!(job = %id, error = %e, "job failed in the service");
+            let msg = "internal error (see the service log)";
+            match self.db.finish(&id, &self.worker, JobStatus::Failed, msg, progress, None, &now())
+            {
+                Ok(true) => {
+                    self.emit(&id, "status", json!({"status": "failed", "message": msg}));
+                    self.emit(&id, "done", json!({"status": "failed", "message": msg}));
+                }
+                Ok(false) => {}
+                Err(e) => tracing::error!(job = %id, error = %e, "recording the failure"),
+            }
+        }
+    }
+
+    fn run(
+        &self,
+        row: &JobRow,
+        cancel: Arc<AtomicBool>,
+    ) -> Result<(), crate::service::ServiceError> {
+        let id = row.id.as_str();
         // A job interrupted by a restart goes on from its last checkpoint, its measurements
         // with it; one without a checkpoint (or a damaged one) starts over.
         let ck_path = self.job_dir(id).join(CHECKPOINT);
@@ -577,20 +637,14 @@ impl Jobs {
             None => None,
         };
         let message = match &resume {
-            Some(c) => format!("running, resumed from step {} after a restart", c.step),
+            Some(c) => {
+                let m = format!("running, resumed from step {} after an interruption", c.step);
+                self.db.set_message(id, &m, &now())?;
+                m
+            }
             None => "running".to_string(),
         };
-        if !self.db.start_with(id, &message, &now())? {
-            return Ok(()); // dismissed while queued
-        }
-        let cancel = {
-            let mut live = self.lock_live();
-            let first = self.first_event_id;
-            let l = live.entry(id.to_string()).or_insert_with(|| Live::new(first));
-            Arc::clone(&l.cancel)
-        };
         self.emit(id, "status", json!({"status": "running", "message": message}));
-        let row = self.db.get(id)?.ok_or(crate::service::ServiceError::Lost(id.into()))?;
         let value: Value = serde_json::from_str(&row.scenario)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
         let v = scenario::from_value(value, &self.limits)
@@ -648,9 +702,12 @@ impl Jobs {
             other => (JobStatus::Failed, other.reason().unwrap_or_default()),
         };
         let progress = (100 * report.steps / v.derived.steps.max(1)) as u8;
-        self.db.finish(id, status, &message, progress, Some(&summary), &now())?;
         if let Some(l) = self.lock_live().get_mut(id) {
             l.progress = progress;
+        }
+        if !self.db.finish(id, &self.worker, status, &message, progress, Some(&summary), &now())? {
+            tracing::warn!(job = %id, "the job's lease was taken over while it ran: its end is not recorded here");
+            return Ok(());
         }
         self.emit(id, "status", json!({"status": status.name(), "message": message}));
         self.emit(
@@ -686,6 +743,7 @@ impl Watch for JobWatch<'_> {
                 l.progress = pct;
                 l.mlups = p.mlups;
             }
+            // (Stored, so any API process streams it: 4 a second at most.)
             self.jobs.emit(
                 self.id,
                 "progress",

@@ -1,6 +1,8 @@
 //! `slurry serve`: the HTTP job service. Scenarios are validated, queued, run by a bounded pool
-//! of workers ([`jobs`]) whose state lives in SQLite ([`db`]), and their recordings served with
-//! Range support ([`routes`]). Every `/v1` route takes a bearer token ([`auth`]) whose principal
+//! of workers ([`jobs`]) whose state lives in a job store ([`db`]: SQLite on one machine,
+//! PostgreSQL for many), and their recordings served with Range support ([`routes`]). The
+//! same binary runs API and workers (`slurry serve`), the API alone (`--workers 0`) or
+//! workers alone ([`work_until_signal`], `slurry worker`). Every `/v1` route takes a bearer token ([`auth`]) whose principal
 //! owns what it makes, under per-principal quotas; connections are bounded and timed out
 //! ([`net`]); old files expire ([`retention`]); `/metrics` reports it all ([`metrics`]).
 //! `api/openapi.yaml` is the contract; `slurry submit` is its client ([`client`]).
@@ -64,6 +66,13 @@ pub enum ServiceError {
 pub struct ServiceConfig {
     /// Directory of the database and the job files (default `./slurry-data`).
     pub data_dir: PathBuf,
+    /// The job store's URL (default `sqlite://DATA_DIR/jobs.sqlite`).
+    pub database: Option<String>,
+    /// The job files' directory (default `DATA_DIR/jobs`), shared by every process of the
+    /// service.
+    pub artifacts: Option<PathBuf>,
+    /// How long a job stays claimed without a heartbeat (default 10 s).
+    pub lease: std::time::Duration,
     /// Jobs run at once (default 2).
     pub workers: usize,
     /// Jobs that may wait in the queue before submissions get 503 (default 64).
@@ -99,6 +108,30 @@ pub const VIEWER_ORIGINS: [&str; 2] =
     ["https://app.foxglove.dev", "https://lichtblick-suite.github.io"];
 
 impl ServiceConfig {
+    /// Where job state and files are kept.
+    pub fn stores(&self) -> jobs::Stores {
+        jobs::Stores {
+            database: self.database.clone().unwrap_or_else(|| {
+                format!("sqlite://{}", self.data_dir.join("jobs.sqlite").display())
+            }),
+            artifacts: self.artifacts.clone().unwrap_or_else(|| self.data_dir.join("jobs")),
+            lease: self.lease,
+        }
+    }
+
+    /// Opens the job store and files (off the async threads: the stores block).
+    async fn open_jobs(&self) -> Result<(Arc<jobs::Jobs>, Arc<auth::Keyring>), ServiceError> {
+        let (stores, limits, queue, threads, dir) =
+            (self.stores(), self.limits, self.queue_limit, self.threads, self.data_dir.clone());
+        tokio::task::spawn_blocking(move || {
+            let jobs = jobs::Jobs::open(&stores, limits, queue, threads)?;
+            let keys = auth::Keyring::for_store(jobs.db(), &dir)?;
+            Ok((jobs, Arc::new(keys)))
+        })
+        .await
+        .map_err(|e| ServiceError::Pool(e.to_string()))?
+    }
+
     /// Refuses what would be unsafe on `addr`: no authentication on a non-loopback address,
     /// or any origin (`*`) with authentication.
     pub fn check(&self, addr: SocketAddr) -> Result<(), ServiceError> {
@@ -120,6 +153,9 @@ impl Default for ServiceConfig {
     fn default() -> Self {
         ServiceConfig {
             data_dir: PathBuf::from("slurry-data"),
+            database: None,
+            artifacts: None,
+            lease: std::time::Duration::from_secs(10),
             workers: 2,
             queue_limit: 64,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -182,9 +218,7 @@ pub async fn serve(
 ) -> Result<(), ServiceError> {
     let local = listener.local_addr().map_err(|e| ServiceError::Bind("the listener".into(), e))?;
     config.check(local)?;
-    let keys = Arc::new(auth::Keyring::open(&config.data_dir)?);
-    let jobs =
-        jobs::Jobs::open(&config.data_dir, config.limits, config.queue_limit, config.threads)?;
+    let (jobs, keys) = config.open_jobs().await?;
     let workers = jobs.start_workers(config.workers);
     let cancel = config.cancel_on_shutdown;
     let limits = config.connections;
@@ -229,6 +263,8 @@ pub async fn serve(
         for w in workers {
             let _ = w.join();
         }
+        // The last handle on the store goes here, off the async threads.
+        drop(jobs);
     })
     .await;
     if let Err(e) = joined {
@@ -257,6 +293,35 @@ pub fn serve_until_signal(
         config.check(local)?;
         started(local, &config);
         serve(listener, config, shutdown_signal()).await
+    })
+}
+
+/// `slurry worker`: runs `config.workers` workers against the job store, with no HTTP, until
+/// SIGINT or SIGTERM; then stops claiming and lets running jobs end (or, with
+/// `cancel_on_shutdown`, stops them cleanly). `started` is told the worker's lease name.
+pub fn work_until_signal(
+    config: ServiceConfig,
+    started: impl FnOnce(&str, &ServiceConfig),
+) -> Result<(), ServiceError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| ServiceError::Pool(e.to_string()))?;
+    rt.block_on(async {
+        let (jobs, _) = config.open_jobs().await?;
+        let workers = jobs.start_workers(config.workers.max(1));
+        started(jobs.worker_name(), &config);
+        shutdown_signal().await;
+        tracing::info!("stopping: no new jobs");
+        jobs.shutdown(config.cancel_on_shutdown);
+        tokio::task::spawn_blocking(move || {
+            for w in workers {
+                let _ = w.join();
+            }
+            drop(jobs);
+        })
+        .await
+        .map_err(|e| ServiceError::Pool(e.to_string()))
     })
 }
 

@@ -24,9 +24,10 @@ use tracing::Instrument;
 use crate::scenario;
 use crate::service::ServiceConfig;
 use crate::service::auth::{Keyring, Principal, Scope};
+use crate::service::db::EventRow;
 use crate::service::db::{IdempotencyRow, JobRow, JobStatus};
 use crate::service::dto::{Link, Problem, StatusInfo, derived_of};
-use crate::service::jobs::{Cancelled, Event, Jobs, Origin, SubmitError};
+use crate::service::jobs::{Cancelled, Jobs, Origin, SubmitError};
 use crate::service::metrics::{Metrics, route_of};
 
 /// The OpenAPI document as written (`api/openapi.yaml`, in YAML's JSON-compatible flow style).
@@ -960,15 +961,21 @@ async fn delete_job(
     }
 }
 
-fn sse_event(e: &Event) -> SseEvent {
-    SseEvent::default().id(e.id.to_string()).event(e.kind).data(e.data.to_string())
+fn sse_event(e: &EventRow) -> SseEvent {
+    SseEvent::default().id(e.id.to_string()).event(&e.kind).data(&e.data)
 }
+
+/// How often a stream looks for new events of a job another process runs (0.25 s); events
+/// this process stores wake it at once.
+pub const EVENT_POLL: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// Events read from the store at a time.
+const EVENT_PAGE: u32 = 500;
 
 struct Stream {
     jobs: Arc<Jobs>,
     id: String,
-    buf: VecDeque<Event>,
-    rx: Option<tokio::sync::broadcast::Receiver<Event>>,
+    buf: VecDeque<EventRow>,
     last: u64,
     ended: bool,
     stop: tokio::sync::watch::Receiver<bool>,
@@ -1005,24 +1012,27 @@ async fn events(
         Err(pr) => return pr.into_response(),
     };
     let id = row.id.clone();
-    let (buf, rx) = match s.jobs.subscribe(&id, after) {
-        Some((past, rx, done)) => (VecDeque::from(past), (!done).then_some(rx)),
-        // Ended before this process started: its final state, as two events; `done` always.
-        None => {
-            let st = json!({"status": row.status.name(), "message": row.message});
-            let first = s.jobs.first_event_id();
-            let evs = [
-                Event { id: first, kind: "status", data: st.clone() },
-                Event { id: first + 1, kind: "done", data: st },
-            ];
-            // (Jobs that have not ended always have a live stream.)
-            let past: VecDeque<Event> =
-                evs.into_iter().filter(|e| e.id > after || e.kind == "done").collect();
-            (past, None)
+    let mut buf = VecDeque::new();
+    if row.status.is_final() {
+        // A job that ended before events were stored has none: its final state, as two
+        // events; `done` always.
+        let jobs = Arc::clone(&s.jobs);
+        let id2 = id.clone();
+        match blocking(move || jobs.db().events(&id2, 0, 1)).await {
+            Ok(Ok(evs)) if evs.is_empty() => {
+                let st = json!({"status": row.status.name(), "message": row.message}).to_string();
+                if after < 1 {
+                    buf.push_back(EventRow { id: 1, kind: "status".into(), data: st.clone() });
+                }
+                buf.push_back(EventRow { id: 2, kind: "done".into(), data: st });
+            }
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => return Problem::internal(&e).into_response(),
+            Err(p) => return p.into_response(),
         }
-    };
+    }
     let stop = s.jobs.stopping();
-    let state = Stream { jobs: Arc::clone(&s.jobs), id, buf, rx, last: after, ended: false, stop };
+    let state = Stream { jobs: Arc::clone(&s.jobs), id, buf, last: after, ended: false, stop };
     let stream = futures_util::stream::unfold(state, |mut st| async move {
         loop {
             if st.ended {
@@ -1041,24 +1051,28 @@ async fn events(
             if *st.stop.borrow() {
                 return None; // shutting down: end the stream so the server can stop
             }
-            let rx = st.rx.as_mut()?;
-            let next = tokio::select! {
-                e = rx.recv() => e,
-                _ = st.stop.changed() => return None,
-            };
-            match next {
-                Ok(e) => st.buf.push_back(e),
-                Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {
-                    // Fell behind: catch up from the history.
-                    match st.jobs.subscribe(&st.id, st.last) {
-                        Some((past, rx, _)) => {
-                            st.buf.extend(past);
-                            st.rx = Some(rx);
-                        }
-                        None => return None,
-                    }
+            // Listen before reading, so an event stored meanwhile is not missed.
+            let jobs = Arc::clone(&st.jobs);
+            let stored = jobs.events_stored().notified();
+            tokio::pin!(stored);
+            stored.as_mut().enable();
+            let (j, id, last) = (Arc::clone(&st.jobs), st.id.clone(), st.last);
+            match blocking(move || j.db().events(&id, last, EVENT_PAGE)).await {
+                Ok(Ok(evs)) if !evs.is_empty() => {
+                    st.buf.extend(evs);
+                    continue;
                 }
-                Err(tokio::sync::broadcast::error::RecvError::Closed) => return None,
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => {
+                    tracing::warn!(job = %st.id, error = %e, "reading events");
+                    return None;
+                }
+                Err(_) => return None,
+            }
+            tokio::select! {
+                _ = &mut stored => {},
+                _ = tokio::time::sleep(EVENT_POLL) => {},
+                _ = st.stop.changed() => return None,
             }
         }
     });

@@ -9,7 +9,7 @@ use std::time::Duration;
 use futures_util::StreamExt;
 use serde_json::{Value, json};
 use slurry::service::auth::{Keyring, Scope};
-use slurry::service::db::JobStore;
+use slurry::service::db::SqliteStore;
 use slurry::service::{RunningService, ServiceConfig, spawn};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
@@ -26,7 +26,7 @@ fn guarded(dir: &std::path::Path) -> ServiceConfig {
 /// A token for `name` with `scope`, made in `dir` as `slurry token create` makes it.
 fn token(dir: &std::path::Path, name: &str, scope: Scope) -> String {
     std::fs::create_dir_all(dir).expect("dir");
-    let db = JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+    let db = SqliteStore::open(&dir.join("jobs.sqlite")).expect("db");
     let keys = Keyring::open(dir).expect("key");
     keys.create_token(&db, name, scope, "2026-12-21T00:00:00Z").expect("token").0
 }
@@ -400,7 +400,7 @@ async fn streams_end_with_done_ranges_follow_rfc_9110_and_browsers_may_post() {
 
     // Retention: over a disk budget of 0 bytes the ended job's files go, its status stays.
     let jobs = slurry::service::jobs::Jobs::open(
-        &dir,
+        &guarded(&dir).stores(),
         slurry::scenario::ValidationLimits::default(),
         4,
         1,

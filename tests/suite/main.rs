@@ -4,6 +4,7 @@
 
 mod access;
 mod checkpoint;
+mod cluster;
 mod common;
 mod extremes;
 mod fixed_disk;

@@ -3,6 +3,7 @@
 //! status with its problem body; a restart on the same data dir; 20 concurrent submissions;
 //! and the routes and statuses of `api/openapi.yaml` against what the server answers.
 
+use slurry::service::db::JobStore as _;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
@@ -57,12 +58,17 @@ pub fn long() -> Value {
     settling(&["domain.spacing=0.0002", "time.duration=20", "output.every=5"])
 }
 
-struct Api {
-    base: String,
-    http: reqwest::Client,
+pub struct Api {
+    pub base: String,
+    pub http: reqwest::Client,
 }
 
 impl Api {
+    /// A client of the service at `base` (`http://HOST:PORT`).
+    pub fn at(base: &str) -> Self {
+        Api { base: base.into(), http: reqwest::Client::new() }
+    }
+
     fn new(s: &RunningService) -> Self {
         Api { base: format!("http://{}", s.addr), http: reqwest::Client::new() }
     }
@@ -72,7 +78,7 @@ impl Api {
         Api { base: format!("http://{}", s.addr), http }
     }
 
-    async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
+    pub async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
         self.http
             .post(format!("{}{path}", self.base))
             .header("content-type", "application/json")
@@ -82,11 +88,11 @@ impl Api {
             .expect("post")
     }
 
-    async fn get(&self, path: &str) -> reqwest::Response {
+    pub async fn get(&self, path: &str) -> reqwest::Response {
         self.http.get(format!("{}{path}", self.base)).send().await.expect("get")
     }
 
-    async fn submit(&self, body: &Value) -> String {
+    pub async fn submit(&self, body: &Value) -> String {
         let r = self.post("/v1/jobs", body).await;
         assert_eq!(r.status(), 201);
         let v: Value = r.json().await.expect("json");
@@ -95,7 +101,7 @@ impl Api {
 
     /// Reads the job's events until `until` returns true or the stream ends; returns them
     /// as (id, kind, data).
-    async fn events_until(
+    pub async fn events_until(
         &self,
         id: &str,
         last_event_id: Option<u64>,
@@ -136,7 +142,7 @@ impl Api {
         out
     }
 
-    async fn wait_done(&self, id: &str) -> Value {
+    pub async fn wait_done(&self, id: &str) -> Value {
         let evs = self.events_until(id, None, |k, _| k == "done").await;
         let (_, kind, data) = evs.last().expect("events").clone();
         assert_eq!(kind, "done", "{evs:?}");
@@ -144,7 +150,7 @@ impl Api {
     }
 }
 
-fn mcap_status(bytes: &[u8]) -> String {
+pub fn mcap_status(bytes: &[u8]) -> String {
     let summary = mcap::Summary::read(bytes).expect("summary").expect("has summary");
     let result = summary
         .metadata_indexes
@@ -352,7 +358,7 @@ async fn a_restart_finds_every_job_reruns_the_queued_and_the_interrupted() {
     s.shutdown().await.expect("shutdown");
     // A job that was running when a process died (its row says running).
     let crashed = {
-        let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+        let db = slurry::service::db::SqliteStore::open(&dir.join("jobs.sqlite")).expect("db");
         let mut row = db.get(&done).expect("get").expect("row");
         row.id = uuid::Uuid::now_v7().to_string();
         row.status = slurry::service::db::JobStatus::Running;
@@ -446,7 +452,7 @@ async fn the_openapi_contract_is_what_the_server_does() {
     cfg.quota.max_active_jobs = 1;
     let mint = |name: &str, scope| {
         std::fs::create_dir_all(&dir).expect("dir");
-        let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+        let db = slurry::service::db::SqliteStore::open(&dir.join("jobs.sqlite")).expect("db");
         let keys = slurry::service::auth::Keyring::open(&dir).expect("key");
         keys.create_token(&db, name, scope, "2026-12-21T00:00:00Z").expect("token").0
     };
@@ -658,7 +664,7 @@ async fn the_openapi_contract_is_what_the_server_does() {
         }
     }
     // Retention removed the finished job's files: 410, its status stays.
-    let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+    let db = slurry::service::db::SqliteStore::open(&dir.join("jobs.sqlite")).expect("db");
     assert!(db.expire(&done, "2026-12-21T00:00:00Z").expect("expire"));
     drop(db);
     let (st, b) = json_of(api.get(&format!("/v1/jobs/{done}/results")).await).await;
@@ -730,7 +736,7 @@ async fn shutdown_with_open_streams_lets_the_running_job_finish_and_keeps_the_qu
     s.shutdown().await.expect("shutdown");
     let seen = follower.await.expect("follower");
     assert!(seen.iter().all(|e| e.1 != "done"), "the queued job did not run: {seen:?}");
-    let db = slurry::service::db::JobStore::open(&dir.join("jobs.sqlite")).expect("db");
+    let db = slurry::service::db::SqliteStore::open(&dir.join("jobs.sqlite")).expect("db");
     let status = |id: &str| db.get(id).expect("get").expect("row").status;
     assert_eq!(status(&running), slurry::service::db::JobStatus::Successful);
     assert_eq!(status(&queued), slurry::service::db::JobStatus::Accepted);
@@ -853,7 +859,7 @@ async fn a_job_status_carries_the_warnings_its_run_raised() {
 }
 
 /// A child process killed (SIGKILL) when dropped, so a failing test leaves none behind.
-struct Killed(std::process::Child);
+pub struct Killed(pub std::process::Child);
 
 impl Drop for Killed {
     fn drop(&mut self) {
@@ -868,7 +874,8 @@ fn serve_child(dir: &std::path::Path, port: u16) -> Killed {
     let url = format!("http://127.0.0.1:{port}");
     let child = std::process::Command::new(bin)
         .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--workers", "1", "--threads", "2"])
-        .arg("--no-auth")
+        // The killed process's lease lapses 2 s after its last heartbeat.
+        .args(["--no-auth", "--lease-s", "2"])
         .arg("--data-dir")
         .arg(dir)
         .stderr(std::process::Stdio::null())
@@ -944,7 +951,8 @@ async fn a_killed_service_resumes_its_running_job_to_the_recording_an_uninterrup
     let mut ended = false;
     for _ in 0..6000 {
         let (a, b) = (status(killed.clone()).await, status(reference.clone()).await);
-        if a["status"] == "running" && resumed_message.is_empty() {
+        // The last message seen running (the first, at the claim, is a bare "running").
+        if a["status"] == "running" {
             resumed_message = a["message"].as_str().unwrap_or_default().to_string();
         }
         if a["status"] != "running" && a["status"] != "accepted" && b["status"] == "successful" {
@@ -956,6 +964,7 @@ async fn a_killed_service_resumes_its_running_job_to_the_recording_an_uninterrup
     }
     assert!(ended, "the jobs did not end");
     // Seen running after the restart (unless it ended between two looks), it said from where.
+    // (Its lease, held by the killed process, lapsed 2 s after the kill.)
     if !resumed_message.is_empty() {
         assert!(resumed_message.starts_with("running, resumed from step"), "{resumed_message}");
     }

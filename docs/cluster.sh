@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Jobs per minute of a service spread over processes: one API process (`serve --workers 0`)
+# and 1, 2, then 3 worker processes (`slurry worker --threads 1`) on PostgreSQL, all on this
+# machine, for a short scenario (the settling disk, IMB, 50 x 150 cells, 625 steps).
+# The jobs are queued first; the clock runs from the workers' start to the last job's end.
+#
+#   docs/cluster.sh [BIN] [JOBS]      (default target/release/slurry, 24 jobs)
+#
+# PostgreSQL is the server SLURRY_TEST_POSTGRES names (default the local one); a database of
+# the script's own is made there for each count and dropped after.
+set -euo pipefail
+BIN=${1:-target/release/slurry}
+JOBS=${2:-24}
+PG=${SLURRY_TEST_POSTGRES:-postgres://postgres@127.0.0.1:5432/postgres}
+PORT=18090
+SCENE=$(python3 - <<'EOF'
+import json
+s = json.load(open("scenarios/settling-disk.json"))
+s["coupling"]["method"] = "imb"
+s["domain"]["spacing"] = 0.0004
+s["time"]["duration"] = 1
+s.setdefault("output", {})["every"] = 25
+print(json.dumps(s))
+EOF
+)
+PIDS=()
+cleanup() { for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done; }
+trap cleanup EXIT
+printf '| workers | jobs | seconds | jobs per minute |\n|---|---|---|---|\n'
+for n in 1 2 3; do
+  db=slurry_cluster_$$_$n
+  psql "$PG" -qc "CREATE DATABASE $db" >/dev/null
+  url="${PG%/*}/$db"
+  dir=$(mktemp -d)
+  "$BIN" serve --addr 127.0.0.1:$PORT --workers 0 --no-auth --queue-limit 1000 \
+    --database "$url" --artifacts "$dir/jobs" --data-dir "$dir" 2>/dev/null &
+  PIDS+=($!)
+  for _ in $(seq 1 100); do "$BIN" health --server http://127.0.0.1:$PORT 2>/dev/null && break; sleep 0.1; done
+  for _ in $(seq 1 "$JOBS"); do
+    curl -sf -o /dev/null -X POST -H 'Content-Type: application/json' --data "$SCENE" \
+      http://127.0.0.1:$PORT/v1/jobs
+  done
+  start=$(date +%s.%N)
+  for _ in $(seq 1 "$n"); do
+    "$BIN" worker --workers 1 --threads 1 --database "$url" --artifacts "$dir/jobs" \
+      --data-dir "$dir" 2>/dev/null &
+    PIDS+=($!)
+  done
+  while [ "$(psql "$url" -Atc "SELECT COUNT(*) FROM jobs WHERE status IN ('successful','failed','dismissed')")" -lt "$JOBS" ]; do
+    sleep 0.1
+  done
+  end=$(date +%s.%N)
+  failed=$(psql "$url" -Atc "SELECT COUNT(*) FROM jobs WHERE status <> 'successful'")
+  [ "$failed" = 0 ] || { echo "$failed jobs did not succeed"; exit 1; }
+  python3 -c "s=$end-$start; print(f'| $n | $JOBS | {s:.1f} | {60*$JOBS/s:.0f} |')"
+  cleanup
+  PIDS=()
+  sleep 0.5
+  psql "$PG" -qc "DROP DATABASE $db WITH (FORCE)" >/dev/null
+  rm -rf "$dir"
+done
