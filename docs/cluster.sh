@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Jobs per minute of a service spread over processes: one API process (`serve --workers 0`)
 # and 1, 2, then 3 worker processes (`slurry worker --threads 1`) on PostgreSQL, all on this
-# machine, for a short scenario (the settling disk, IMB, 50 x 150 cells, 625 steps).
+# machine, for a short scenario (the settling disk, IMB, 100 x 300 cells, 500 steps).
 # The jobs are queued first; the clock runs from the workers' start to the last job's end.
 #
 #   docs/cluster.sh [BIN] [JOBS]      (default target/release/slurry, 24 jobs)
@@ -17,14 +17,14 @@ SCENE=$(python3 - <<'EOF'
 import json
 s = json.load(open("scenarios/settling-disk.json"))
 s["coupling"]["method"] = "imb"
-s["domain"]["spacing"] = 0.0004
-s["time"]["duration"] = 1
+s["domain"]["spacing"] = 0.0002
+s["time"]["duration"] = 0.4
 s.setdefault("output", {})["every"] = 25
 print(json.dumps(s))
 EOF
 )
 PIDS=()
-cleanup() { for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done; }
+cleanup() { for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; wait "$p" 2>/dev/null || true; done; }
 trap cleanup EXIT
 printf '| workers | jobs | seconds | jobs per minute |\n|---|---|---|---|\n'
 for n in 1 2 3; do
