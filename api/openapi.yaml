@@ -627,7 +627,7 @@
         ],
         "responses": {
           "200": {
-            "description": "The event stream (text/event-stream): each event has an id (a decimal integer, increasing), a type and JSON data: status {status, message}; progress {progress, step, steps, sim_time_s, mlups, eta_s}; warning {level, subsystem, message, sim_time_s}; done {status, message}, always last once the job has ended.",
+            "description": "The event stream (text/event-stream): each event has an id (a decimal integer, increasing), a type and JSON data: status {status, message}; progress {progress, step, steps, sim_time_s, mlups, eta_s (seconds still to go, null until the run has gone on for half a second)}; warning {level, subsystem, message, sim_time_s}; done {status, message}, always last once the job has ended.",
             "content": {
               "text/event-stream": {
                 "schema": {

@@ -316,13 +316,16 @@ pub(crate) fn serve(a: ServeArgs) -> Result<ExitCode> {
 
 /// `slurry worker`.
 pub(crate) fn worker(a: RunnerArgs) -> Result<ExitCode> {
+    if a.workers == 0 {
+        anyhow::bail!("--workers 0: a worker process runs at least one job at a time");
+    }
     let config = runner_config(a)?;
     slurry::service::work_until_signal(config, |name, config| {
         eprintln!(
             "slurry {} worker {name} ({}; {} workers, {} solver threads)",
             env!("CARGO_PKG_VERSION"),
             describe_stores(config),
-            config.workers.max(1),
+            config.workers,
             config.threads
         );
     })?;

@@ -40,14 +40,14 @@ impl Console {
             return;
         }
         self.last = Some(now);
+        let eta = p.eta_s.map(|s| format!("  ETA {s:.0} s")).unwrap_or_default();
         let text = format!(
-            "step {}/{} ({:.1} %)  t = {:.4e} s  {:.0} MLUPS  ETA {:.0} s",
+            "step {}/{} ({:.1} %)  t = {:.4e} s  {:.0} MLUPS{eta}",
             frame.step,
             p.total,
             100.0 * p.fraction,
             frame.sim_time,
             p.mlups,
-            p.eta_s
         );
         if self.terminal {
             let filled = (p.fraction * 30.0).round() as usize;

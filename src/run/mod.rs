@@ -84,6 +84,10 @@ pub fn load(
     Ok(scenario::from_value(load_value(path, set)?, limits)?)
 }
 
+/// Wall time a loop runs before its rate gives a time still to go (0.5 s): the first steps
+/// include the set-up of caches and pools, and a rate over a few of them is noise.
+pub const ETA_AFTER_S: f64 = 0.5;
+
 /// How far a run has got, as progress displays and events report it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Progress {
@@ -97,8 +101,9 @@ pub struct Progress {
     pub elapsed_s: f64,
     /// Million lattice-cell updates per second so far.
     pub mlups: f64,
-    /// Wall time still to go at the rate so far [s].
-    pub eta_s: f64,
+    /// Wall time still to go at the rate so far [s]; `None` until the loop has run for
+    /// [`ETA_AFTER_S`] and taken a step, before which the rate says nothing yet.
+    pub eta_s: Option<f64>,
 }
 
 impl Progress {
@@ -119,7 +124,8 @@ impl Progress {
             fraction: step as f64 / total.max(1) as f64,
             elapsed_s,
             mlups: cells * rate / 1e6,
-            eta_s: total.saturating_sub(step) as f64 / rate.max(1e-9),
+            eta_s: (elapsed_s >= ETA_AFTER_S && step > first)
+                .then(|| total.saturating_sub(step) as f64 / rate),
         }
     }
 
@@ -510,5 +516,27 @@ impl<W: Watch> Observer for Observers<'_, W> {
             c.write(step, state, (self.watch.checkpoint_extra(), warned), copy_s)?;
         }
         Ok(Control::Continue)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_time_to_go_is_told_before_the_rate_means_something() {
+        let at =
+            |step, first, ms| Progress::resumed(step, first, 100, 1e6, Duration::from_millis(ms));
+        // At the start, and within the first half second, no estimate.
+        assert_eq!(at(0, 0, 0).eta_s, None);
+        assert_eq!(at(5, 0, 400).eta_s, None);
+        // A resumed loop that has taken no step of its own yet has no rate either.
+        assert_eq!(at(40, 40, 2000).eta_s, None);
+        // 10 steps in 1 s: 90 to go, 9 s; 1e6 cells × 10 steps/s = 10 MLUPS.
+        let p = at(10, 0, 1000);
+        assert_eq!(p.eta_s, Some(9.0));
+        assert!((p.mlups - 10.0).abs() < 1e-12);
+        // Resumed at 50, 10 steps of its own in 1 s: 40 to go, 4 s.
+        assert_eq!(at(60, 50, 1000).eta_s, Some(4.0));
     }
 }

@@ -161,14 +161,18 @@ async fn follow(
                 let v: Value = serde_json::from_str(&data).unwrap_or(Value::Null);
                 match kind.as_str() {
                     "progress" if !quiet => {
+                        // No ETA until the service can estimate one (`eta_s` null).
+                        let eta = v["eta_s"]
+                            .as_f64()
+                            .map(|s| format!("  ETA {s:.0} s"))
+                            .unwrap_or_default();
                         eprint!(
-                            "\r{:>3} %  step {}/{}  t = {:.4e} s  {:.0} MLUPS  ETA {:.0} s\x1b[K",
+                            "\r{:>3} %  step {}/{}  t = {:.4e} s  {:.0} MLUPS{eta}\x1b[K",
                             v["progress"],
                             v["step"],
                             v["steps"],
                             v["sim_time_s"].as_f64().unwrap_or(0.0),
                             v["mlups"].as_f64().unwrap_or(0.0),
-                            v["eta_s"].as_f64().unwrap_or(0.0)
                         );
                         let _ = std::io::stderr().flush();
                     }

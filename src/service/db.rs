@@ -391,34 +391,52 @@ pub fn open(url: &str) -> Result<Box<dyn JobStore>, DbError> {
 #[cfg(test)]
 pub(crate) mod conformance;
 
-/// What becomes of a running job whose lease ran out.
-pub(crate) enum Lapse {
-    /// Queued again, to resume.
-    Queue,
-    /// Ended with this status and message.
-    End(JobStatus, String),
-}
-
-/// The fate of a lapsed job interrupted `restarts` times before: dismissed if a user had
-/// asked to cancel it, failed once this interruption is more than `max_restarts`, else
-/// queued again.
-pub(crate) fn lapse(restarts: u32, cancelled: bool, max_restarts: u32) -> Lapse {
-    if cancelled {
-        Lapse::End(
-            JobStatus::Dismissed,
-            "cancelled; the process running it stopped before it could end it".into(),
-        )
-    } else if restarts + 1 > max_restarts {
-        Lapse::End(
-            JobStatus::Failed,
-            format!("interrupted: the process running it stopped, {} times", restarts + 1),
-        )
-    } else {
-        Lapse::Queue
+/// Settles the running jobs whose lease lapsed, `(id, restarts so far, cancel requested)`:
+/// each is dismissed if a user had asked to cancel it, failed once this interruption is more
+/// than `max_restarts`, else queued again. `apply(id, None)` queues a job again,
+/// `apply(id, Some((status, message)))` ends it; each says whether its conditional update
+/// still found the job lapsed (another process may have settled it first).
+pub(crate) fn settle_lapsed<E>(
+    lapsed: Vec<(String, u32, bool)>,
+    max_restarts: u32,
+    mut apply: impl FnMut(&str, Option<(JobStatus, &str)>) -> Result<bool, E>,
+) -> Result<Reclaimed, E> {
+    let mut out = Reclaimed::default();
+    for (id, restarts, cancelled) in lapsed {
+        let end = if cancelled {
+            Some((
+                JobStatus::Dismissed,
+                "cancelled; the process running it stopped before it could end it".to_string(),
+            ))
+        } else if restarts + 1 > max_restarts {
+            Some((
+                JobStatus::Failed,
+                format!("interrupted: the process running it stopped, {} times", restarts + 1),
+            ))
+        } else {
+            None
+        };
+        let done = apply(&id, end.as_ref().map(|(s, m)| (*s, m.as_str())))?;
+        match end {
+            _ if !done => {}
+            None => out.queued.push(id),
+            Some((JobStatus::Dismissed, _)) => out.dismissed.push(id),
+            Some(_) => out.failed.push(id),
+        }
     }
+    Ok(out)
 }
 
-/// Files a lapsed job that ended under its status.
-pub(crate) fn sort_ended(out: &mut Reclaimed, status: JobStatus, id: String) {
-    if status == JobStatus::Dismissed { out.dismissed.push(id) } else { out.failed.push(id) }
+impl Held {
+    /// The renewed jobs from `(id, cancel requested)` rows.
+    pub(crate) fn from_rows(rows: impl IntoIterator<Item = (String, bool)>) -> Self {
+        let mut held = Held::default();
+        for (id, cancelled) in rows {
+            if cancelled {
+                held.cancelled.push(id.clone());
+            }
+            held.jobs.push(id);
+        }
+        held
+    }
 }

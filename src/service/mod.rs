@@ -296,7 +296,7 @@ pub fn serve_until_signal(
     })
 }
 
-/// `slurry worker`: runs `config.workers` workers against the job store, with no HTTP, until
+/// `slurry worker`: runs `config.workers` workers (at least one) against the job store, with no HTTP, until
 /// SIGINT or SIGTERM; then stops claiming and lets running jobs end (or, with
 /// `cancel_on_shutdown`, stops them cleanly). `started` is told the worker's lease name.
 pub fn work_until_signal(
@@ -309,7 +309,7 @@ pub fn work_until_signal(
         .map_err(|e| ServiceError::Pool(e.to_string()))?;
     rt.block_on(async {
         let (jobs, _) = config.open_jobs().await?;
-        let workers = jobs.start_workers(config.workers.max(1));
+        let workers = jobs.start_workers(config.workers);
         started(jobs.worker_name(), &config);
         shutdown_signal().await;
         tracing::info!("stopping: no new jobs");

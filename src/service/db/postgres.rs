@@ -370,16 +370,13 @@ impl JobStore for PgStore {
         self.with(|c| {
             let mut tx = c.transaction()?;
             tx.execute(sql::RENEW, &[&worker, &lease_until_ms])?;
-            let mut held = Held::default();
-            for r in tx.query(sql::HELD, &[&worker])? {
-                let id: String = r.try_get(0)?;
-                if r.try_get::<_, bool>(1)? {
-                    held.cancelled.push(id.clone());
-                }
-                held.jobs.push(id);
-            }
+            let rows = tx
+                .query(sql::HELD, &[&worker])?
+                .iter()
+                .map(|r| Ok((r.try_get(0)?, r.try_get(1)?)))
+                .collect::<Result<Vec<(String, bool)>, postgres::Error>>()?;
             tx.commit()?;
-            Ok(held)
+            Ok(Held::from_rows(rows))
         })
     }
 
@@ -387,29 +384,24 @@ impl JobStore for PgStore {
         self.with(|c| {
             let mut tx = c.transaction()?;
             // Rows another process is reclaiming at this moment are skipped, not waited for.
-            let lapsed =
-                tx.query(&format!("{} FOR UPDATE SKIP LOCKED", sql::lapsed()), &[&now_ms])?;
-            let mut out = Reclaimed::default();
-            for r in lapsed {
-                let (id, restarts, cancelled): (String, i32, bool) =
-                    (r.try_get(0)?, r.try_get(1)?, r.try_get(2)?);
-                match super::lapse(restarts.max(0) as u32, cancelled, max_restarts) {
-                    super::Lapse::Queue => {
-                        if tx.execute(&sql::requeue(), &[&id, &now_ms, &now])? == 1 {
-                            out.queued.push(id);
-                        }
-                    }
-                    super::Lapse::End(status, message) => {
-                        let n = tx.execute(
-                            &sql::end_lapsed(),
-                            &[&id, &now_ms, &status.name(), &message, &now],
-                        )?;
-                        if n == 1 {
-                            super::sort_ended(&mut out, status, id);
-                        }
-                    }
-                }
-            }
+            let lapsed = tx
+                .query(&format!("{} FOR UPDATE SKIP LOCKED", sql::lapsed()), &[&now_ms])?
+                .iter()
+                .map(|r| {
+                    let restarts: i32 = r.try_get(1)?;
+                    Ok((r.try_get(0)?, restarts.max(0) as u32, r.try_get(2)?))
+                })
+                .collect::<Result<Vec<(String, u32, bool)>, postgres::Error>>()?;
+            let out = super::settle_lapsed(lapsed, max_restarts, |id, end| {
+                let n = match end {
+                    None => tx.execute(&sql::requeue(), &[&id, &now_ms, &now])?,
+                    Some((status, message)) => tx.execute(
+                        &sql::end_lapsed(),
+                        &[&id, &now_ms, &status.name(), &message, &now],
+                    )?,
+                };
+                Ok::<_, postgres::Error>(n == 1)
+            })?;
             tx.commit()?;
             Ok(out)
         })

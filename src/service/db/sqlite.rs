@@ -360,20 +360,12 @@ impl JobStore for SqliteStore {
         self.with(|c| {
             let tx = c.transaction()?;
             tx.execute(&q(sql::RENEW), params![worker, lease_until_ms])?;
-            let mut held = Held::default();
-            {
+            let rows: Vec<(String, bool)> = {
                 let mut st = tx.prepare(&q(sql::HELD))?;
-                let mut rows = st.query([worker])?;
-                while let Some(r) = rows.next()? {
-                    let id: String = r.get(0)?;
-                    if r.get::<_, bool>(1)? {
-                        held.cancelled.push(id.clone());
-                    }
-                    held.jobs.push(id);
-                }
-            }
+                st.query_map([worker], |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<Result<_, _>>()?
+            };
             tx.commit()?;
-            Ok(held)
+            Ok(Held::from_rows(rows))
         })
     }
 
@@ -385,25 +377,16 @@ impl JobStore for SqliteStore {
                 st.query_map([now_ms], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
                     .collect::<Result<_, _>>()?
             };
-            let mut out = Reclaimed::default();
-            for (id, restarts, cancelled) in lapsed {
-                match super::lapse(restarts, cancelled, max_restarts) {
-                    super::Lapse::Queue => {
-                        if tx.execute(&q(&sql::requeue()), params![id, now_ms, now])? == 1 {
-                            out.queued.push(id);
-                        }
-                    }
-                    super::Lapse::End(status, message) => {
-                        let n = tx.execute(
-                            &q(&sql::end_lapsed()),
-                            params![id, now_ms, status.name(), message, now],
-                        )?;
-                        if n == 1 {
-                            super::sort_ended(&mut out, status, id);
-                        }
-                    }
-                }
-            }
+            let out = super::settle_lapsed(lapsed, max_restarts, |id, end| {
+                let n = match end {
+                    None => tx.execute(&q(&sql::requeue()), params![id, now_ms, now])?,
+                    Some((status, message)) => tx.execute(
+                        &q(&sql::end_lapsed()),
+                        params![id, now_ms, status.name(), message, now],
+                    )?,
+                };
+                Ok::<_, rusqlite::Error>(n == 1)
+            })?;
             tx.commit()?;
             Ok(out)
         })
