@@ -130,6 +130,47 @@ pub struct LogEntry {
     pub message: String,
 }
 
+/// The `/log` line a recording starts with: the scene, its lattice, its coupling and what it
+/// will cost (cells × steps and the lattice's memory).
+pub fn start_line(v: &Validated) -> String {
+    let d = &v.derived;
+    let disks = match &v.particles {
+        None => "no disks".to_string(),
+        Some(p) => {
+            let method = if p.coupling.ibm().is_some() { "IBM" } else { "IMB" };
+            let fixed = p.disks.iter().filter(|d| d.fixed).count();
+            format!("{} disks ({fixed} fixed), coupled by {method}", p.disks.len())
+        }
+    };
+    format!(
+        "start: {}: {} × {} cells of {:.4e} m, {} steps of {:.4e} s ({:.4e} s), τ = {}, {} {}, {disks}; {:.3e} cell updates, {:.1} MiB of lattice",
+        v.file.name.as_deref().unwrap_or("scenario"),
+        d.nx,
+        d.ny,
+        d.h,
+        d.steps,
+        d.dt,
+        d.steps as f64 * d.dt,
+        d.tau,
+        d.collision,
+        d.precision,
+        d.cell_updates() as f64,
+        d.lattice_bytes as f64 / f64::from(1u32 << 20),
+    )
+}
+
+/// The `/log` line a recording ends with: how the run ended, its steps, wall time and speed.
+pub fn end_line(report: &RunReport, total_steps: u64) -> String {
+    format!(
+        "end: {} after {} of {total_steps} steps ({:.4e} s simulated) in {:.2} s of wall time, {:.1} MLUPS",
+        report.status.name(),
+        report.steps,
+        report.sim_time,
+        report.wall_time,
+        report.mlups,
+    )
+}
+
 /// Nanoseconds of simulated time after `step` steps of `dt` seconds.
 pub fn step_nanos(step: u64, dt: f64) -> u64 {
     (step as f64 * dt * 1e9).round() as u64
@@ -291,6 +332,7 @@ impl Recorder {
             }
             return Ok((rec, c.messages));
         }
+        rec.log(0, Level::Info, "run", start_line(v))?;
         for w in &v.warnings {
             let level = match w.severity {
                 Severity::Error => Level::Error,
@@ -402,6 +444,7 @@ impl Recorder {
     /// and footer, syncs the file and renames it to its final name, which it returns.
     pub fn finish(mut self, report: &RunReport) -> Result<PathBuf, OutputError> {
         let ns = step_nanos(report.steps, self.units.dt);
+        let end = end_line(report, self.total_steps);
         if let Some(reason) = report.status.reason() {
             let level = match report.status {
                 crate::coupling::RunStatus::Stopped => Level::Info,
@@ -420,6 +463,7 @@ impl Recorder {
             };
             self.log(ns, level, subsystem, reason)?;
         }
+        self.log(ns, Level::Info, "run", end)?;
         let mc = |p: &Path| {
             let p = p.to_path_buf();
             move |source| OutputError::Mcap { path: p, source }

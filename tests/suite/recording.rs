@@ -249,6 +249,23 @@ fn a_diverged_run_still_finishes_a_readable_file_that_says_why() {
     let err = logs.iter().find(|l| l.level == 4).expect("an error in /log");
     assert_eq!(err.name, "lbm");
     assert!(err.message.contains("step"), "{}", err.message);
+    // The log tells the story: the scene at the start, how and how fast it ended at the end.
+    let (first, last) = (logs.first().expect("first"), logs.last().expect("last"));
+    assert_eq!((first.level, first.name.as_str()), (2, "run"), "info");
+    let n = v.derived.nx.to_string();
+    assert!(
+        first.message.starts_with("start: ") && first.message.contains(&n),
+        "{}",
+        first.message
+    );
+    assert!(first.message.contains("cell updates"), "{}", first.message);
+    assert_eq!((last.level, last.name.as_str()), (2, "run"));
+    assert!(
+        last.message.starts_with(&format!("end: diverged after {} of", report.steps))
+            && last.message.contains("MLUPS"),
+        "{}",
+        last.message
+    );
     std::fs::remove_file(&path).expect("clean up");
 }
 
