@@ -24,12 +24,47 @@ fn pose(x: f64, y: f64, z: f64, angle: f64) -> Pose {
     }
 }
 
-const MOVING: Color = Color { r: 0.93, g: 0.55, b: 0.15, a: 1.0 };
-const FIXED: Color = Color { r: 0.55, g: 0.55, b: 0.6, a: 1.0 };
-const MARK: Color = Color { r: 0.1, g: 0.1, b: 0.1, a: 1.0 };
+// Colours readable on the viewers' dark and light themes and over the turbo colormap of the
+// fluid grid (blue → green → yellow → red): moving disks magenta, fixed ones neutral grey,
+// both inside a two-stroke outline, a dark core on a light halo, one of which stands out
+// whatever is behind it; walls the same two strokes, periodic sides a dashed mid grey.
+const MOVING: Color = Color { r: 0.85, g: 0.25, b: 0.85, a: 1.0 };
+const FIXED: Color = Color { r: 0.62, g: 0.62, b: 0.62, a: 1.0 };
+const MARK: Color = Color { r: 0.05, g: 0.05, b: 0.05, a: 1.0 };
 const ARROW: Color = Color { r: 0.2, g: 0.4, b: 0.95, a: 1.0 };
-const WALL: Color = Color { r: 0.0, g: 0.0, b: 0.0, a: 1.0 };
-const PERIODIC: Color = Color { r: 0.6, g: 0.6, b: 0.6, a: 0.6 };
+const CORE: Color = Color { r: 0.0, g: 0.0, b: 0.0, a: 1.0 };
+const HALO: Color = Color { r: 1.0, g: 1.0, b: 1.0, a: 1.0 };
+const PERIODIC: Color = Color { r: 0.5, g: 0.5, b: 0.5, a: 1.0 };
+
+/// Points of a circle of radius `r` about the origin at height `z` (48 of them, a loop).
+fn circle(r: f64, z: f64) -> Vec<Point3> {
+    (0..48)
+        .map(|k| {
+            let a = std::f64::consts::TAU * f64::from(k) / 48.0;
+            Point3 { x: r * a.cos(), y: r * a.sin(), z }
+        })
+        .collect()
+}
+
+/// A two-stroke line: a light halo `2 w` wide under a dark core `w` wide.
+fn outlined(
+    kind: line_primitive::Type,
+    pose: Pose,
+    points: Vec<Point3>,
+    w: f64,
+) -> [LinePrimitive; 2] {
+    let stroke = |thickness, color| LinePrimitive {
+        r#type: kind as i32,
+        pose: Some(pose),
+        thickness,
+        scale_invariant: false,
+        points: points.clone(),
+        color: Some(color),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    };
+    [stroke(2.0 * w, HALO), stroke(w, CORE)]
+}
 
 /// One disk to draw.
 #[derive(Clone, Copy, Debug)]
@@ -59,6 +94,12 @@ fn disk_primitives(d: &DiskView, color: Color, e: &mut SceneEntity, arrow_len: f
         top_scale: 1.0,
         color: Some(color),
     });
+    e.lines.extend(outlined(
+        line_primitive::Type::LineLoop,
+        pose(x, y, 0.0, d.angle),
+        circle(r, thick),
+        0.08 * r,
+    ));
     e.lines.push(LinePrimitive {
         r#type: line_primitive::Type::LineList as i32,
         pose: Some(pose(x, y, 0.0, d.angle)),
@@ -123,8 +164,8 @@ pub struct DomainView<'a> {
     pub fixed: &'a [DiskView],
 }
 
-/// `/scene/domain`: the domain outline (solid sides black, periodic sides grey) and the fixed
-/// disks, published once at t = 0 with an unlimited lifetime.
+/// `/scene/domain`: the domain outline (solid sides a black core on a white halo, periodic
+/// sides dashed grey) and the fixed disks, published once at t = 0 with an unlimited lifetime.
 pub fn domain_update(d: &DomainView<'_>) -> SceneUpdate {
     let (w, h) = (d.width, d.height);
     let corners = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]];
@@ -148,16 +189,37 @@ pub fn domain_update(d: &DomainView<'_>) -> SceneUpdate {
         if points.is_empty() {
             continue;
         }
-        outline.lines.push(LinePrimitive {
-            r#type: line_primitive::Type::LineList as i32,
-            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
-            thickness: if solid { 2.0 * d.spacing } else { d.spacing },
-            scale_invariant: false,
-            points,
-            color: Some(if solid { WALL } else { PERIODIC }),
-            colors: Vec::new(),
-            indices: Vec::new(),
-        });
+        if solid {
+            let origin = pose(0.0, 0.0, 0.0, 0.0);
+            let w = 1.5 * d.spacing;
+            outline.lines.extend(outlined(line_primitive::Type::LineList, origin, points, w));
+        } else {
+            // Dashed: each side cut into 20 dashes.
+            let dashes = points
+                .chunks(2)
+                .flat_map(|ab| {
+                    let (a, b) = (ab[0], ab[1]);
+                    (0..20).flat_map(move |k| {
+                        let at = |t: f64| Point3 {
+                            x: a.x + t * (b.x - a.x),
+                            y: a.y + t * (b.y - a.y),
+                            z: 0.0,
+                        };
+                        [at(f64::from(k) / 20.0), at((f64::from(k) + 0.5) / 20.0)]
+                    })
+                })
+                .collect();
+            outline.lines.push(LinePrimitive {
+                r#type: line_primitive::Type::LineList as i32,
+                pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+                thickness: d.spacing,
+                scale_invariant: false,
+                points: dashes,
+                color: Some(PERIODIC),
+                colors: Vec::new(),
+                indices: Vec::new(),
+            });
+        }
     }
     let mut entities = vec![outline];
     if !d.fixed.is_empty() {
@@ -275,9 +337,68 @@ mod tests {
         };
         let u = domain_update(&d);
         let lines = &u.entities[0].lines;
-        assert_eq!(lines.len(), 2);
-        assert_eq!(lines[0].points.len(), 4); // bottom and top
-        assert_eq!(lines[1].points.len(), 4); // left and right
+        // Walls (bottom and top): halo and core; periodic sides (left and right): 20 dashes each.
+        assert_eq!(lines.len(), 3);
+        assert_eq!((lines[0].points.len(), lines[1].points.len()), (4, 4));
+        assert_eq!(lines[2].points.len(), 2 * 2 * 20);
+    }
+
+    /// WCAG 2 relative luminance of a colour.
+    fn luminance(c: &Color) -> f64 {
+        let lin = |v: f64| if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) };
+        0.2126 * lin(c.r) + 0.7152 * lin(c.g) + 0.0722 * lin(c.b)
+    }
+
+    /// WCAG 2 contrast ratio of two luminances.
+    fn contrast(a: f64, b: f64) -> f64 {
+        (a.max(b) + 0.05) / (a.min(b) + 0.05)
+    }
+
+    #[test]
+    fn outlines_stand_out_on_dark_and_light_themes_and_moving_disks_differ_from_fixed() {
+        // The viewers' dark and light 3D backgrounds, and turbo's ends and middle.
+        let behind = [
+            0.08,
+            0.93,
+            luminance(&Color { r: 0.19, g: 0.07, b: 0.23, a: 1.0 }),
+            luminance(&Color { r: 0.64, g: 0.99, b: 0.24, a: 1.0 }),
+            luminance(&Color { r: 0.48, g: 0.02, b: 0.01, a: 1.0 }),
+        ];
+        let best = |lines: &[LinePrimitive], bg: f64| {
+            lines
+                .iter()
+                .filter_map(|l| l.color.as_ref())
+                .map(|c| contrast(luminance(c), bg))
+                .fold(0.0, f64::max)
+        };
+        let disk = DiskView { id: 0, position: [0.0; 2], radius: 1.0, angle: 0.0, force: None };
+        let moving = particles_update(0, &[disk]);
+        let d =
+            DomainView { width: 1.0, height: 1.0, spacing: 0.01, solid: [true; 4], fixed: &[disk] };
+        let domain = domain_update(&d);
+        for (what, lines) in [
+            ("moving disk", &moving.entities[0].lines),
+            ("walls", &domain.entities[0].lines),
+            ("fixed disk", &domain.entities[1].lines),
+        ] {
+            for bg in behind {
+                // WCAG's 3:1 for graphical objects (success criterion 1.4.11).
+                assert!(best(lines, bg) >= 3.0, "{what} on luminance {bg}: {}", best(lines, bg));
+            }
+        }
+        let fill = |u: &SceneUpdate, k: usize| u.entities[k].cylinders[0].color.expect("fill");
+        let (m, f) = (fill(&moving, 0), fill(&domain, 1));
+        assert!(
+            contrast(luminance(&m), luminance(&f)) > 1.2
+                || (m.r - f.r).abs() + (m.g - f.g).abs() > 0.5,
+            "moving {m:?}, fixed {f:?}"
+        );
+        assert!(
+            domain.entities[1]
+                .lines
+                .iter()
+                .any(|l| l.r#type == line_primitive::Type::LineLoop as i32)
+        );
     }
 
     #[test]
