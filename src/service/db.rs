@@ -201,6 +201,19 @@ pub struct EventRow {
     pub data: String,
 }
 
+/// How a job ended, as the worker that ran it records it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ending<'a> {
+    /// `successful`, `failed` or `dismissed`.
+    pub status: JobStatus,
+    /// Why, in a sentence.
+    pub message: &'a str,
+    /// Steps done, percent.
+    pub progress: u8,
+    /// The run summary (JSON), if the run got that far.
+    pub summary: Option<&'a str>,
+}
+
 /// What a worker process holds, as its heartbeat found it.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Held {
@@ -330,19 +343,9 @@ pub trait JobStore: Send + Sync {
     /// Records progress of a running job.
     fn progress(&self, id: &str, progress: u8, now: &str) -> Result<(), DbError>;
 
-    /// Ends a job `worker` runs with `status`, its message and summary; false (and nothing
-    /// written) if `worker` no longer holds it.
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        &self,
-        id: &str,
-        worker: &str,
-        status: JobStatus,
-        message: &str,
-        progress: u8,
-        summary: Option<&str>,
-        now: &str,
-    ) -> Result<bool, DbError>;
+    /// Ends a job `worker` runs as `end` says; false (and nothing written) if `worker` no
+    /// longer holds it.
+    fn finish(&self, id: &str, worker: &str, end: &Ending<'_>, now: &str) -> Result<bool, DbError>;
 
     /// Dismisses a queued job; false if it was no longer queued.
     fn dismiss_queued(&self, id: &str, now: &str) -> Result<bool, DbError>;

@@ -25,7 +25,9 @@ use crate::output::recorder::rfc3339;
 use crate::output::{LogEntry, RecorderInfo};
 use crate::run::{Pipeline, Progress, RunError, Watch};
 use crate::scenario::{self, Validated, ValidationLimits};
-use crate::service::db::{self, DbError, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed};
+use crate::service::db::{
+    self, DbError, Ending, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed,
+};
 
 /// A job's checkpoint file, in its directory.
 const CHECKPOINT: &str = "run.checkpoint";
@@ -45,6 +47,8 @@ pub const CLAIM_POLL: Duration = Duration::from_millis(500);
 /// A job this process runs.
 struct Live {
     cancel: Arc<AtomicBool>,
+    /// When this process had claimed it (its claim committed before).
+    claimed: Instant,
     progress: u8,
     /// The job's latest speed [MLUPS].
     mlups: f64,
@@ -500,10 +504,14 @@ impl Jobs {
     fn keep(&self) {
         loop {
             let lease_ms = i64::try_from(self.lease.as_millis()).unwrap_or(i64::MAX);
+            let beat = Instant::now();
             match self.db.heartbeat(&self.worker, now_ms().saturating_add(lease_ms)) {
                 Ok(held) => {
                     for (id, l) in self.lock_live().iter() {
-                        if held.cancelled.contains(id) || !held.jobs.contains(id) {
+                        // A job claimed after the heartbeat began may be missing from what it
+                        // read: only one claimed before can be known lost.
+                        let lost = l.claimed < beat && !held.jobs.contains(id);
+                        if held.cancelled.contains(id) || lost {
                             // Cancelled by a user, or no longer ours (a lapsed lease another
                             // process reclaimed): stop it.
                             l.cancel.store(true, Ordering::SeqCst);
@@ -594,7 +602,12 @@ impl Jobs {
         let cancel = Arc::new(AtomicBool::new(false));
         self.lock_live().insert(
             id.clone(),
-            Live { cancel: Arc::clone(&cancel), progress: row.progress, mlups: 0.0 },
+            Live {
+                cancel: Arc::clone(&cancel),
+                claimed: Instant::now(),
+                progress: row.progress,
+                mlups: 0.0,
+            },
         );
         let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(&row, cancel)));
         let failure = match ran {
@@ -607,8 +620,8 @@ impl Jobs {
         if let Some(e) = failure {
             tracing::error!(job = %id, error = %e, "job failed in the service");
             let msg = "internal error (see the service log)";
-            match self.db.finish(&id, &self.worker, JobStatus::Failed, msg, progress, None, &now())
-            {
+            let end = Ending { status: JobStatus::Failed, message: msg, progress, summary: None };
+            match self.db.finish(&id, &self.worker, &end, &now()) {
                 Ok(true) => {
                     self.emit(&id, "status", json!({"status": "failed", "message": msg}));
                     self.emit(&id, "done", json!({"status": "failed", "message": msg}));
@@ -705,7 +718,8 @@ impl Jobs {
         if let Some(l) = self.lock_live().get_mut(id) {
             l.progress = progress;
         }
-        if !self.db.finish(id, &self.worker, status, &message, progress, Some(&summary), &now())? {
+        let end = Ending { status, message: &message, progress, summary: Some(&summary) };
+        if !self.db.finish(id, &self.worker, &end, &now())? {
             tracing::warn!(job = %id, "the job's lease was taken over while it ran: its end is not recorded here");
             return Ok(());
         }

@@ -23,6 +23,11 @@ pub(crate) fn job(id: &str) -> JobRow {
     }
 }
 
+/// An end of `status` with `message`, all steps done, with `summary`.
+fn end<'a>(status: JobStatus, message: &'a str, summary: Option<&'a str>) -> Ending<'a> {
+    Ending { status, message, progress: 100, summary }
+}
+
 /// Queue, leases, reclaiming, listing, quotas' sums, retention, tokens, keys and events.
 pub(crate) fn run(db: &dyn JobStore) {
     for id in ["a", "b", "c"] {
@@ -33,13 +38,13 @@ pub(crate) fn run(db: &dyn JobStore) {
     assert_eq!((a.id.as_str(), a.status, a.message.as_str()), ("a", JobStatus::Running, "running"));
     let b = db.claim("w2", "t1", 1_000).expect("claim").expect("b queued");
     assert_eq!(b.id, "b");
-    assert!(!db.finish("b", "w1", JobStatus::Successful, "x", 100, None, "t2").expect("not w1's"));
+    assert!(!db.finish("b", "w1", &end(JobStatus::Successful, "x", None), "t2").expect("not w1's"));
     assert!(
-        db.finish("b", "w2", JobStatus::Successful, "completed", 100, Some("{}"), "t2")
+        db.finish("b", "w2", &end(JobStatus::Successful, "completed", Some("{}")), "t2")
             .expect("end")
     );
     assert!(
-        !db.finish("b", "w2", JobStatus::Failed, "again", 100, None, "t2").expect("ended once")
+        !db.finish("b", "w2", &end(JobStatus::Failed, "again", None), "t2").expect("ended once")
     );
     let b = db.get("b").expect("get").expect("b");
     assert_eq!(
@@ -86,7 +91,7 @@ pub(crate) fn run(db: &dyn JobStore) {
     let c = db.get("c").expect("get").expect("c");
     assert_eq!(c.status, JobStatus::Failed);
     assert!(c.message.starts_with("interrupted") && c.message.contains("4 times"), "{}", c.message);
-    assert!(!db.finish("c", "w3", JobStatus::Successful, "late", 100, None, "t6").expect("lost"));
+    assert!(!db.finish("c", "w3", &end(JobStatus::Successful, "late", None), "t6").expect("lost"));
     assert!(db.dismiss_queued("b0", "t5").expect("dismiss"));
     // A worker that lost its lease no longer holds the job.
     assert_eq!(db.heartbeat("w3", at + 5_000).expect("beat"), Held::default());

@@ -13,8 +13,8 @@ use postgres::{Client, NoTls};
 
 use super::sql;
 use super::{
-    DbError, EventRow, Held, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed, SweepRow,
-    TokenRow,
+    DbError, Ending, EventRow, Held, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed,
+    SweepRow, TokenRow,
 };
 
 /// Idle connections kept for reuse (8).
@@ -419,18 +419,10 @@ impl JobStore for PgStore {
         self.execute(sql::PROGRESS, &[&id, &i32::from(progress), &now]).map(|_| ())
     }
 
-    fn finish(
-        &self,
-        id: &str,
-        worker: &str,
-        status: JobStatus,
-        message: &str,
-        progress: u8,
-        summary: Option<&str>,
-        now: &str,
-    ) -> Result<bool, DbError> {
+    fn finish(&self, id: &str, worker: &str, end: &Ending<'_>, now: &str) -> Result<bool, DbError> {
+        let progress = i32::from(end.progress);
         let p: [Param<'_>; 7] =
-            [&id, &worker, &status.name(), &message, &i32::from(progress), &summary, &now];
+            [&id, &worker, &end.status.name(), &end.message, &progress, &end.summary, &now];
         Ok(self.execute(sql::FINISH, &p)? == 1)
     }
 

@@ -9,8 +9,8 @@ use rusqlite::{Connection, OptionalExtension, params};
 
 use super::sql;
 use super::{
-    DbError, EventRow, Held, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed, SweepRow,
-    TokenRow,
+    DbError, Ending, EventRow, Held, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed,
+    SweepRow, TokenRow,
 };
 
 /// Job state in one SQLite file (the default, `./slurry-data/jobs.sqlite`).
@@ -404,21 +404,10 @@ impl JobStore for SqliteStore {
         self.execute(sql::PROGRESS, params![id, progress, now]).map(|_| ())
     }
 
-    fn finish(
-        &self,
-        id: &str,
-        worker: &str,
-        status: JobStatus,
-        message: &str,
-        progress: u8,
-        summary: Option<&str>,
-        now: &str,
-    ) -> Result<bool, DbError> {
-        let n = self.execute(
-            sql::FINISH,
-            params![id, worker, status.name(), message, progress, summary, now],
-        )?;
-        Ok(n == 1)
+    fn finish(&self, id: &str, worker: &str, end: &Ending<'_>, now: &str) -> Result<bool, DbError> {
+        let Ending { status, message, progress, summary } = *end;
+        let p = params![id, worker, status.name(), message, progress, summary, now];
+        Ok(self.execute(sql::FINISH, p)? == 1)
     }
 
     fn dismiss_queued(&self, id: &str, now: &str) -> Result<bool, DbError> {
