@@ -24,12 +24,15 @@ print(json.dumps(s))
 EOF
 )
 PIDS=()
+DB=
 cleanup() { for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; wait "$p" 2>/dev/null || true; done; }
-trap cleanup EXIT
+# On any exit, also the database of the count under way.
+trap 'cleanup; [ -z "$DB" ] || psql "$PG" -qc "DROP DATABASE IF EXISTS $DB WITH (FORCE)" >/dev/null' EXIT
 printf '| workers | jobs | seconds | jobs per minute |\n|---|---|---|---|\n'
 for n in 1 2 3; do
   db=slurry_cluster_$$_$n
   psql "$PG" -qc "CREATE DATABASE $db" >/dev/null
+  DB=$db
   url="${PG%/*}/$db"
   dir=$(mktemp -d)
   "$BIN" serve --addr 127.0.0.1:$PORT --workers 0 --no-auth --queue-limit 1000 \
@@ -57,5 +60,6 @@ for n in 1 2 3; do
   PIDS=()
   sleep 0.5
   psql "$PG" -qc "DROP DATABASE $db WITH (FORCE)" >/dev/null
+  DB=
   rm -rf "$dir"
 done
