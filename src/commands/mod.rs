@@ -345,14 +345,10 @@ fn seconds(flag: &str, s: f64) -> Result<std::time::Duration> {
 pub(crate) fn token(t: crate::TokenCommand) -> Result<ExitCode> {
     use slurry::service::auth::{Keyring, Scope};
     use slurry::service::db::JobStore;
+    // (The store makes the data dir if it is new.)
     let open = |d: &DbArgs| -> Result<Box<dyn JobStore>> {
-        let url = match &d.database {
-            Some(u) => u.clone(),
-            None => {
-                std::fs::create_dir_all(&d.data_dir)?;
-                format!("sqlite://{}", d.data_dir.join("jobs.sqlite").display())
-            }
-        };
+        let url =
+            d.database.clone().unwrap_or_else(|| slurry::service::db::default_url(&d.data_dir));
         Ok(slurry::service::db::open(&url)?)
     };
     match t {

@@ -365,6 +365,12 @@ pub trait JobStore: Send + Sync {
     fn prune_progress(&self, id: &str) -> Result<(), DbError>;
 }
 
+/// The URL of the embedded store of data dir `dir` (`sqlite://DIR/jobs.sqlite`), the
+/// default of every process and command that takes `--database`.
+pub fn default_url(dir: &std::path::Path) -> String {
+    format!("sqlite://{}", dir.join("jobs.sqlite").display())
+}
+
 /// Opens the store `url` names: `sqlite://PATH` (a relative or, with a third slash, an
 /// absolute path) or `postgres://…` / `postgresql://…` (libpq's URL form), running its
 /// migrations.

@@ -503,9 +503,8 @@ impl Jobs {
     /// (or ends) jobs whose lease lapsed. Ends once the process stops and runs nothing.
     fn keep(&self) {
         loop {
-            let lease_ms = i64::try_from(self.lease.as_millis()).unwrap_or(i64::MAX);
             let beat = Instant::now();
-            match self.db.heartbeat(&self.worker, now_ms().saturating_add(lease_ms)) {
+            match self.db.heartbeat(&self.worker, self.lease_until()) {
                 Ok(held) => {
                     for (id, l) in self.lock_live().iter() {
                         // A job claimed after the heartbeat began may be missing from what it
@@ -527,9 +526,25 @@ impl Jobs {
             if self.stopping.load(Ordering::SeqCst) && self.lock_live().is_empty() {
                 return;
             }
-            let (count, cv) = &self.wake;
-            let g = count.lock().unwrap_or_else(|p| p.into_inner());
-            let _ = cv.wait_timeout(g, HEARTBEAT);
+            self.nap(HEARTBEAT, None);
+        }
+    }
+
+    /// The end of a lease taken or renewed now [Unix ms].
+    fn lease_until(&self) -> i64 {
+        let lease_ms = i64::try_from(self.lease.as_millis()).unwrap_or(i64::MAX);
+        now_ms().saturating_add(lease_ms)
+    }
+
+    /// Waits up to `timeout` for [`Jobs::wake_workers`]; with `seen`, a wake that came after
+    /// the count `seen` was read (and before this wait) ends it at once.
+    fn nap(&self, timeout: Duration, seen: Option<u64>) {
+        let (count, cv) = &self.wake;
+        let g = count.lock().unwrap_or_else(|p| p.into_inner());
+        // (The guard is given back and dropped at once: nothing is read under it.)
+        match seen {
+            Some(s) => drop(cv.wait_timeout_while(g, timeout, |n| *n == s)),
+            None => drop(cv.wait_timeout(g, timeout)),
         }
     }
 
@@ -578,19 +593,12 @@ impl Jobs {
                 return;
             }
             let seen = *self.wake.0.lock().unwrap_or_else(|p| p.into_inner());
-            let lease_ms = i64::try_from(self.lease.as_millis()).unwrap_or(i64::MAX);
-            match self.db.claim(&self.worker, &now(), now_ms().saturating_add(lease_ms)) {
+            match self.db.claim(&self.worker, &now(), self.lease_until()) {
                 Ok(Some(row)) => self.run_claimed(row),
-                Ok(None) => {
-                    let (count, cv) = &self.wake;
-                    let g = count.lock().unwrap_or_else(|p| p.into_inner());
-                    let _ = cv.wait_timeout_while(g, CLAIM_POLL, |g| *g == seen);
-                }
+                Ok(None) => self.nap(CLAIM_POLL, Some(seen)),
                 Err(e) => {
                     tracing::error!(error = %e, "claiming a job");
-                    let (count, cv) = &self.wake;
-                    let g = count.lock().unwrap_or_else(|p| p.into_inner());
-                    let _ = cv.wait_timeout(g, HEARTBEAT);
+                    self.nap(HEARTBEAT, None);
                 }
             }
         }

@@ -111,9 +111,7 @@ impl ServiceConfig {
     /// Where job state and files are kept.
     pub fn stores(&self) -> jobs::Stores {
         jobs::Stores {
-            database: self.database.clone().unwrap_or_else(|| {
-                format!("sqlite://{}", self.data_dir.join("jobs.sqlite").display())
-            }),
+            database: self.database.clone().unwrap_or_else(|| db::default_url(&self.data_dir)),
             artifacts: self.artifacts.clone().unwrap_or_else(|| self.data_dir.join("jobs")),
             lease: self.lease,
         }
