@@ -743,7 +743,7 @@
     "/v1/jobs/{id}/artifacts/{name}": {
       "get": {
         "operationId": "getArtifact",
-        "summary": "run.mcap (application/vnd.mcap) or summary.json, once the job has ended. Range requests (single range) get 206; never compressed.",
+        "summary": "run.mcap (application/vnd.mcap), layout.json (a Lichtblick/Foxglove layout made for the scene) or summary.json, once the job has ended. Range requests (single range) get 206; never compressed.",
         "parameters": [
           {
             "name": "id",
@@ -763,6 +763,7 @@
               "type": "string",
               "enum": [
                 "run.mcap",
+                "layout.json",
                 "summary.json"
               ]
             }
@@ -803,7 +804,7 @@
             }
           },
           "206": {
-            "description": "The requested range, with Content-Range (run.mcap only: summary.json is always sent whole, Accept-Ranges: none).",
+            "description": "The requested range, with Content-Range (run.mcap only: summary.json and layout.json are always sent whole, Accept-Ranges: none).",
             "content": {
               "application/vnd.mcap": {
                 "schema": {
@@ -874,6 +875,7 @@
               "type": "string",
               "enum": [
                 "run.mcap",
+                "layout.json",
                 "summary.json"
               ]
             }
@@ -1508,7 +1510,7 @@
               "object",
               "null"
             ],
-            "description": "Deep links that open run.mcap in Foxglove or Lichtblick (ds=remote-file)."
+            "description": "Deep links that open run.mcap in Foxglove or Lichtblick (ds=remote-file; Lichtblick 1.28 or later also applies the layout, layoutUrl=), the recording's and the layout's URLs (url, layout) and how to load the layout by hand (layoutHelp)."
           },
           "summary": {
             "type": [

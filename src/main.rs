@@ -166,6 +166,10 @@ struct RunOptions {
     /// Record nothing (no MCAP file).
     #[arg(long, conflicts_with = "out")]
     no_record: bool,
+    /// Write no viewer layout (by default NAME.layout.json beside NAME.mcap: a Lichtblick or
+    /// Foxglove layout made for the scene; import it in the viewer's Layouts menu).
+    #[arg(long, conflicts_with = "no_record")]
+    no_layout: bool,
     /// Write the run summary (JSON) here.
     #[arg(long)]
     summary: Option<PathBuf>,
@@ -307,7 +311,9 @@ struct RunnerArgs {
     #[arg(long, env = "SLURRY_DATABASE", value_name = "URL")]
     database: Option<String>,
     /// The job files: file:///DIR or DIR (default DATA_DIR/jobs), the same directory for
-    /// every process of one service.
+    /// every process of one service, or an S3-compatible bucket, s3://BUCKET/PREFIX (endpoint,
+    /// region and credentials from the AWS_* environment; DATA_DIR/jobs is then the scratch
+    /// directory of the jobs this process runs).
     #[arg(long, value_name = "URL")]
     artifacts: Option<String>,
     /// Jobs run at once by this process (0: none, an API process only).

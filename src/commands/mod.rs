@@ -139,7 +139,8 @@ fn execute(
     let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     if !no_record {
         let path = out.clone().unwrap_or_else(|| PathBuf::from(format!("{stem}.mcap")));
-        pipeline = pipeline.record(path, RecorderInfo::default());
+        let info = RecorderInfo { no_layout: opts.no_layout, ..RecorderInfo::default() };
+        pipeline = pipeline.record(path, info);
         client::stop_on_interrupt(std::sync::Arc::clone(&interrupted));
     }
     use std::io::IsTerminal;
@@ -216,16 +217,21 @@ pub(crate) fn recover(file: &Path, out: Option<PathBuf>) -> Result<ExitCode> {
 /// `slurry serve`.
 /// The service configuration of `serve` and `worker` flags (the rest default).
 fn runner_config(r: RunnerArgs) -> Result<ServiceConfig> {
+    let mut objects = None;
     let artifacts = match r.artifacts {
         None => None,
-        Some(u) if u.starts_with("s3://") => anyhow::bail!(
-            "--artifacts {u}: this build keeps job files in a directory (file:///DIR or DIR), shared by every process"
-        ),
+        Some(u) if u.starts_with("s3://") => {
+            // Checked now, so a bad URL stops the process before it binds or claims.
+            slurry::service::objects::parse_url(&u)
+                .map_err(|reason| anyhow::anyhow!("--artifacts {u}: {reason}"))?;
+            objects = Some(u);
+            None
+        }
         Some(u) => match u.strip_prefix("file://") {
             Some(p) if p.starts_with('/') => Some(PathBuf::from(p)),
             Some(_) => anyhow::bail!("--artifacts {u}: file:///ABSOLUTE/DIR (three slashes)"),
             None if u.contains("://") => {
-                anyhow::bail!("--artifacts {u}: file:///DIR or a directory")
+                anyhow::bail!("--artifacts {u}: file:///DIR, a directory or s3://BUCKET/PREFIX")
             }
             None => Some(PathBuf::from(u)),
         },
@@ -234,6 +240,7 @@ fn runner_config(r: RunnerArgs) -> Result<ServiceConfig> {
         data_dir: r.data_dir,
         database: r.database,
         artifacts,
+        objects,
         lease: seconds("--lease-s", r.lease_s)?,
         workers: r.workers,
         threads: r
@@ -260,7 +267,10 @@ fn describe_stores(config: &ServiceConfig) -> String {
         }
         _ => s.database.clone(),
     };
-    format!("jobs in {db}, files in {}", s.artifacts.display())
+    match &s.objects {
+        Some(url) => format!("jobs in {db}, files in {url} (scratch {})", s.artifacts.display()),
+        None => format!("jobs in {db}, files in {}", s.artifacts.display()),
+    }
 }
 
 /// `slurry serve`.

@@ -5,6 +5,7 @@
 
 pub mod checkpoint;
 pub mod fields;
+pub mod layout;
 pub mod messages;
 pub mod recorder;
 pub mod recover;

@@ -85,6 +85,9 @@ pub enum OutputError {
 pub struct RecorderInfo {
     /// Key–value pairs added to the `scenario` metadata record.
     pub extra: Vec<(String, String)>,
+    /// Write no viewer layout beside the recording (default false: `NAME.layout.json` is
+    /// written with `NAME.mcap`, see [`crate::output::layout`]).
+    pub no_layout: bool,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -115,6 +118,16 @@ pub struct Recorder {
     run_warnings: RunWarnings,
     buf: Vec<u8>,
     logged: Vec<LogEntry>,
+    /// The scene for the layout written at the end (`None`: no layout).
+    layout: Option<crate::output::layout::LayoutScene>,
+    /// Smallest and largest value of the first field in the grids written.
+    first_field: Option<[f32; 2]>,
+}
+
+/// `NAME.layout.json` beside the recording `NAME.mcap` (or `NAME` + `.layout.json`).
+pub fn layout_path(recording: &Path) -> PathBuf {
+    let s = recording.to_string_lossy();
+    PathBuf::from(format!("{}.layout.json", s.strip_suffix(".mcap").unwrap_or(&s)))
 }
 
 /// A message written to `/log`, kept for other consumers (the service's event stream).
@@ -320,6 +333,8 @@ impl Recorder {
             run_warnings: RunWarnings::default(),
             buf: Vec::with_capacity(4096),
             logged: Vec::new(),
+            layout: (!info.no_layout).then(|| crate::output::layout::LayoutScene::of(v)),
+            first_field: None,
         };
         if let Some(c) = &copied {
             // The earlier messages are in the new file: it takes the earlier one's place.
@@ -483,6 +498,15 @@ impl Recorder {
             .map_err(io(&self.partial))?;
         file.sync_all().map_err(io(&self.partial))?;
         drop(file);
+        if let Some(scene) = &self.layout {
+            let l = crate::output::layout::layout(scene, self.first_field);
+            let path = layout_path(&self.target);
+            let text = serde_json::to_vec_pretty(&l).map_err(|e| OutputError::Encode {
+                channel: "layout.json",
+                message: e.to_string(),
+            })?;
+            std::fs::write(&path, text).map_err(io(&path))?;
+        }
         std::fs::rename(&self.partial, &self.target).map_err(io(&self.target))?;
         Ok(self.target)
     }
@@ -563,6 +587,14 @@ impl Recorder {
         self.writer
             .flush()
             .map_err(|source| OutputError::Mcap { path: self.partial.clone(), source })
+    }
+    /// The length of the partial file once [`Recorder::flush`] has closed the chunk [bytes]:
+    /// what a copy of the file may take (past it, the writer patches a chunk's header in
+    /// place when it closes that chunk).
+    pub fn flushed_len(&self) -> Result<u64, OutputError> {
+        std::fs::metadata(&self.partial)
+            .map(|m| m.len())
+            .map_err(|source| OutputError::Io { path: self.partial.clone(), source })
     }
 }
 
@@ -671,6 +703,18 @@ impl Observer for Recorder {
                 shapes.as_ref().map(|(c, r)| DiskShapes { centre: c, radius: r }),
             );
             let names: Vec<&str> = self.plan.fields.iter().map(|f| f.name()).collect();
+            let first = data
+                .chunks_exact(4 * names.len().max(1))
+                .filter_map(|c| c.get(..4))
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .filter(|v| v.is_finite())
+                .fold(None, |r: Option<[f32; 2]>, v| {
+                    Some(r.map_or([v, v], |[lo, hi]| [lo.min(v), hi.max(v)]))
+                });
+            if let Some([lo, hi]) = first {
+                let [a, b] = self.first_field.unwrap_or([lo, hi]);
+                self.first_field = Some([a.min(lo), b.max(hi)]);
+            }
             let g = scene::grid(ns, &names, cols, h, stride, data);
             self.write_proto(id, ns, &g, topic::FLUID_GRID)?;
         }

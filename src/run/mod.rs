@@ -241,8 +241,15 @@ pub struct Pipeline<'v> {
     trace: Option<(PathBuf, Traced)>,
     every_step_if_moving: bool,
     checkpoint: Option<(PathBuf, CheckpointPlan)>,
+    after_checkpoint: Option<AfterCheckpoint>,
     resume: Option<(PathBuf, Checkpoint)>,
 }
+
+/// Called with the step of each checkpoint and the length of the partial recording at it
+/// (`None` without a recording) once the checkpoint file is written and synced, on the thread
+/// that wrote it (the time loop goes on meanwhile; the next checkpoint waits for it). The
+/// recording's bytes up to that length are final; past it, the writer may still patch them.
+pub type AfterCheckpoint = std::sync::Arc<dyn Fn(u64, Option<u64>) + Send + Sync>;
 
 impl<'v> Pipeline<'v> {
     /// A run of `v` that records nothing, observed every `output.every` steps.
@@ -253,8 +260,15 @@ impl<'v> Pipeline<'v> {
             trace: None,
             every_step_if_moving: false,
             checkpoint: None,
+            after_checkpoint: None,
             resume: None,
         }
+    }
+
+    /// Calls `f` after each checkpoint is written (a service copies it elsewhere).
+    pub fn after_checkpoint(mut self, f: AfterCheckpoint) -> Self {
+        self.after_checkpoint = Some(f);
+        self
     }
 
     /// Saves the run's state to `path` on `plan`'s schedule (each checkpoint replaces the
@@ -343,6 +357,7 @@ impl<'v> Pipeline<'v> {
                 last: Instant::now(),
                 report: CheckpointReport { path, ..Default::default() },
                 pending: None,
+                then: self.after_checkpoint,
             }),
         };
         let mut report = sim.run(&mut obs);
@@ -387,6 +402,8 @@ struct Checkpoints<'v> {
     report: CheckpointReport,
     /// The write in flight.
     pending: Option<std::thread::JoinHandle<Result<Written, CheckpointError>>>,
+    /// Called after each write.
+    then: Option<AfterCheckpoint>,
 }
 
 /// A finished write: its step, its size [bytes] and its wall time [s].
@@ -405,15 +422,21 @@ impl Checkpoints<'_> {
         state: State,
         (extra, warnings): (String, String),
         copy_s: f64,
+        recorded: Option<u64>,
     ) -> Result<(), CheckpointError> {
         let t = Instant::now();
         self.settle()?;
         let c = Checkpoint { extra, warnings, ..Checkpoint::new(self.v, step, state) };
         let path = self.report.path.clone();
+        let then = self.then.clone();
         self.pending = Some(std::thread::spawn(move || {
             let t = Instant::now();
             let bytes = c.write(&path)?;
-            Ok((step, bytes, t.elapsed().as_secs_f64()))
+            let secs = t.elapsed().as_secs_f64();
+            if let Some(f) = then {
+                f(step, recorded);
+            }
+            Ok((step, bytes, secs))
         }));
         self.report.blocked_s += copy_s + t.elapsed().as_secs_f64();
         self.last = Instant::now();
@@ -508,12 +531,14 @@ impl<W: Watch> Observer for Observers<'_, W> {
     fn state(&mut self, step: u64, state: State, copy_s: f64) -> Result<Control, ObserveError> {
         // The recording up to the checkpoint's step in the file first: once the checkpoint
         // exists, so does the recording it resumes.
+        let mut recorded = None;
         if let Some(r) = self.recorder.as_mut() {
             r.flush()?;
+            recorded = Some(r.flushed_len()?);
         }
         let warned = self.warnings().save();
         if let Some(c) = self.checkpoints.as_mut() {
-            c.write(step, state, (self.watch.checkpoint_extra(), warned), copy_s)?;
+            c.write(step, state, (self.watch.checkpoint_extra(), warned), copy_s, recorded)?;
         }
         Ok(Control::Continue)
     }

@@ -131,6 +131,10 @@ pub async fn submit(scenario: String, o: &SubmitOptions) -> Result<Submitted, Cl
     let status = follow(&http, &base, &id, o.quiet).await?;
     let out = o.out.clone().unwrap_or_else(|| PathBuf::from(format!("{id}.mcap")));
     let saved = download(&http, &format!("{base}/v1/jobs/{id}/artifacts/run.mcap"), &out).await?;
+    // The viewer layout beside it, where the service made one (a job of an older service has
+    // none: then nothing is written).
+    let layout = crate::output::recorder::layout_path(&out);
+    let _ = download(&http, &format!("{base}/v1/jobs/{id}/artifacts/layout.json"), &layout).await;
     Ok(Submitted { job_id: id, status, saved })
 }
 

@@ -28,6 +28,7 @@ use crate::scenario::{self, Validated, ValidationLimits};
 use crate::service::db::{
     self, DbError, Ending, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed,
 };
+use crate::service::objects::{Objects, ObjectsError};
 
 /// A job's checkpoint file, in its directory.
 const CHECKPOINT: &str = "run.checkpoint";
@@ -164,8 +165,12 @@ pub fn estimate_mlups(v: &Validated) -> f64 {
 pub struct Stores {
     /// The job store's URL (`sqlite://PATH`, `postgres://…`).
     pub database: String,
-    /// The directory of the job files (one directory per job), shared by every process.
+    /// The directory of the job files (one directory per job), shared by every process; with
+    /// `objects`, this process's scratch directory of the jobs it runs.
     pub artifacts: PathBuf,
+    /// The object store that holds the job files (`s3://BUCKET/PREFIX`; default none: they
+    /// stay in `artifacts`).
+    pub objects: Option<String>,
     /// How long a claimed job stays leased without a heartbeat [s] (default 10): a job whose
     /// process died is queued again this long after its last heartbeat.
     pub lease: Duration,
@@ -175,6 +180,7 @@ pub struct Stores {
 pub struct Jobs {
     db: Box<dyn JobStore>,
     dir: PathBuf,
+    objects: Option<Arc<Objects>>,
     limits: ValidationLimits,
     queue_limit: usize,
     lease: Duration,
@@ -219,6 +225,10 @@ impl Jobs {
         std::fs::create_dir_all(dir)
             .map_err(|e| crate::service::ServiceError::Io(dir.to_path_buf(), e))?;
         let db = db::open(&stores.database)?;
+        let objects = match &stores.objects {
+            Some(url) => Some(Arc::new(Objects::open(url)?)),
+            None => None,
+        };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .thread_name(|i| format!("slurry-solver-{i}"))
@@ -232,6 +242,7 @@ impl Jobs {
         let jobs = Arc::new(Jobs {
             db,
             dir: dir.to_path_buf(),
+            objects,
             limits,
             queue_limit,
             lease: stores.lease,
@@ -264,9 +275,36 @@ impl Jobs {
         &self.limits
     }
 
-    /// The directory of job `id`'s files.
+    /// The directory of job `id`'s files (with an object store, of the files of a job this
+    /// process runs).
     pub fn job_dir(&self, id: &str) -> PathBuf {
         self.dir.join(id)
+    }
+
+    /// The object store of the job files, if they are kept in one.
+    pub fn objects(&self) -> Option<&Objects> {
+        self.objects.as_deref()
+    }
+
+    /// The size of every job's files [bytes].
+    pub fn files_bytes(&self) -> Result<u64, ObjectsError> {
+        match &self.objects {
+            Some(o) => o.total_bytes(),
+            None => Ok(crate::service::retention::disk_usage(&self.dir)),
+        }
+    }
+
+    /// Removes job `id`'s files; returns their size [bytes].
+    pub fn remove_files(&self, id: &str) -> Result<u64, ObjectsError> {
+        let dir = self.job_dir(id);
+        let local = crate::service::retention::disk_usage(&dir);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|e| ObjectsError::Io(dir.clone(), e))?;
+        }
+        match &self.objects {
+            Some(o) => o.remove_job(id),
+            None => Ok(local),
+        }
     }
 
     fn lock_live(&self) -> std::sync::MutexGuard<'_, HashMap<String, Live>> {
@@ -452,10 +490,7 @@ impl Jobs {
             }
             _ => {
                 self.db.delete(id)?;
-                let dir = self.job_dir(id);
-                if dir.exists()
-                    && let Err(e) = std::fs::remove_dir_all(&dir)
-                {
+                if let Err(e) = self.remove_files(id) {
                     tracing::error!(job = %id, error = %e, "removing the job's files");
                 }
                 Ok(Some(Cancelled::Removed))
@@ -563,17 +598,9 @@ impl Jobs {
         for (id, status) in ended.chain(r.dismissed.iter().map(|id| (id, JobStatus::Dismissed))) {
             tracing::warn!(job = %id, status = status.name(), "the process running the job stopped");
             // What it recorded stays downloadable: the partial file, repaired.
-            let d = self.job_dir(id);
-            let partial = d.join("run.mcap.partial");
-            if partial.exists() {
-                match crate::output::recover(&partial, &d.join("run.mcap")) {
-                    Ok(_) => {
-                        let _ = std::fs::remove_file(&partial);
-                    }
-                    Err(e) => tracing::error!(job = %id, error = %e, "repairing the recording"),
-                }
+            if let Err(e) = self.repair_partial(id) {
+                tracing::error!(job = %id, error = %e, "repairing the recording");
             }
-            let _ = std::fs::remove_file(d.join(CHECKPOINT));
             let message = match self.db.get(id) {
                 Ok(Some(row)) => row.message,
                 _ => String::new(),
@@ -585,6 +612,34 @@ impl Jobs {
         if !r.queued.is_empty() {
             self.wake_workers();
         }
+    }
+
+    /// Repairs the partial recording of job `id`, which ended without its process, into
+    /// `run.mcap` (in the object store, from its newest attempt's parts), and drops its
+    /// checkpoint.
+    fn repair_partial(&self, id: &str) -> Result<(), crate::service::ServiceError> {
+        let d = self.job_dir(id);
+        let io = |e| crate::service::ServiceError::Io(d.clone(), e);
+        if let Some(o) = &self.objects {
+            if d.exists() {
+                std::fs::remove_dir_all(&d).map_err(io)?;
+            }
+            std::fs::create_dir_all(&d).map_err(io)?;
+            if o.restore(id, &d, true)?.is_some() {
+                crate::output::recover(&d.join("run.mcap.partial"), &d.join("run.mcap"))?;
+                o.upload(id, "run.mcap", &d.join("run.mcap"))?;
+            }
+            o.forget_attempts(id, None)?;
+            std::fs::remove_dir_all(&d).map_err(io)?;
+            return Ok(());
+        }
+        let partial = d.join("run.mcap.partial");
+        if partial.exists() {
+            crate::output::recover(&partial, &d.join("run.mcap"))?;
+            let _ = std::fs::remove_file(&partial);
+        }
+        let _ = std::fs::remove_file(d.join(CHECKPOINT));
+        Ok(())
     }
 
     fn work(&self) {
@@ -646,9 +701,24 @@ impl Jobs {
         cancel: Arc<AtomicBool>,
     ) -> Result<(), crate::service::ServiceError> {
         let id = row.id.as_str();
+        let dir = self.job_dir(id);
+        let io = |e| crate::service::ServiceError::Io(dir.clone(), e);
+        // With an object store, the job's newest stored checkpoint and recording come to a
+        // clean scratch directory (from whichever machine ran it before).
+        let attempt = match &self.objects {
+            Some(o) => {
+                if dir.exists() {
+                    std::fs::remove_dir_all(&dir).map_err(io)?;
+                }
+                std::fs::create_dir_all(&dir).map_err(io)?;
+                let restored = o.restore(id, &dir, false)?;
+                Some(Arc::new(Mutex::new(o.attempt(id, restored))))
+            }
+            None => None,
+        };
         // A job interrupted by a restart goes on from its last checkpoint, its measurements
         // with it; one without a checkpoint (or a damaged one) starts over.
-        let ck_path = self.job_dir(id).join(CHECKPOINT);
+        let ck_path = dir.join(CHECKPOINT);
         let resume = match ck_path.exists().then(|| crate::output::Checkpoint::read(&ck_path)) {
             Some(Ok(c)) => Some(c),
             Some(Err(e)) => {
@@ -670,10 +740,9 @@ impl Jobs {
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
         let v = scenario::from_value(value, &self.limits)
             .map_err(|e| crate::service::ServiceError::Stored(id.into(), e.to_string()))?;
-        let dir = self.job_dir(id);
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| crate::service::ServiceError::Io(dir.clone(), e))?;
-        let info = RecorderInfo { extra: vec![("job_id".into(), id.into())] };
+        std::fs::create_dir_all(&dir).map_err(io)?;
+        let info =
+            RecorderInfo { extra: vec![("job_id".into(), id.into())], ..RecorderInfo::default() };
         // What a sweep's reference needs, measured for every job (a sweep's points are jobs):
         // cheap, and the Poiseuille profile only where that reference fits. The probe sees every
         // step of a scene with moving disks, as on the command line; the recorder keeps to its
@@ -691,6 +760,15 @@ impl Jobs {
             .record(dir.join("run.mcap"), info)
             .watch_moving_every_step()
             .checkpoint(ck_path.clone(), v.checkpoint.or_default_interval());
+        if let Some(a) = &attempt {
+            let (a, dir, job) = (Arc::clone(a), dir.clone(), id.to_string());
+            pipeline = pipeline.after_checkpoint(Arc::new(move |step, recorded| {
+                let mut a = a.lock().unwrap_or_else(|p| p.into_inner());
+                if let Err(e) = a.checkpointed(&dir, recorded) {
+                    tracing::warn!(job = %job, step, error = %e, "storing the checkpoint");
+                }
+            }));
+        }
         if let Some(c) = resume {
             if let Ok(p) = serde_json::from_str(&c.extra) {
                 watch.probe = p;
@@ -715,6 +793,25 @@ impl Jobs {
         std::fs::write(&path, &summary).map_err(|e| crate::service::ServiceError::Io(path, e))?;
         // Ended: nothing to resume.
         let _ = std::fs::remove_file(&ck_path);
+        // In the store before the database says the job ended, and only while this process
+        // holds the job (a run that lost its lease leaves the files to the one that took it).
+        if let (Some(o), Some(a)) = (&self.objects, &attempt) {
+            if !self.db.heartbeat(&self.worker, self.lease_until())?.jobs.iter().any(|j| j == id) {
+                tracing::warn!(job = %id, "the job's lease was taken over while it ran: its files are not stored from here");
+                std::fs::remove_dir_all(&dir).map_err(io)?;
+                return Ok(());
+            }
+            for name in ["run.mcap", "run.layout.json"] {
+                let path = dir.join(name);
+                if path.exists() {
+                    o.upload(id, name, &path)?;
+                }
+            }
+            o.upload(id, "summary.json", &dir.join("summary.json"))?;
+            let name = a.lock().unwrap_or_else(|p| p.into_inner()).name().to_string();
+            o.forget_attempts(id, Some(&name))?;
+            std::fs::remove_dir_all(&dir).map_err(io)?;
+        }
         let (status, message) = match &report.status {
             RunStatus::Completed => (JobStatus::Successful, "completed".to_string()),
             RunStatus::Stopped => {

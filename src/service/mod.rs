@@ -16,6 +16,7 @@ pub mod dto;
 pub mod jobs;
 pub mod metrics;
 pub mod net;
+pub mod objects;
 pub mod retention;
 pub mod routes;
 pub mod sweeps;
@@ -59,6 +60,9 @@ pub enum ServiceError {
     /// The token key could not be opened.
     #[error(transparent)]
     Auth(#[from] auth::AuthError),
+    /// The object store of the job files failed.
+    #[error(transparent)]
+    Objects(#[from] objects::ObjectsError),
 }
 
 /// How the service runs.
@@ -69,8 +73,10 @@ pub struct ServiceConfig {
     /// The job store's URL (default `sqlite://DATA_DIR/jobs.sqlite`).
     pub database: Option<String>,
     /// The job files' directory (default `DATA_DIR/jobs`), shared by every process of the
-    /// service.
+    /// service; with `objects`, this process's scratch directory.
     pub artifacts: Option<PathBuf>,
+    /// The object store of the job files (`s3://BUCKET/PREFIX`; default none).
+    pub objects: Option<String>,
     /// How long a job stays claimed without a heartbeat (default 10 s).
     pub lease: std::time::Duration,
     /// Jobs run at once (default 2).
@@ -113,6 +119,7 @@ impl ServiceConfig {
         jobs::Stores {
             database: self.database.clone().unwrap_or_else(|| db::default_url(&self.data_dir)),
             artifacts: self.artifacts.clone().unwrap_or_else(|| self.data_dir.join("jobs")),
+            objects: self.objects.clone(),
             lease: self.lease,
         }
     }
@@ -153,6 +160,7 @@ impl Default for ServiceConfig {
             data_dir: PathBuf::from("slurry-data"),
             database: None,
             artifacts: None,
+            objects: None,
             lease: std::time::Duration::from_secs(10),
             workers: 2,
             queue_limit: 64,

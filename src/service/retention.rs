@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::{Duration, SystemTime};
 
 use crate::output::recorder::rfc3339;
-use crate::service::db::DbError;
+use crate::service::ServiceError;
 use crate::service::jobs::Jobs;
 
 /// What is kept (`slurry serve --retain`, `--max-disk-mib`); both off by default.
@@ -56,13 +56,16 @@ pub fn disk_usage(dir: &Path) -> u64 {
 }
 
 /// Removes what `r` says must go at `now`; returns the ids whose files were removed.
-pub fn apply(jobs: &Jobs, r: &Retention, now: SystemTime) -> Result<Vec<String>, DbError> {
+pub fn apply(jobs: &Jobs, r: &Retention, now: SystemTime) -> Result<Vec<String>, ServiceError> {
     if !r.is_on() {
         return Ok(Vec::new());
     }
     let ended = jobs.db().ended_unexpired()?;
     let cutoff = r.max_age.and_then(|a| now.checked_sub(a)).map(rfc3339);
-    let mut used = r.max_disk_bytes.map(|_| disk_usage(&jobs.job_dir("")));
+    let mut used = match r.max_disk_bytes {
+        Some(_) => Some(jobs.files_bytes()?),
+        None => None,
+    };
     let stamp = rfc3339(now);
     let mut removed = Vec::new();
     for (id, finished) in ended {
@@ -72,18 +75,18 @@ pub fn apply(jobs: &Jobs, r: &Retention, now: SystemTime) -> Result<Vec<String>,
             // Oldest first: once one is kept for both reasons, every later one is too.
             break;
         }
-        let dir = jobs.job_dir(&id);
-        let size = disk_usage(&dir);
         // Marked first: a crash between the two leaves a row that says expired and files that
         // the next pass does not see again, never a served row whose files are half gone.
         if !jobs.db().expire(&id, &stamp)? {
             continue;
         }
-        if dir.exists()
-            && let Err(e) = std::fs::remove_dir_all(&dir)
-        {
-            tracing::error!(job = %id, error = %e, "removing an expired job's files");
-        }
+        let size = match jobs.remove_files(&id) {
+            Ok(n) => n,
+            Err(e) => {
+                tracing::error!(job = %id, error = %e, "removing an expired job's files");
+                0
+            }
+        };
         if let Some(u) = used.as_mut() {
             *u = u.saturating_sub(size);
         }

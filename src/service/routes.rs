@@ -1156,28 +1156,59 @@ async fn results(
     };
     let id = row.id.clone();
     let base = format!("/v1/jobs/{id}/artifacts");
-    let dir = s.jobs.job_dir(&id);
+    let has = |name: &'static str| {
+        let (jobs, id) = (Arc::clone(&s.jobs), id.clone());
+        async move {
+            match jobs.objects() {
+                Some(o) => o.head(&id, name).await.map(|m| m.is_some()),
+                None => Ok(jobs.job_dir(&id).join(name).exists()),
+            }
+        }
+    };
+    let (recorded, described, laid_out) =
+        match tokio::try_join!(has("run.mcap"), has("summary.json"), has("run.layout.json")) {
+            Ok(all) => all,
+            Err(e) => return Problem::internal(&e).into_response(),
+        };
     let mut links = Vec::new();
     let mut viewer = Value::Null;
-    if dir.join("run.mcap").exists() {
+    if recorded {
         let mut l = Link::new(format!("{base}/run.mcap"), "enclosure", MCAP_MEDIA_TYPE);
         l.title = Some("the run's MCAP recording".into());
         links.push(l);
-        // A viewer cannot send a bearer token: with authentication on, the link carries a
+        // A viewer cannot send a bearer token: with authentication on, the links carry a
         // signature that lets it read this job's artifacts for a week.
-        let url = if s.config.auth {
-            let sig = s.keys.sign_link(&id, unix_now() + LINK_LIFETIME_S);
-            format!("{}{base}/run.mcap?access={sig}", base_url(&s, &headers))
+        let access = if s.config.auth {
+            format!("?access={}", s.keys.sign_link(&id, unix_now() + LINK_LIFETIME_S))
         } else {
-            format!("{}{base}/run.mcap", base_url(&s, &headers))
+            String::new()
         };
+        let root = format!("{}{base}", base_url(&s, &headers));
+        let url = format!("{root}/run.mcap{access}");
+        let ds = format!("ds=remote-file&ds.url={}", encode_component(&url));
         viewer = json!({
-            "foxglove": format!("https://app.foxglove.dev/view?ds=remote-file&ds.url={}", encode_component(&url)),
-            "lichtblick": format!("https://lichtblick-suite.github.io/lichtblick/?ds=remote-file&ds.url={}", encode_component(&url)),
+            "foxglove": format!("https://app.foxglove.dev/view?{ds}"),
+            "lichtblick": format!("https://lichtblick-suite.github.io/lichtblick/?{ds}"),
             "url": url,
         });
+        if laid_out {
+            let layout = format!("{root}/layout.json{access}");
+            viewer["lichtblick"] = json!(format!(
+                "https://lichtblick-suite.github.io/lichtblick/?{ds}&layoutUrl={}",
+                encode_component(&layout)
+            ));
+            viewer["layout"] = json!(layout);
+            viewer["layoutHelp"] = json!(
+                "Lichtblick 1.28 or later applies the layout from its link (layoutUrl); otherwise download layout.json and import it from the viewer's Layouts menu (Import from file)."
+            );
+            let mut l = Link::new(format!("{base}/layout.json"), "alternate", "application/json");
+            l.title = Some(
+                "a viewer layout made for the scene (import it in Lichtblick or Foxglove)".into(),
+            );
+            links.push(l);
+        }
     }
-    if dir.join("summary.json").exists() {
+    if described {
         links.push(Link::new(format!("{base}/summary.json"), "describedby", "application/json"));
     }
     let summary: Value =
@@ -1199,15 +1230,17 @@ async fn artifact(
     Path((id, name)): Path<(String, String)>,
     mut req: Request,
 ) -> Response {
-    let media = match name.as_str() {
-        "run.mcap" => MCAP_MEDIA_TYPE,
-        "summary.json" => "application/json",
+    let (media, name) = match name.as_str() {
+        "run.mcap" => (MCAP_MEDIA_TYPE, name),
+        "summary.json" => ("application/json", name),
+        // (Kept beside the recording as `run.layout.json`, as `slurry run` writes it.)
+        "layout.json" => ("application/json", "run.layout.json".to_string()),
         _ => {
             return Problem::new(
                 StatusCode::NOT_FOUND,
                 "not-found",
                 "Not found",
-                format!("job artifacts are run.mcap and summary.json, not {name}"),
+                format!("job artifacts are run.mcap, layout.json and summary.json, not {name}"),
             )
             .into_response();
         }
@@ -1217,22 +1250,33 @@ async fn artifact(
         Err(p) => return p.into_response(),
     };
     let id = row.id.clone();
-    let path = s.jobs.job_dir(&id).join(&name);
-    if !path.exists() {
-        return Problem::new(
+    let missing = || {
+        Problem::new(
             StatusCode::NOT_FOUND,
             "not-found",
             "Not found",
             format!("job {id} has no {name} (it ended before recording)"),
         )
-        .into_response();
+        .into_response()
+    };
+    if let Some(o) = s.jobs.objects() {
+        return match o.head(&id, &name).await {
+            Ok(Some(meta)) => serve_object(o, &id, &name, media, &meta, req).await,
+            Ok(None) => missing(),
+            Err(e) => Problem::internal(&e).into_response(),
+        };
+    }
+    let path = s.jobs.job_dir(&id).join(&name);
+    if !path.exists() {
+        return missing();
     }
     let etag = std::fs::metadata(&path).ok().map(|m| validators(&m));
     if let Some((etag, modified)) = &etag {
         sanitize_range(req.headers_mut(), etag, modified);
     }
-    // The summary is a few kilobytes of JSON: always whole (a range of it is no JSON).
-    let whole = name == "summary.json";
+    // The summary and the layout are a few kilobytes of JSON: always whole (a range of either
+    // is no JSON).
+    let whole = name.ends_with(".json");
     if whole {
         req.headers_mut().remove(header::RANGE);
     }
@@ -1257,8 +1301,114 @@ async fn artifact(
 /// A file's strong entity tag (its length and modification time) and its `Last-Modified`.
 fn validators(m: &std::fs::Metadata) -> (String, String) {
     let mtime = m.modified().unwrap_or(std::time::UNIX_EPOCH);
+    validators_of(m.len(), mtime)
+}
+
+/// The validators of `len` bytes last modified at `mtime`.
+fn validators_of(len: u64, mtime: std::time::SystemTime) -> (String, String) {
     let ns = mtime.duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-    (format!("\"{:x}-{ns:x}\"", m.len()), httpdate::fmt_http_date(mtime))
+    (format!("\"{len:x}-{ns:x}\""), httpdate::fmt_http_date(mtime))
+}
+
+/// What a single `bytes=` range of a `len`-byte file asks for (RFC 9110 §14.1.2): `None` if
+/// the header does not parse (it is then ignored), `Some(Err(()))` if it cannot be satisfied
+/// (416), else the half-open byte range, clipped to the file.
+fn byte_range(v: &str, len: u64) -> Option<Result<std::ops::Range<u64>, ()>> {
+    let spec = v.trim().get(6..)?.trim();
+    let (a, b) = spec.split_once('-')?;
+    let num = |t: &str| -> Option<u64> {
+        let t = t.trim();
+        (!t.is_empty() && t.bytes().all(|c| c.is_ascii_digit())).then(|| t.parse().ok())?
+    };
+    match (a.trim().is_empty(), b.trim().is_empty()) {
+        // bytes=-N: the last N bytes.
+        (true, false) => {
+            let n = num(b)?;
+            Some(if n == 0 || len == 0 { Err(()) } else { Ok(len.saturating_sub(n)..len) })
+        }
+        (false, true) => {
+            let first = num(a)?;
+            Some(if first >= len { Err(()) } else { Ok(first..len) })
+        }
+        (false, false) => {
+            let (first, last) = (num(a)?, num(b)?);
+            if last < first {
+                return None;
+            }
+            Some(if first >= len { Err(()) } else { Ok(first..last.saturating_add(1).min(len)) })
+        }
+        (true, true) => None,
+    }
+}
+
+/// Serves job `id`'s file `name` from the object store as [`ServeFile`] serves one on disk:
+/// one byte range (206, or 416 past the end), `If-Range`, `If-None-Match`,
+/// `If-Modified-Since`, HEAD; the body streamed from the store.
+async fn serve_object(
+    o: &crate::service::objects::Objects,
+    id: &str,
+    name: &str,
+    media: &'static str,
+    meta: &object_store::ObjectMeta,
+    mut req: Request,
+) -> Response {
+    let mtime = std::time::SystemTime::from(meta.last_modified);
+    let (etag, modified) = validators_of(meta.size, mtime);
+    let whole = name.ends_with(".json");
+    let h = req.headers_mut();
+    sanitize_range(h, &etag, &modified);
+    if whole {
+        h.remove(header::RANGE);
+    }
+    let base = |status: StatusCode| {
+        let mut r = Response::builder()
+            .status(status)
+            .header(header::ETAG, &etag)
+            .header(header::LAST_MODIFIED, &modified)
+            .header(header::ACCEPT_RANGES, if whole { "none" } else { "bytes" });
+        if status != StatusCode::NOT_MODIFIED {
+            r = r.header(header::CONTENT_TYPE, media);
+        }
+        r
+    };
+    let text = |n: header::HeaderName| h.get(n).and_then(|v| v.to_str().ok()).map(str::to_string);
+    let not_modified = match (text(header::IF_NONE_MATCH), text(header::IF_MODIFIED_SINCE)) {
+        (Some(tags), _) => tags.split(',').any(|t| {
+            let t = t.trim();
+            t == "*" || t.trim_start_matches("W/") == etag
+        }),
+        (None, Some(since)) => httpdate::parse_http_date(&since)
+            .is_ok_and(|since| mtime.duration_since(since).map_or(true, |d| d.as_secs() == 0)),
+        (None, None) => false,
+    };
+    if not_modified {
+        return base(StatusCode::NOT_MODIFIED).body(Body::empty()).unwrap_or_default();
+    }
+    let range = text(header::RANGE).and_then(|r| byte_range(&r, meta.size));
+    let (status, range) = match range {
+        Some(Err(())) => {
+            return base(StatusCode::RANGE_NOT_SATISFIABLE)
+                .header(header::CONTENT_RANGE, format!("bytes */{}", meta.size))
+                .body(Body::empty())
+                .unwrap_or_default();
+        }
+        Some(Ok(r)) => (StatusCode::PARTIAL_CONTENT, r),
+        None => (StatusCode::OK, 0..meta.size),
+    };
+    let mut r = base(status).header(header::CONTENT_LENGTH, range.end - range.start);
+    if status == StatusCode::PARTIAL_CONTENT {
+        r = r.header(
+            header::CONTENT_RANGE,
+            format!("bytes {}-{}/{}", range.start, range.end.saturating_sub(1), meta.size),
+        );
+    }
+    if req.method() == Method::HEAD || range.is_empty() {
+        return r.body(Body::empty()).unwrap_or_default();
+    }
+    match o.read(id, name, Some(range)).await {
+        Ok(stream) => r.body(Body::from_stream(stream)).unwrap_or_default(),
+        Err(e) => Problem::internal(&e).into_response(),
+    }
 }
 
 /// Makes a request's range headers mean what RFC 9110 says before the file service sees
@@ -1307,6 +1457,22 @@ mod tests {
         assert_eq!(range("bytes=0-9", Some("W/\"a-1\"")), None, "weak tags never match");
         assert!(range("bytes=0-9", Some("Mon, 21 Dec 2026 10:00:00 GMT")).is_some());
         assert_eq!(range("bytes=0-9", Some("Sun, 20 Dec 2026 10:00:00 GMT")), None);
+    }
+
+    #[test]
+    fn byte_ranges_read_as_rfc_9110_says() {
+        let r = |v: &str| byte_range(v, 100);
+        assert_eq!(r("bytes=0-9"), Some(Ok(0..10)));
+        assert_eq!(r("bytes=90-200"), Some(Ok(90..100)), "clipped to the file");
+        assert_eq!(r("bytes=95-"), Some(Ok(95..100)));
+        assert_eq!(r("bytes=-8"), Some(Ok(92..100)), "the last 8 bytes");
+        assert_eq!(r("bytes=-500"), Some(Ok(0..100)), "a suffix longer than the file");
+        assert_eq!(r("bytes=100-"), Some(Err(())), "past the end: 416");
+        assert_eq!(r("bytes=-0"), Some(Err(())));
+        assert_eq!(r("bytes=9-0"), None, "last before first: ignored");
+        assert_eq!(r("bytes=a-b"), None);
+        assert_eq!(r("bytes=-"), None);
+        assert_eq!(byte_range("bytes=0-", 0), Some(Err(())), "an empty file has no byte");
     }
 
     #[test]

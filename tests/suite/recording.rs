@@ -342,3 +342,102 @@ fn the_final_state_is_in_the_fluid_grid_whatever_the_interval() {
     assert_eq!(got, want);
     std::fs::remove_file(&path).expect("clean up");
 }
+
+/// Follows a Lichtblick message path (`/topic.a.b`, `.list[:]{id==K}.c`) in one decoded
+/// message; the numbers it reaches.
+fn follow(v: &Value, path: &str) -> Vec<f64> {
+    let mut here = vec![v.clone()];
+    for part in path.split('.') {
+        let (name, filter) = match part.split_once("[:]") {
+            Some((n, f)) => (n, Some(f)),
+            None => (part, None),
+        };
+        here = here.iter().map(|h| h[name].clone()).collect();
+        if let Some(f) = filter {
+            let (key, want) = f
+                .trim_start_matches('{')
+                .trim_end_matches('}')
+                .split_once("==")
+                .expect("a filter key==value");
+            let want: i64 = want.parse().expect("an integer filter");
+            here = here
+                .iter()
+                .flat_map(|h| h.as_array().cloned().unwrap_or_default())
+                .filter(|e| e[key].as_i64() == Some(want))
+                .collect();
+        }
+    }
+    here.iter().filter_map(Value::as_f64).collect()
+}
+
+#[test]
+fn the_layout_beside_a_recording_shows_what_it_recorded() {
+    let v = scene(
+        "settling-disk",
+        &[
+            "domain.spacing=0.0004",
+            "time.duration=0.048",
+            "coupling.method=\"ibm\"",
+            "output.every=5",
+            "output.fields_every=10",
+            "output.fields=[\"speed\",\"vorticity\"]",
+        ],
+    );
+    let path = out_path("layout");
+    let mut rec = Recorder::create(&path, &v, &RecorderInfo::default()).expect("create");
+    let mut sim = v.build().expect("build");
+    let report = sim.run(&mut rec);
+    assert_eq!(report.status, RunStatus::Completed);
+    rec.finish(&report).expect("finish");
+    let layout_path = slurry::output::recorder::layout_path(&path);
+    assert!(layout_path.to_string_lossy().ends_with("layout.layout.json"));
+    let layout: Value =
+        serde_json::from_slice(&std::fs::read(&layout_path).expect("layout written"))
+            .expect("json");
+    let r = read(&path);
+    let config = layout["configById"].as_object().expect("panels");
+    // The 3D panel's topics are recorded channels; the grid's colours span the recorded speed.
+    let three_d = &config["3D!scene"];
+    for topic in three_d["topics"].as_object().expect("topics").keys() {
+        assert!(r.topics.contains_key(topic), "{topic} is not in the recording");
+    }
+    let mut peak = 0f32;
+    for (_, _, data) in &r.messages["/fluid/grid"] {
+        use foxglove::Decode;
+        let g = foxglove::messages::Grid::decode(data.as_slice()).expect("grid");
+        assert_eq!(g.fields[0].name, "speed");
+        let stride = g.cell_stride as usize;
+        for cell in g.data.chunks_exact(stride) {
+            peak = peak.max(f32::from_le_bytes([cell[0], cell[1], cell[2], cell[3]]));
+        }
+    }
+    let grid = &three_d["topics"]["/fluid/grid"];
+    assert_eq!(grid["colorField"], "speed");
+    assert!(peak > 0.0);
+    assert_eq!(grid["maxValue"].as_f64(), Some(f64::from(peak)), "0 to the run's peak speed");
+    assert_eq!(grid["minValue"].as_f64(), Some(0.0));
+    // The camera sees the whole 2 cm × 6 cm box.
+    let cam = &three_d["cameraState"];
+    assert!(cam["distance"].as_f64().expect("distance") >= 0.06);
+    // Every plotted path reaches a number in the recorded messages of its topic.
+    let mut plotted = 0;
+    for (id, panel) in config {
+        let Some(paths) = panel["paths"].as_array() else { continue };
+        for p in paths {
+            let value = p["value"].as_str().expect("path");
+            let (topic, rest) = value[1..].split_once('.').expect("topic.field");
+            let topic = format!("/{topic}");
+            let msgs = r.messages.get(&topic).unwrap_or_else(|| panic!("{id}: no {topic}"));
+            // (Some statistics are on monitor steps only: at least one message has it, and
+            // none has more than one value.)
+            let reached: Vec<Vec<f64>> =
+                msgs.iter().map(|m| follow(&json_ns(&m.2).1, rest)).collect();
+            assert!(reached.iter().all(|g| g.len() <= 1), "{id}: {value}: {reached:?}");
+            assert!(reached.iter().any(|g| g.len() == 1), "{id}: {value} reaches no number");
+            plotted += 1;
+        }
+    }
+    assert_eq!(plotted, 2 + 2 + 2 + 2 + 1 + 1, "velocity, position, force, IBM, residual, mass");
+    assert_eq!(config["RosOut!log"]["topicToRender"], "/log");
+    assert!(r.topics.contains_key("/log"));
+}
