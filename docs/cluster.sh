@@ -7,7 +7,10 @@
 #   docs/cluster.sh [BIN] [JOBS]      (default target/release/slurry, 24 jobs)
 #
 # PostgreSQL is the server SLURRY_TEST_POSTGRES names (default the local one); a database of
-# the script's own is made there for each count and dropped after.
+# the script's own is made there for each count and dropped after. With SLURRY_CLUSTER_MOTO
+# set to a moto_server binary (pip install "moto[server]"), the job files go to an S3 bucket of
+# that server (--artifacts s3://slurry-bench/N) and every process has a data dir of its own;
+# otherwise they share one directory.
 set -euo pipefail
 BIN=${1:-target/release/slurry}
 JOBS=${2:-24}
@@ -25,9 +28,17 @@ EOF
 )
 PIDS=()
 DB=
+MOTO=${SLURRY_CLUSTER_MOTO:-}
+if [ -n "$MOTO" ]; then
+  "$MOTO" -H 127.0.0.1 -p 18091 >/dev/null 2>&1 &
+  MOTO_PID=$!
+  for _ in $(seq 1 100); do curl -sf -o /dev/null -X PUT http://127.0.0.1:18091/slurry-bench && break; sleep 0.1; done
+  export AWS_ENDPOINT_URL=http://127.0.0.1:18091 AWS_REGION=us-east-1 \
+    AWS_ACCESS_KEY_ID=bench AWS_SECRET_ACCESS_KEY=bench
+fi
 cleanup() { for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; wait "$p" 2>/dev/null || true; done; }
 # On any exit, also the database of the count under way.
-trap 'cleanup; [ -z "$DB" ] || psql "$PG" -qc "DROP DATABASE IF EXISTS $DB WITH (FORCE)" >/dev/null' EXIT
+trap 'cleanup; [ -z "${MOTO_PID:-}" ] || kill -9 "$MOTO_PID" 2>/dev/null; [ -z "$DB" ] || psql "$PG" -qc "DROP DATABASE IF EXISTS $DB WITH (FORCE)" >/dev/null' EXIT
 printf '| workers | jobs | seconds | jobs per minute |\n|---|---|---|---|\n'
 for n in 1 2 3; do
   db=slurry_cluster_$$_$n
@@ -35,8 +46,10 @@ for n in 1 2 3; do
   DB=$db
   url="${PG%/*}/$db"
   dir=$(mktemp -d)
+  files="$dir/jobs"
+  [ -z "$MOTO" ] || files="s3://slurry-bench/$n"
   "$BIN" serve --addr 127.0.0.1:$PORT --workers 0 --no-auth --queue-limit 1000 \
-    --database "$url" --artifacts "$dir/jobs" --data-dir "$dir" 2>/dev/null &
+    --database "$url" --artifacts "$files" --data-dir "$dir/api" 2>/dev/null &
   PIDS+=($!)
   for _ in $(seq 1 100); do "$BIN" health --server http://127.0.0.1:$PORT 2>/dev/null && break; sleep 0.1; done
   for _ in $(seq 1 "$JOBS"); do
@@ -44,9 +57,9 @@ for n in 1 2 3; do
       http://127.0.0.1:$PORT/v1/jobs
   done
   start=$(date +%s.%N)
-  for _ in $(seq 1 "$n"); do
-    "$BIN" worker --workers 1 --threads 1 --database "$url" --artifacts "$dir/jobs" \
-      --data-dir "$dir" 2>/dev/null &
+  for k in $(seq 1 "$n"); do
+    "$BIN" worker --workers 1 --threads 1 --database "$url" --artifacts "$files" \
+      --data-dir "$dir/worker-$k" 2>/dev/null &
     PIDS+=($!)
   done
   while [ "$(psql "$url" -Atc "SELECT COUNT(*) FROM jobs WHERE status IN ('successful','failed','dismissed')")" -lt "$JOBS" ]; do
