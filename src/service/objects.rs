@@ -270,11 +270,6 @@ impl Objects {
         self.delete_under(&[id])
     }
 
-    /// The size of job `id`'s files [bytes].
-    pub fn job_bytes(&self, id: &str) -> Result<u64, ObjectsError> {
-        Ok(self.list(&[id])?.iter().map(|m| m.size).sum())
-    }
-
     /// The size of every job's files [bytes].
     pub fn total_bytes(&self) -> Result<u64, ObjectsError> {
         Ok(self.list(&[])?.iter().map(|m| m.size).sum())
