@@ -1294,11 +1294,36 @@
           },
           "expected_wall_time_s": {
             "type": "number",
-            "description": "Cell updates at the assumed speed [s]."
+            "description": "Cell updates at the estimate's speed (assumed_mlups) [s]."
+          },
+          "expected_wall_time_range_s": {
+            "type": "array",
+            "items": {"type": "number"},
+            "minItems": 2,
+            "maxItems": 2,
+            "description": "How long it may take, shortest and longest [s]: an assumed speed's time halved and doubled; a measured one's from the fastest to the slowest of the jobs it rests on, at least 1.25 times either way."
           },
           "assumed_mlups": {
             "type": "number",
-            "description": "Speed assumed for this scene [MLUPS]: what the development machine reaches for its kind (pure fluid, fixed IMB bed, moving disks by coupling method) and storage float."
+            "description": "The speed the estimate uses [MLUPS]: with basis measured, the median of this service's newest successful jobs of the same class (at most 20); with basis assumed, what the 2-core development machine reaches for the class."
+          },
+          "class": {
+            "type": "string",
+            "description": "The kind of scene speeds are measured for: fluid, ibm, fixed-bed or moving-imb, then -f64 or -f32 (the storage float)."
+          },
+          "basis": {
+            "type": "string",
+            "enum": ["assumed", "measured"],
+            "description": "What the speed rests on."
+          },
+          "basis_detail": {
+            "type": "string",
+            "description": "The same, in words."
+          },
+          "measured_jobs": {
+            "type": "integer",
+            "minimum": 1,
+            "description": "How many jobs a measured speed rests on."
           }
         }
       },

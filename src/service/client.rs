@@ -118,11 +118,11 @@ pub async fn submit(scenario: String, o: &SubmitOptions) -> Result<Submitted, Cl
     let id = info["jobID"].as_str().unwrap_or_default().to_string();
     if !o.quiet {
         eprintln!(
-            "job {id}: {} ({} steps on {} cells, about {:.0} s)",
+            "job {id}: {} ({} steps on {} cells; {})",
             info["status"].as_str().unwrap_or(""),
             info["estimate"]["steps"],
             info["estimate"]["cells"],
-            info["estimate"]["expected_wall_time_s"].as_f64().unwrap_or(0.0)
+            estimate_line(&info["estimate"])
         );
     }
     if !o.wait {
@@ -272,5 +272,55 @@ pub fn stop_on_interrupt(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) {
     });
     if let Err(e) = spawned {
         tracing::warn!(error = %e, "no interrupt handler");
+    }
+}
+
+/// The cost estimate in words: the expected time, its range and what the speed rests on.
+pub fn estimate_line(e: &Value) -> String {
+    let t = e["expected_wall_time_s"].as_f64().unwrap_or(0.0);
+    let range = e["expected_wall_time_range_s"]
+        .as_array()
+        .and_then(|r| Some((r.first()?.as_f64()?, r.get(1)?.as_f64()?)));
+    let basis = match (e["basis"].as_str(), e["measured_jobs"].as_u64()) {
+        (Some("measured"), Some(n)) => format!("speed measured on {n} recent job(s) of the kind"),
+        _ => "an assumed speed: no job of the kind has run here yet".to_string(),
+    };
+    match range {
+        Some((lo, hi)) => format!("about {} ({} to {}), {basis}", secs(t), secs(lo), secs(hi)),
+        None => format!("about {}", secs(t)),
+    }
+}
+
+/// Seconds in a sensible unit: `0.4 s`, `37 s`, `12 min`, `3.1 h`.
+fn secs(t: f64) -> String {
+    if t < 10.0 {
+        format!("{t:.1} s")
+    } else if t < 600.0 {
+        format!("{t:.0} s")
+    } else if t < 36_000.0 {
+        format!("{:.0} min", t / 60.0)
+    } else {
+        format!("{:.1} h", t / 3600.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn an_estimate_reads_with_its_range_and_basis() {
+        let measured = json!({"expected_wall_time_s": 37.2, "expected_wall_time_range_s": [30.0, 720.0],
+            "basis": "measured", "measured_jobs": 3});
+        assert_eq!(
+            estimate_line(&measured),
+            "about 37 s (30 s to 12 min), speed measured on 3 recent job(s) of the kind"
+        );
+        let assumed = json!({"expected_wall_time_s": 0.44, "expected_wall_time_range_s": [0.22, 0.88],
+            "basis": "assumed"});
+        assert!(estimate_line(&assumed).starts_with("about 0.4 s (0.2 s to 0.9 s), an assumed"));
+        // A job of an older service has neither range nor basis.
+        assert_eq!(estimate_line(&json!({"expected_wall_time_s": 40000.0})), "about 11.1 h");
     }
 }

@@ -284,6 +284,10 @@ pub trait JobStore: Send + Sync {
     /// Number of queued jobs.
     fn queued_count(&self) -> Result<u64, DbError>;
 
+    /// The `derived` and `summary` of the `limit` successful jobs that ended last, newest
+    /// first: what the cost estimates' measured speeds come from.
+    fn recent_successes(&self, limit: u32) -> Result<Vec<(String, String)>, DbError>;
+
     /// Ended jobs whose files are still there, oldest end first: (id, finished).
     fn ended_unexpired(&self) -> Result<Vec<(String, String)>, DbError>;
 

@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 
 use crate::scenario::{Issue, Severity, Validated};
 use crate::service::db::JobRow;
-use crate::service::jobs::estimate_mlups;
+use crate::service::jobs::{MeasuredSpeed, estimate_mlups, speed_class};
 
 /// A link (OGC / RFC 8288 style).
 #[derive(Clone, Debug, Serialize)]
@@ -133,13 +133,25 @@ fn run_warnings(row: &JobRow) -> Vec<Value> {
     all.into_iter().filter(|w| w["origin"] == "run").collect()
 }
 
+/// How far an assumed speed may be off, either way (2 ×): the development machine's figures
+/// against another machine, another load, another recording rate.
+pub const ASSUMED_SPREAD: f64 = 2.0;
+
+/// How far a measured speed is taken to be off at least, either way (1.25 ×): the load of the
+/// other jobs sharing the cores changes from one run to the next.
+pub const MEASURED_SPREAD: f64 = 1.25;
+
 /// The derived parameters, estimate and warnings of a validated scenario (stored with the job
-/// and returned by validation).
+/// and returned by validation). The estimate assumes the development machine's speed for the
+/// scene's kind ([`estimate_mlups`]); [`crate::service::jobs::Jobs::derived`] replaces it by
+/// the speed measured on the service's own jobs where it has one.
 pub fn derived_of(v: &Validated) -> Value {
     let d = &v.derived;
     let cells = (d.nx as u64).saturating_mul(d.ny as u64);
     let particles = v.particles.as_ref().map_or(0, |p| p.disks.len());
     let mlups = estimate_mlups(v);
+    let class = speed_class(v);
+    let t = d.cell_updates() as f64 / (mlups * 1e6);
     json!({
         "lattice": d,
         "estimate": {
@@ -148,11 +160,37 @@ pub fn derived_of(v: &Validated) -> Value {
             "particles": particles,
             "memory_bytes": d.lattice_bytes,
             "cell_updates": d.cell_updates(),
-            "expected_wall_time_s": d.cell_updates() as f64 / (mlups * 1e6),
+            "expected_wall_time_s": t,
+            "expected_wall_time_range_s": [t / ASSUMED_SPREAD, t * ASSUMED_SPREAD],
             "assumed_mlups": mlups,
+            "class": class,
+            "basis": "assumed",
+            "basis_detail": format!(
+                "no {class} job has succeeded on this service yet: the speed the 2-core development machine reaches for the kind, which can be off by {ASSUMED_SPREAD}× either way"
+            ),
         },
         "warnings": v.warnings.iter().filter(|w| w.severity == Severity::Warning).collect::<Vec<&Issue>>(),
     })
+}
+
+/// Replaces an estimate's assumed speed (as [`derived_of`] makes it) by one measured on the
+/// service's jobs of its kind: the median gives the expected time; the range runs from the
+/// fastest job's speed to the slowest's, widened to at least [`MEASURED_SPREAD`] either way.
+pub fn measured_estimate(e: &mut Value, m: &MeasuredSpeed) {
+    let cu = e["cell_updates"].as_f64().unwrap_or(0.0);
+    let at = |mlups: f64| cu / (mlups * 1e6);
+    let t = at(m.median);
+    let range = [at(m.fastest).min(t / MEASURED_SPREAD), at(m.slowest).max(t * MEASURED_SPREAD)];
+    let class = e["class"].as_str().unwrap_or("").to_string();
+    e["expected_wall_time_s"] = json!(t);
+    e["expected_wall_time_range_s"] = json!(range);
+    e["assumed_mlups"] = json!(m.median);
+    e["basis"] = json!("measured");
+    e["measured_jobs"] = json!(m.jobs);
+    e["basis_detail"] = json!(format!(
+        "the median speed of the {} newest successful {class} job(s) on this service, {:.0} MLUPS (slowest {:.0}, fastest {:.0})",
+        m.jobs, m.median, m.slowest, m.fastest
+    ));
 }
 
 /// An RFC 9457 problem (`application/problem+json`).

@@ -28,6 +28,7 @@ use crate::scenario::{self, Validated, ValidationLimits};
 use crate::service::db::{
     self, DbError, Ending, IdempotencyRow, JobRow, JobStatus, JobStore, Reclaimed,
 };
+use crate::service::dto::{derived_of, measured_estimate};
 use crate::service::objects::{Objects, ObjectsError};
 
 /// A job's checkpoint file, in its directory.
@@ -160,6 +161,60 @@ pub fn estimate_mlups(v: &Validated) -> f64 {
     }
 }
 
+/// The kind of scene a speed figure holds for: what it holds (a pure fluid, IBM-coupled
+/// disks, a fixed IMB bed, moving IMB disks) and its storage float, as `KIND-f64` or
+/// `KIND-f32`; the cost estimates measure speeds per kind.
+pub fn speed_class(v: &Validated) -> String {
+    let kind = match &v.particles {
+        None => "fluid",
+        Some(p) if p.coupling.ibm().is_some() => "ibm",
+        Some(_) if !v.has_moving_particles() => "fixed-bed",
+        Some(_) => "moving-imb",
+    };
+    let float = if v.precision == Precision::F32 { "f32" } else { "f64" };
+    format!("{kind}-{float}")
+}
+
+/// How many of the newest successful jobs of a kind a measured speed takes, at most (20).
+pub const SPEED_SAMPLE: usize = 20;
+
+/// How many of the newest successful jobs (of any kind) are looked through for them (200).
+pub const SPEED_LOOKBACK: u32 = 200;
+
+/// A speed measured on this service's jobs of one kind.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeasuredSpeed {
+    /// Median of the jobs' speeds [MLUPS].
+    pub median: f64,
+    /// The slowest job's [MLUPS].
+    pub slowest: f64,
+    /// The fastest job's [MLUPS].
+    pub fastest: f64,
+    /// How many jobs it rests on (1 to [`SPEED_SAMPLE`]).
+    pub jobs: usize,
+}
+
+/// The speed of the newest (first) [`SPEED_SAMPLE`] jobs of `class` among `(derived, summary)`
+/// rows (as the job store keeps them): their summaries' MLUPS, so whole runs as users saw
+/// them, recording and the other jobs sharing the cores included; `None` if there is none.
+pub fn measured_speed(rows: &[(String, String)], class: &str) -> Option<MeasuredSpeed> {
+    let mut speeds: Vec<f64> = rows
+        .iter()
+        .filter_map(|(derived, summary)| {
+            let d: Value = serde_json::from_str(derived).ok()?;
+            (d["estimate"]["class"].as_str()? == class).then_some(())?;
+            let s: Value = serde_json::from_str(summary).ok()?;
+            s["mlups"].as_f64().filter(|m| m.is_finite() && *m > 0.0)
+        })
+        .take(SPEED_SAMPLE)
+        .collect();
+    speeds.sort_by(f64::total_cmp);
+    let n = speeds.len();
+    let (&slowest, &fastest) = (speeds.first()?, speeds.last()?);
+    let median = if n % 2 == 1 { speeds[n / 2] } else { 0.5 * (speeds[n / 2 - 1] + speeds[n / 2]) };
+    Some(MeasuredSpeed { median, slowest, fastest, jobs: n })
+}
+
 /// Where a process keeps job state and files, and how it holds jobs.
 #[derive(Clone, Debug)]
 pub struct Stores {
@@ -258,6 +313,21 @@ impl Jobs {
         let r = jobs.db.reclaim(now_ms(), &now(), MAX_RESTARTS)?;
         jobs.reclaimed(r);
         Ok(jobs)
+    }
+
+    /// The derived parameters and cost estimate of `v` ([`derived_of`]), the estimate's speed
+    /// measured on this service's newest successful jobs of its kind ([`measured_speed`]) when
+    /// there are any. Reads the job store: call it off the async threads.
+    pub fn derived(&self, v: &Validated) -> Value {
+        let mut d = derived_of(v);
+        let rows = self.db.recent_successes(SPEED_LOOKBACK).unwrap_or_else(|e| {
+            tracing::warn!(error = %e, "reading recent jobs' speeds; the estimate assumes one");
+            Vec::new()
+        });
+        if let Some(m) = measured_speed(&rows, &speed_class(v)) {
+            measured_estimate(&mut d["estimate"], &m);
+        }
+        d
     }
 
     /// The database.
@@ -917,5 +987,62 @@ mod tests {
         // A pure fluid runs the bare kernel; the bed pays its partially saturated cells.
         assert_eq!((fluid, bed, bed32), (180.0, 85.0, 105.0));
         assert_eq!((disk, disk32, ibm), (100.0, 140.0, 100.0));
+    }
+
+    fn job(class: &str, mlups: f64) -> (String, String) {
+        (json!({"estimate": {"class": class}}).to_string(), json!({"mlups": mlups}).to_string())
+    }
+
+    #[test]
+    fn a_measured_speed_is_the_median_of_the_newest_jobs_of_the_kind() {
+        assert_eq!(speed_class(&scene("packed-bed", &["particles=[]"])), "fluid-f64");
+        assert_eq!(speed_class(&scene("packed-bed", &[])), "fixed-bed-f64");
+        let ibm = scene("settling-disk", &["coupling.method=\"ibm\"", "fluid.precision=\"f32\""]);
+        assert_eq!(speed_class(&ibm), "ibm-f32");
+        assert_eq!(
+            speed_class(&scene("settling-disk", &["coupling.method=\"imb\""])),
+            "moving-imb-f64"
+        );
+        // Other kinds, failed summaries (no speed, or none that is a speed) are passed over.
+        let mut rows =
+            vec![job("fluid-f64", 300.0), job("ibm-f64", 90.0), job("ibm-f64", f64::NAN)];
+        rows.push((json!({"estimate": {"class": "ibm-f64"}}).to_string(), "{}".into()));
+        rows.extend([job("ibm-f64", 110.0), job("ibm-f64", 70.0)]);
+        let m = measured_speed(&rows, "ibm-f64").expect("three jobs");
+        assert_eq!(m, MeasuredSpeed { median: 90.0, slowest: 70.0, fastest: 110.0, jobs: 3 });
+        rows.push(job("ibm-f64", 130.0));
+        assert_eq!(measured_speed(&rows, "ibm-f64").expect("four").median, 100.0);
+        assert_eq!(measured_speed(&rows, "fixed-bed-f64"), None);
+        // Only the newest SPEED_SAMPLE count: older, slower jobs drop out.
+        let mut many: Vec<_> = (0..SPEED_SAMPLE).map(|_| job("fluid-f64", 200.0)).collect();
+        many.extend((0..10).map(|_| job("fluid-f64", 1.0)));
+        let m = measured_speed(&many, "fluid-f64").expect("many");
+        assert_eq!((m.jobs, m.median, m.slowest), (SPEED_SAMPLE, 200.0, 200.0));
+    }
+
+    #[test]
+    fn an_estimate_says_what_its_speed_rests_on_and_how_far_it_may_be_off() {
+        let v = scene("settling-disk", &["coupling.method=\"imb\""]);
+        let mut d = derived_of(&v);
+        let e = &d["estimate"];
+        let cu = e["cell_updates"].as_f64().expect("cell updates");
+        let t = cu / (100.0 * 1e6);
+        assert_eq!(
+            (e["basis"].as_str(), e["class"].as_str()),
+            (Some("assumed"), Some("moving-imb-f64"))
+        );
+        assert_eq!(e["expected_wall_time_s"].as_f64(), Some(t));
+        assert_eq!(e["expected_wall_time_range_s"], json!([t / 2.0, t * 2.0]));
+        let m = MeasuredSpeed { median: 50.0, slowest: 45.0, fastest: 200.0, jobs: 4 };
+        measured_estimate(&mut d["estimate"], &m);
+        let e = &d["estimate"];
+        let t = cu / 50e6;
+        assert_eq!((e["basis"].as_str(), e["measured_jobs"].as_u64()), (Some("measured"), Some(4)));
+        assert_eq!(
+            (e["expected_wall_time_s"].as_f64(), e["assumed_mlups"].as_f64()),
+            (Some(t), Some(50.0))
+        );
+        // From the fastest job's time to the slowest's, but never narrower than ±25 %.
+        assert_eq!(e["expected_wall_time_range_s"], json!([cu / 200e6, t * 1.25]));
     }
 }

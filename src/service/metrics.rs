@@ -132,6 +132,9 @@ pub fn route_of(path: &str) -> &'static str {
     let segs: Vec<&str> = path.trim_end_matches('/').split('/').skip(1).collect();
     match segs.as_slice() {
         [""] | [] => "/",
+        ["dashboard.js"] => "/dashboard.js",
+        ["dashboard.css"] => "/dashboard.css",
+        ["favicon.svg"] => "/favicon.svg",
         ["healthz"] => "/healthz",
         ["metrics"] => "/metrics",
         ["v1", "openapi.json"] => "/v1/openapi.json",

@@ -11,6 +11,7 @@
 
 pub mod auth;
 pub mod client;
+pub mod dashboard;
 pub mod db;
 pub mod dto;
 pub mod jobs;

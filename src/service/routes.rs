@@ -24,9 +24,10 @@ use tracing::Instrument;
 use crate::scenario;
 use crate::service::ServiceConfig;
 use crate::service::auth::{Keyring, Principal, Scope};
+use crate::service::dashboard;
 use crate::service::db::EventRow;
 use crate::service::db::{IdempotencyRow, JobRow, JobStatus};
-use crate::service::dto::{Link, Problem, StatusInfo, derived_of};
+use crate::service::dto::{Link, Problem, StatusInfo};
 use crate::service::jobs::{Cancelled, Jobs, Origin, SubmitError};
 use crate::service::metrics::{Metrics, route_of};
 
@@ -103,6 +104,10 @@ pub fn router(state: AppState) -> Router {
     let cors = cors_layer(&state.config.cors_origins);
     let limit = state.config.max_body_bytes;
     Router::new()
+        .route("/", get(dashboard::page))
+        .route("/dashboard.js", get(dashboard::script))
+        .route("/dashboard.css", get(dashboard::style))
+        .route("/favicon.svg", get(dashboard::icon))
         .route("/healthz", get(health))
         .route("/metrics", get(metrics))
         .route("/v1/openapi.json", get(openapi))
@@ -625,7 +630,8 @@ async fn create_sweep(
                 allowed: Some("see SweepRequest in api/openapi.yaml".into()),
             }]))
         })?;
-        create(&s2.jobs, req, derived_of, &origin).map_err(|e| match e {
+        let jobs = Arc::clone(&s2.jobs);
+        create(&s2.jobs, req, |v| jobs.derived(v), &origin).map_err(|e| match e {
             CreateError::Invalid(issues) => Some(Problem::invalid(&issues)),
             // A concurrent request with the same key made its sweep first.
             CreateError::Queue(SubmitError::KeyInUse) => None,
@@ -749,9 +755,13 @@ async fn validate(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Response {
-    match accept_async(&s, &headers, body).await {
-        Ok(v) => {
-            let mut d = derived_of(&v);
+    let v = match accept_async(&s, &headers, body).await {
+        Ok(v) => v,
+        Err(p) => return p.into_response(),
+    };
+    let jobs = Arc::clone(&s.jobs);
+    match blocking(move || jobs.derived(&v)).await {
+        Ok(mut d) => {
             d["valid"] = json!(true);
             axum::Json(d).into_response()
         }
@@ -781,9 +791,8 @@ async fn submit(
         Ok(Err(pr)) | Err(pr) => return pr.into_response(),
     };
     let jobs = Arc::clone(&s.jobs);
-    let derived = derived_of(&v);
     let origin = origin_of(&s, &p, stored);
-    let r = tokio::task::spawn_blocking(move || jobs.submit(&v, derived, &origin)).await;
+    let r = tokio::task::spawn_blocking(move || jobs.submit(&v, jobs.derived(&v), &origin)).await;
     match r {
         Ok(Ok(row)) => created(&s, &row),
         // A concurrent request with the same key made its job first: answer as it was.

@@ -141,6 +141,18 @@ async fn tokens_scopes_and_owners_decide_who_sees_what() {
     );
     // Health stays open; every /v1 route needs a token.
     assert_eq!(none.get("/healthz").await.status(), 200);
+    // The dashboard's page and files hold no data: open, under a policy that lets them load
+    // nothing from elsewhere; what they show comes from the /v1 routes, with the token.
+    for (path, media) in
+        [("/", "text/html"), ("/dashboard.js", "text/javascript"), ("/dashboard.css", "text/css")]
+    {
+        let resp = none.get(path).await;
+        assert_eq!(resp.status(), 200, "{path}");
+        let h = resp.headers();
+        assert!(h["content-type"].to_str().expect("h").starts_with(media), "{path}");
+        let csp = h["content-security-policy"].to_str().expect("h");
+        assert!(csp.contains("default-src 'none'") && csp.contains("connect-src 'self'"), "{csp}");
+    }
     for path in ["/v1/jobs", "/v1/scenarios", "/v1/openapi.json"] {
         let resp = none.get(path).await;
         assert!(resp.headers()["www-authenticate"].to_str().expect("h").starts_with("Bearer"));

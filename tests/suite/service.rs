@@ -246,6 +246,23 @@ async fn submit_follow_and_download_full_and_ranged() {
     assert!(pre.status().is_success());
     let allow = pre.headers()["access-control-allow-headers"].to_str().expect("ah").to_lowercase();
     assert!(allow.contains("range"), "{allow}");
+
+    // The first estimate assumed a speed (nothing had run here); the next one of the kind
+    // takes the speed this job measured, and says so.
+    assert_eq!(info["estimate"]["basis"], "assumed");
+    let v: Value = api.post("/v1/scenarios/validate", &quick()).await.json().await.expect("json");
+    let e = &v["estimate"];
+    assert_eq!((e["basis"].as_str(), e["measured_jobs"].as_u64()), (Some("measured"), Some(1)));
+    let mlups = res["summary"]["mlups"].as_f64().expect("mlups");
+    assert_eq!(e["assumed_mlups"].as_f64(), Some(mlups));
+    let t = e["cell_updates"].as_f64().expect("cell updates") / (mlups * 1e6);
+    assert!((e["expected_wall_time_s"].as_f64().expect("t") - t).abs() <= 1e-9 * t, "{e}");
+    let range: Vec<f64> =
+        serde_json::from_value(e["expected_wall_time_range_s"].clone()).expect("range");
+    assert!(
+        (range[0] - t / 1.25).abs() <= 1e-9 * t && (range[1] - t * 1.25).abs() <= 1e-9 * t,
+        "{e}"
+    );
     s.shutdown().await.expect("shutdown");
     std::fs::remove_dir_all(&dir).expect("clean");
 }

@@ -111,6 +111,10 @@ pub(crate) fn run(db: &dyn JobStore) {
     );
     let (rows, total) = db.list(Some(JobStatus::Successful), None, 10, 0).expect("list");
     assert_eq!((rows.len(), total), (1, 1));
+    // What the measured speeds come from: the successful jobs' derived values and summaries.
+    let b = db.get("b").expect("get").expect("b");
+    assert_eq!(db.recent_successes(10).expect("recent"), vec![(b.derived, "{}".to_string())]);
+    assert!(db.recent_successes(0).expect("none").is_empty());
     assert_eq!(db.list(None, Some("ann"), 10, 0).expect("list").1, 5);
     assert_eq!(db.list(None, Some("bob"), 10, 0).expect("list").1, 0);
     assert_eq!(db.list(None, None, 10, 3).expect("page").0.len(), 2);

@@ -306,6 +306,12 @@ impl JobStore for PgStore {
         Ok(self.one(sql::QUEUED_COUNT, &[], |r| r.try_get(0).map(count))?.unwrap_or(0))
     }
 
+    fn recent_successes(&self, limit: u32) -> Result<Vec<(String, String)>, DbError> {
+        self.rows(sql::RECENT_SUCCESSES, &[&i64::from(limit)], |r| {
+            Ok((r.try_get(0)?, r.try_get(1)?))
+        })
+    }
+
     fn ended_unexpired(&self) -> Result<Vec<(String, String)>, DbError> {
         self.rows(sql::ENDED_UNEXPIRED, &[], |r| Ok((r.try_get(0)?, r.try_get(1)?)))
     }

@@ -49,6 +49,9 @@ pub const ACTIVE_OF: &str = "SELECT COUNT(*), COALESCE(SUM(cost), 0) FROM jobs
 
 pub const STATUS_COUNTS: &str = "SELECT status, COUNT(*) FROM jobs GROUP BY status";
 
+pub const RECENT_SUCCESSES: &str = "SELECT derived, summary FROM jobs
+     WHERE status = 'successful' AND summary IS NOT NULL ORDER BY finished DESC, id DESC LIMIT $1";
+
 pub const QUEUED_COUNT: &str = "SELECT COUNT(*) FROM jobs WHERE status = 'accepted'";
 
 pub const ENDED_UNEXPIRED: &str = "SELECT id, finished FROM jobs

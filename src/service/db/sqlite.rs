@@ -282,6 +282,15 @@ impl JobStore for SqliteStore {
         self.with(|c| c.query_row(sql::QUEUED_COUNT, [], |r| r.get(0).map(count)))
     }
 
+    fn recent_successes(&self, limit: u32) -> Result<Vec<(String, String)>, DbError> {
+        self.with(|c| {
+            let mut st = c.prepare(&q(sql::RECENT_SUCCESSES))?;
+            let rows =
+                st.query_map([limit], |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<Result<_, _>>()?;
+            Ok(rows)
+        })
+    }
+
     fn ended_unexpired(&self) -> Result<Vec<(String, String)>, DbError> {
         self.with(|c| {
             let mut st = c.prepare(sql::ENDED_UNEXPIRED)?;
