@@ -168,6 +168,35 @@ pub fn schema_of<T: JsonSchema>() -> Value {
     v
 }
 
+/// The unit of every field of a message schema whose description states one in brackets
+/// (`Velocity [m/s].`), by its path in the viewers' message-path syntax (`particles[:].velocity`
+/// for a field of an array's items; a vector's unit is that of its components).
+pub fn units_of(schema: &Value) -> Vec<(String, String)> {
+    fn unit_in(description: &str) -> Option<&str> {
+        let open = description.rfind('[')?;
+        let close = open + description[open..].find(']')?;
+        let unit = description[open + 1..close].trim();
+        (!unit.is_empty()).then_some(unit)
+    }
+    fn walk(v: &Value, path: &str, out: &mut Vec<(String, String)>) {
+        if let Some(props) = v["properties"].as_object() {
+            for (name, p) in props {
+                let here = if path.is_empty() { name.clone() } else { format!("{path}.{name}") };
+                if let Some(unit) = p["description"].as_str().and_then(unit_in) {
+                    out.push((here.clone(), unit.to_string()));
+                }
+                walk(p, &here, out);
+            }
+        }
+        if v["type"] == "array" {
+            walk(&v["items"], &format!("{path}[:]"), out);
+        }
+    }
+    let mut out = Vec::new();
+    walk(schema, "", &mut out);
+    out
+}
+
 /// Replaces `"type": [T, "null"]` by `"type": T`, everywhere in `v`.
 fn single_types(v: &mut Value) {
     match v {
@@ -189,6 +218,29 @@ fn single_types(v: &mut Value) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_unit_a_schema_states_is_found_by_its_path() {
+        let units: std::collections::BTreeMap<String, String> =
+            units_of(&schema_of::<ParticlesMsg>()).into_iter().collect();
+        assert_eq!(units["particles[:].position"], "m");
+        assert_eq!(units["particles[:].velocity"], "m/s");
+        assert_eq!(units["particles[:].hydro_force"], "N/m");
+        assert_eq!(units["particles[:].hydro_torque"], "N·m/m");
+        assert_eq!(units["particles[:].angular_velocity"], "rad/s");
+        assert_eq!(units["sim_time_s"], "s");
+        // A field whose description names no unit has none (a count, a flag, a ratio).
+        for bare in ["step", "particles[:].id", "particles[:].ibm_iterations", "particles[:].fixed"]
+        {
+            assert!(!units.contains_key(bare), "{bare}");
+        }
+        let stats: std::collections::BTreeMap<String, String> =
+            units_of(&schema_of::<SolverStatsMsg>()).into_iter().collect();
+        assert_eq!(stats["stage_ms.fluid"], "ms");
+        assert_eq!(stats["max_velocity"], "m/s");
+        assert_eq!(stats["kinetic_energy"], "J/m");
+        assert!(!stats.contains_key("mass_drift") && !stats.contains_key("max_mach"));
+    }
 
     #[test]
     fn schemas_carry_the_slurry_names_and_units() {

@@ -28,7 +28,7 @@ use thiserror::Error;
 use crate::coupling::{Control, Frame, Observer, RunReport, Stage, StageTimings};
 use crate::output::fields::{self, DiskShapes};
 use crate::output::messages::{
-    ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of,
+    ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of, units_of,
 };
 use crate::output::scene::{self, DiskView, DomainView, Level};
 use crate::output::warnings::RunWarnings;
@@ -250,6 +250,8 @@ impl Recorder {
             // Metadata and attachment first: either closes the current chunk, and a chunk of
             // only schema and channel records is one a viewer flags as empty.
             writer.write_metadata(&scenario_metadata(v, info)).map_err(mc)?;
+            let particles = v.particles.is_some();
+            writer.write_metadata(&units_metadata(&v.output, particles)).map_err(mc)?;
             let json = serde_json::to_vec_pretty(&v.accepted_json()).map_err(|e| {
                 OutputError::Encode { channel: "scenario.json", message: e.to_string() }
             })?;
@@ -750,6 +752,32 @@ fn scenario_metadata(v: &Validated, info: &RecorderInfo) -> mcap::records::Metad
         put(k, val.clone());
     }
     mcap::records::Metadata { name: "scenario".into(), metadata: m }
+}
+
+/// The `units` metadata: the unit of every recorded field that has one, by `TOPIC.PATH` in the
+/// viewers' message-path syntax (`/particles.particles[:].velocity` → `m/s`,
+/// `/fluid/grid.speed` → `m/s`), from the channels' schemas and the grid's fields; and `time`,
+/// what the recording's clock means.
+fn units_metadata(plan: &OutputPlan, particles: bool) -> mcap::records::Metadata {
+    let mut m = BTreeMap::new();
+    let mut put = |topic: &str, units: Vec<(String, String)>| {
+        for (path, unit) in units {
+            m.insert(format!("{topic}.{path}"), unit);
+        }
+    };
+    if plan.particles && particles {
+        put(topic::PARTICLES, units_of(&schema_of::<ParticlesMsg>()));
+    }
+    if plan.stats {
+        put(topic::SOLVER_STATS, units_of(&schema_of::<SolverStatsMsg>()));
+    }
+    let fields = plan.fields.iter().map(|f| (f.name().to_string(), f.unit().to_string()));
+    put(topic::FLUID_GRID, fields.collect());
+    m.insert(
+        "time".into(),
+        "simulated seconds since t = 0, as ns in every log time, publish time and timestamp; viewers show t = 0 as 1970-01-01T00:00:00Z".into(),
+    );
+    mcap::records::Metadata { name: "units".into(), metadata: m }
 }
 
 fn result_metadata(r: &RunReport) -> mcap::records::Metadata {

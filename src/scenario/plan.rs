@@ -37,6 +37,17 @@ impl FieldKind {
             FieldKind::SolidFraction => "solid_fraction",
         }
     }
+
+    /// The field's SI unit (`1` for a fraction), as the recording's `units` metadata names it.
+    pub fn unit(self) -> &'static str {
+        match self {
+            FieldKind::Speed | FieldKind::Ux | FieldKind::Uy => "m/s",
+            FieldKind::Density => "kg/m³",
+            FieldKind::Pressure => "Pa",
+            FieldKind::Vorticity => "1/s",
+            FieldKind::SolidFraction => "1",
+        }
+    }
 }
 
 /// Largest `/fluid/grid` message accepted [bytes] (4 MiB: viewers read chunks of that size).

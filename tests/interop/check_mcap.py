@@ -27,6 +27,41 @@ EXPECTED_TOPICS = {
 }
 
 
+def field_of(schema, path):
+    """The subschema a viewer message path (`particles[:].velocity`) reaches, or None."""
+    for seg in path.split("."):
+        name = seg[:-3] if seg.endswith("[:]") else seg
+        schema = schema.get("properties", {}).get(name)
+        if schema is None:
+            return None
+        if seg.endswith("[:]"):
+            if schema.get("type") != "array":
+                return None
+            schema = schema["items"]
+    return schema
+
+
+def check_units(units, json_schemas, grid_fields):
+    """Every key of the `units` metadata names a field of a recorded channel: a path into its
+    JSON schema, or a field of the grid; and the clock is explained."""
+    if "time" not in units:
+        fail("units: no entry for the time")
+    for key, unit in units.items():
+        if key == "time":
+            continue
+        topic, _, path = key.partition(".")
+        if not unit:
+            fail(f"units: {key} has an empty unit")
+        if topic == "/fluid/grid":
+            if path not in grid_fields:
+                fail(f"units: {key}: the grid has no field {path} ({sorted(grid_fields)})")
+        elif topic in json_schemas:
+            if field_of(json_schemas[topic], path) is None:
+                fail(f"units: {key} is no field of {topic}'s schema")
+        else:
+            fail(f"units: {key}: no channel {topic} is recorded")
+
+
 def fail(msg):
     print(f"FAIL: {msg}", file=sys.stderr)
     sys.exit(1)
@@ -77,9 +112,11 @@ def main():
                 fail(f"{t}: {ch.message_encoding}/{schema.name}, expected {enc}/{schema_name}")
 
         validators = {}
+        json_schemas = {}
         for ch in summary.channels.values():
             if ch.message_encoding == "json":
                 schema = json.loads(summary.schemas[ch.schema_id].data)
+                json_schemas[ch.topic] = schema
                 jsonschema.Draft202012Validator.check_schema(schema)
                 viewer_subset(ch.topic, schema)
                 validators[ch.id] = jsonschema.Draft202012Validator(schema)
@@ -89,6 +126,7 @@ def main():
         counts = {}
         last = {}
         n_json = n_proto = 0
+        grid_fields = set()
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             t = channel.topic
             if message.log_time != message.publish_time:
@@ -122,6 +160,7 @@ def main():
                 if ns != message.log_time:
                     fail(f"{t}: stamped {ns}, logged {message.log_time}")
             if t == "/fluid/grid":
+                grid_fields.update(f.name for f in decoded.fields)
                 if decoded.row_stride != decoded.column_count * decoded.cell_stride:
                     fail("/fluid/grid: row stride does not match columns x cell stride")
                 if len(decoded.data) % decoded.row_stride:
@@ -136,9 +175,10 @@ def main():
             fail(f"read {n_json + n_proto} messages, summary says {stats.message_count}")
 
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
-        for name in ("scenario", "result"):
+        for name in ("scenario", "units", "result"):
             if name not in meta:
                 fail(f"metadata {name} missing")
+        check_units(meta["units"], json_schemas, grid_fields)
         if meta["result"].get("status") != args.expect_status:
             fail(f"result status {meta['result'].get('status')}, expected {args.expect_status}")
         atts = {a.name: a for a in reader.iter_attachments()}

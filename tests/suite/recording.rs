@@ -201,6 +201,13 @@ fn a_settling_disk_recording_has_every_channel_and_step() {
     assert_eq!(meta["nx"], v.derived.nx.to_string());
     assert_eq!(meta["coupling"], "ibm");
     assert_eq!(meta["particles"], "1");
+    // Every field with a unit has it in `units`, by the path a viewer's Plot takes.
+    let units = &r.metadata["units"];
+    assert_eq!(units["/particles.particles[:].velocity"], "m/s");
+    assert_eq!(units["/particles.particles[:].hydro_force"], "N/m");
+    assert_eq!(units["/solver/stats.stage_ms.fluid"], "ms");
+    assert_eq!(units["/fluid/grid.speed"], "m/s");
+    assert!(units["time"].contains("1970-01-01"), "{}", units["time"]);
     assert_eq!(r.metadata["result"]["status"], "completed");
     assert_eq!(r.metadata["result"]["steps"], steps.to_string());
     assert_eq!(r.attachments, vec!["scenario.json".to_string()]);
