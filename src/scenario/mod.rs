@@ -148,16 +148,22 @@ pub fn parse_value(text: &str) -> Result<Value, ScenarioError> {
 }
 
 /// The pointer of a deserialisation error: the path where it happened, and, for a missing
-/// or unknown field, the field itself (`/domain/spacing`, not `/domain`).
+/// or unknown field, the field itself (`/domain/spacing`, not `/domain`). The path already
+/// ends at an unknown key where the error came from reading it (a plain object), but not where
+/// the object was buffered first (a tagged variant): the key is added only where it is not the
+/// path's last segment.
 fn error_pointer(path: &serde_path_to_error::Path, message: &str) -> String {
     let mut pointer = path_to_pointer(path);
+    let unknown = message.starts_with("unknown field `");
     let field = ["missing field `", "unknown field `"]
         .iter()
         .find_map(|p| message.strip_prefix(p))
         .and_then(|rest| rest.split('`').next());
     if let Some(f) = field {
-        pointer.push('/');
-        pointer.push_str(&f.replace('~', "~0").replace('/', "~1"));
+        let seg = format!("/{}", f.replace('~', "~0").replace('/', "~1"));
+        if !(unknown && pointer.ends_with(&seg)) {
+            pointer.push_str(&seg);
+        }
     }
     pointer
 }
@@ -245,6 +251,13 @@ mod tests {
         let mut v = bundled_value("settling-disk");
         v["particles"][0]["colour"] = serde_json::json!("red");
         assert_eq!(issue_pointers(v), vec!["/particles/0/colour".to_string()]);
+        // In a plain object as in a tagged variant, once (not `/fluid/tau/tau`).
+        let mut v = bundled_value("settling-disk");
+        v["fluid"]["tau"] = serde_json::json!(3);
+        assert_eq!(issue_pointers(v), vec!["/fluid/tau".to_string()]);
+        let mut v = bundled_value("settling-disk");
+        v["bogus"] = serde_json::json!(1);
+        assert_eq!(issue_pointers(v), vec!["/bogus".to_string()]);
     }
 
     #[test]
