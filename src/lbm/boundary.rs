@@ -165,9 +165,9 @@ fn rule<T: Real>(b: &Boundary, len: usize, base: f64) -> EdgeRule<T> {
     }
 }
 
-/// Wraps an index that is at most one cell outside `0..n`.
+/// Wraps an index that is at most one cell outside `0..n` (a compare and an add: no division).
 #[inline(always)]
-fn wrap(i: i64, n: usize) -> usize {
+pub(crate) fn wrap(i: i64, n: usize) -> usize {
     let n = n as i64;
     (if i < 0 {
         i + n

@@ -26,7 +26,7 @@
 
 use rayon::prelude::*;
 
-use crate::lbm::boundary::{Edges, Link};
+use crate::lbm::boundary::{Edges, Link, wrap};
 use crate::lbm::collision::Collide;
 use crate::lbm::distributions::Distributions;
 use crate::lbm::kernel::{
@@ -52,6 +52,7 @@ fn in_bounds(offsets: &[usize; Q], len: usize, total: usize) -> bool {
 impl<'a, T: Real> PlaneRows<'a, T> {
     /// The view of `data` at `offsets`, `len` values a plane. Panics if a range lies outside
     /// `data`.
+    #[inline(always)]
     pub(crate) fn new(data: &'a [T], offsets: [usize; Q], len: usize) -> Self {
         assert!(in_bounds(&offsets, len, data.len()), "plane rows outside the buffer");
         PlaneRows { base: data.as_ptr(), offsets, len, _data: std::marker::PhantomData }
@@ -109,6 +110,60 @@ unsafe fn scatter<T: Real, const L: usize>(
     }
 }
 
+/// Writes `blk[i]` to the `L` values from `base + slots[ī] + k` for each plane `i`: the store of
+/// a cell's update in the AA pattern, whose write slots are its read slots mirrored. In both
+/// steps cell `x` reads direction `i` from one slot and writes `f*_ī` back into that same slot
+/// (even: `A[x][i]` holds `f_i` and receives `f*_ī`; odd: `A[x − c_i][ī]` holds `f_i` and
+/// receives `f*_ī`, the slot `A[x + c_ī][ī]`; across a wall the cell's own `A[x][i]` both
+/// times), so one set of nine offsets serves both, and a kernel holds nine row pointers
+/// instead of eighteen.
+///
+/// # Safety
+/// As for [`scatter`].
+#[inline(always)]
+unsafe fn scatter_mirrored<T: Real, const L: usize>(
+    base: *mut T,
+    slots: &[usize; Q],
+    k: usize,
+    blk: &[[T; L]; Q],
+) {
+    for i in 0..Q {
+        // SAFETY: the caller's contract; `blk` is the caller's own array, apart from the buffer.
+        unsafe {
+            std::ptr::copy_nonoverlapping(blk[i].as_ptr(), base.add(slots[OPPOSITE[i]] + k), L);
+        }
+    }
+}
+
+/// Cache lines of each plane row that a sweep asks for before it reaches the row (4: a quarter
+/// of a 200-cell f64 plane row).
+const PREFETCH_LINES: usize = 4;
+
+/// Asks the cache for the first [`PREFETCH_LINES`] lines of the nine plane rows starting at
+/// `base + offsets[i]`, a row before the sweep reads them. The planes of a row sit `stride`
+/// apart and the next row's `9·stride` on, so each plane row is a stream of its own, a few
+/// dozen lines long; the hardware's stream prefetcher learns each anew from its first misses,
+/// which cost a row about 100–150 ns (200 × 600 ran at 230 MLUPS against 256 for 2000 × 60,
+/// the same cell count, on one thread). Only a hint: no value changes, and where the target
+/// has no prefetch instruction it does nothing.
+#[inline(always)]
+pub(crate) fn prefetch_planes<T>(base: *const T, offsets: &[usize; Q]) {
+    #[cfg(target_arch = "x86_64")]
+    for &o in offsets {
+        for line in 0..PREFETCH_LINES {
+            let p = base.wrapping_add(o).wrapping_byte_add(line * 64);
+            // SAFETY: PREFETCHT0 is a hint: it never faults and changes no value the program
+            // can observe, whatever the address (Intel SDM vol. 2B, "PREFETCHh"), so an address
+            // past the buffer is harmless; SSE is part of the x86-64 baseline.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast())
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (base, offsets);
+}
+
 /// Nine plane rows of a buffer borrowed mutably, read at `reads[i]` and written at `writes[i]`
 /// (the same planes, or a permutation of them, as the even AA step writes `f*_i` to `ī`), in
 /// blocks.
@@ -122,6 +177,7 @@ pub(crate) struct PlaneRowsMut<'a, T> {
 
 impl<'a, T: Real> PlaneRowsMut<'a, T> {
     /// The view of `data`; panics if a range lies outside it.
+    #[inline(always)]
     pub(crate) fn new(
         data: &'a mut [T],
         reads: [usize; Q],
@@ -227,10 +283,13 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     row_chunks(a.as_mut_slice(), row_len, &ranges).into_par_iter().for_each(|(y0, chunk)| {
         for (r, row) in chunk.chunks_exact_mut(row_len).enumerate() {
             let base = (y0 + r) * nx;
+            let solid = F::SOLIDS && force.solid_row(y0 + r);
+            // The next row's planes (past the last row: a hint to nowhere, harmless).
+            prefetch_planes(row.as_ptr().wrapping_add(row_len), &reads);
             let mut planes = PlaneRowsMut::new(row, reads, writes, nx);
             for_blocks!(T, nx, |k, L| {
                 let mut blk = planes.load::<L>(k);
-                collide_block_with_solids(&mut blk, base + k, op, force);
+                collide_block_with_solids(&mut blk, base + k, solid, op, force);
                 planes.store(k, &blk);
             });
         }
@@ -270,6 +329,11 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         #[allow(clippy::redundant_locals)]
         let ptr = ptr;
         for y in rows {
+            // The planes of the two rows below this row's reach: the next row reads rows y
+            // to y + 2.
+            let planes: [usize; Q] = std::array::from_fn(|i| idx(0, y + 1, i));
+            prefetch_planes(ptr.0, &planes);
+            prefetch_planes(ptr.0.wrapping_add(Q * stride), &planes);
             if nx < 3 {
                 for x in 0..nx {
                     odd_cell(ptr, len, &idx, edges, x, y, op, force);
@@ -285,40 +349,38 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
                 continue;
             }
-            // Slot offsets of the interior cell x = 1; cell 1 + k adds k. Every block of the
-            // row stays inside the buffer: checked once here for the whole row.
-            let offsets = |x: usize, wrap_x: bool| -> ([usize; Q], [usize; Q]) {
+            // Slot offsets of the interior cell x = 1 (cell 1 + k adds k): direction i is read
+            // from `A[x − c_i][ī]`, and the writes go to the same slots mirrored
+            // ([`scatter_mirrored`]). Every block of the row stays inside the buffer: checked
+            // once here for the whole row.
+            let offsets = |x: usize, wrap_x: bool| -> [usize; Q] {
                 let at = |dx: i32| {
                     let sx = x as i64 + dx as i64;
-                    if wrap_x { sx.rem_euclid(nx as i64) as usize } else { sx as usize }
+                    if wrap_x { wrap(sx, nx) } else { sx as usize }
                 };
-                (
-                    std::array::from_fn(|i| {
-                        idx(at(-C[i][0]), edges.source_row(y, C[i][1]), OPPOSITE[i])
-                    }),
-                    std::array::from_fn(|i| idx(at(C[i][0]), edges.source_row(y, -C[i][1]), i)),
-                )
+                std::array::from_fn(|i| {
+                    idx(at(-C[i][0]), edges.source_row(y, C[i][1]), OPPOSITE[i])
+                })
             };
-            let (reads, writes) = offsets(1, false);
+            let slots = offsets(1, false);
             let n = nx - 2;
-            assert!(reads.iter().chain(&writes).all(|&o| o + n <= len), "row {y} out of bounds");
+            let solid = F::SOLIDS && force.solid_row(y);
+            assert!(slots.iter().all(|&o| o + n <= len), "row {y} out of bounds");
             let base = y * nx + 1;
             // The two edge cells: across a periodic side their links are the wrapped offsets,
             // through the same block code; across any other side, the generic resolver.
             if periodic_x {
-                let (r, w) = offsets(0, true);
-                assert!(r.iter().chain(&w).all(|&o| o < len), "row {y} out of bounds");
-                odd_block::<T, Op, F, 1>(ptr, &r, &w, 0, y * nx, op, force);
+                let s = offsets(0, true);
+                assert!(s.iter().all(|&o| o < len), "row {y} out of bounds");
+                odd_block::<T, Op, F, 1>(ptr, &s, 0, y * nx, solid, op, force);
             } else {
                 odd_cell(ptr, len, &idx, edges, 0, y, op, force);
             }
-            for_blocks!(T, n, |k, L| {
-                odd_block::<T, Op, F, L>(ptr, &reads, &writes, k, base, op, force);
-            });
+            odd_interior(ptr, &slots, n, base, solid, op, force);
             if periodic_x {
-                let (r, w) = offsets(nx - 1, true);
-                assert!(r.iter().chain(&w).all(|&o| o < len), "row {y} out of bounds");
-                odd_block::<T, Op, F, 1>(ptr, &r, &w, 0, y * nx + nx - 1, op, force);
+                let s = offsets(nx - 1, true);
+                assert!(s.iter().all(|&o| o < len), "row {y} out of bounds");
+                odd_block::<T, Op, F, 1>(ptr, &s, 0, y * nx + nx - 1, solid, op, force);
             } else {
                 odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
             }
@@ -326,29 +388,49 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     });
 }
 
-/// `L` cells of a row whose links are plain offsets: cell `cell + l` reads slot `reads[i] + k +
-/// l` and writes slot `writes[i] + k + l`, no boundary resolution.
+/// The `n` cells from linear index `cell` of a row whose links are plain offsets, in blocks
+/// ([`odd_block`]), in a function of its own: inlined into the row loop, the nine row pointers
+/// competed with the row's own state for registers and were reloaded from the stack every block.
 ///
-/// The caller has checked that `reads[i] + k + L` and `writes[i] + k + L` lie inside the buffer
-/// for every `i` (once per row, for the row's last block).
-#[inline(always)]
-fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
+/// The caller has checked that `slots[i] + n` lies inside the buffer for every `i`.
+#[inline(never)]
+fn odd_interior<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     ptr: Shared<T>,
-    reads: &[usize; Q],
-    writes: &[usize; Q],
-    k: usize,
+    slots: &[usize; Q],
+    n: usize,
     cell: usize,
+    solid_row: bool,
     op: &Op,
     force: &F,
 ) {
-    // SAFETY: `reads[i] + k .. + L` lies inside the buffer (checked by the caller for the
+    for_blocks!(T, n, |k, L| {
+        odd_block::<T, Op, F, L>(ptr, slots, k, cell, solid_row, op, force);
+    });
+}
+
+/// `L` cells of a row whose links are plain offsets: cell `cell + l` reads direction `i` from
+/// slot `slots[i] + k + l` and writes `f*_ī` back into it, no boundary resolution.
+///
+/// The caller has checked that `slots[i] + k + L` lies inside the buffer for every `i` (once
+/// per row, for the row's last block).
+#[inline(always)]
+fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
+    ptr: Shared<T>,
+    slots: &[usize; Q],
+    k: usize,
+    cell: usize,
+    solid_row: bool,
+    op: &Op,
+    force: &F,
+) {
+    // SAFETY: `slots[i] + k .. + L` lies inside the buffer (checked by the caller for the
     // row), and these slots `A[x − c_i][ī]` belong to cells `cell .. cell + L` (AA
     // exclusivity), which only this thread updates.
-    let mut blk = unsafe { gather::<T, L>(ptr.0, reads, k) };
-    collide_block_with_solids(&mut blk, cell + k, op, force);
-    // SAFETY: in bounds (checked by the caller); the slots `A[x + c_i][i]` belong to the same
-    // cells, whose reads are all done.
-    unsafe { scatter(ptr.0, writes, k, &blk) }
+    let mut blk = unsafe { gather::<T, L>(ptr.0, slots, k) };
+    collide_block_with_solids(&mut blk, cell + k, solid_row, op, force);
+    // SAFETY: the same slots (in bounds, checked by the caller), mirrored: `A[x + c_i][i]` is
+    // the slot read for direction ī; they belong to the same cells, whose reads are all done.
+    unsafe { scatter_mirrored(ptr.0, slots, k, &blk) }
 }
 
 /// Cells `1..nx − 1` of row `y` whose vertical neighbours do not all exist: per direction, the
@@ -369,23 +451,22 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let nx = edges.nx;
     let n = nx - 2;
     let bounce: [Option<&[[T; Q]]>; Q] = std::array::from_fn(|i| edges.vertical_bounce(y, i));
-    // Offsets of cell x = 1; cell 1 + k adds k.
-    let reads: [usize; Q] = std::array::from_fn(|i| match bounce[i] {
+    // Offsets of cell x = 1 (cell 1 + k adds k), read for direction i and written, mirrored,
+    // with `f*_ī` ([`scatter_mirrored`]): `f*_i` goes to the cell `x + c_i`, slot `A[x + c_i][i]`,
+    // the slot read for ī, or bounces back into `A[x][ī]`, also the slot read for ī.
+    let slots: [usize; Q] = std::array::from_fn(|i| match bounce[i] {
         Some(_) => idx(1, y, i),
         None => idx((1 - C[i][0]) as usize, edges.source_row(y, C[i][1]), OPPOSITE[i]),
     });
-    let writes: [usize; Q] = std::array::from_fn(|i| match bounce[OPPOSITE[i]] {
-        Some(_) => idx(1, y, OPPOSITE[i]),
-        None => idx((1 + C[i][0]) as usize, edges.source_row(y, -C[i][1]), i),
-    });
-    assert!(reads.iter().chain(&writes).all(|&o| o + n <= len), "row {y} out of bounds");
+    assert!(slots.iter().all(|&o| o + n <= len), "row {y} out of bounds");
     assert!(bounce.iter().flatten().all(|t| t.len() >= nx), "row {y}: terms shorter than the row");
     let cell = y * nx + 1;
+    let solid = F::SOLIDS && force.solid_row(y);
     for_blocks!(T, n, |k, L| {
-        // SAFETY: `reads[i] + k + L <= reads[i] + n <= len` (checked above); the slots
+        // SAFETY: `slots[i] + k + L <= slots[i] + n <= len` (checked above); the slots
         // `A[x − c_i][ī]` or, across the side, `A[x][i]` belong to cells `1 + k ..` of this
         // row (AA exclusivity), which only this thread updates.
-        let mut blk = unsafe { gather::<T, L>(ptr.0, &reads, k) };
+        let mut blk = unsafe { gather::<T, L>(ptr.0, &slots, k) };
         for i in 0..Q {
             if let Some(terms) = bounce[i] {
                 for l in 0..L {
@@ -393,7 +474,7 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 }
             }
         }
-        collide_block_with_solids(&mut blk, cell + k, op, force);
+        collide_block_with_solids(&mut blk, cell + k, solid, op, force);
         for i in 0..Q {
             let o = OPPOSITE[i];
             if let Some(terms) = bounce[o] {
@@ -402,9 +483,9 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 }
             }
         }
-        // SAFETY: in bounds (checked above); the slots belong to the same cells, whose reads
-        // are all done.
-        unsafe { scatter(ptr.0, &writes, k, &blk) }
+        // SAFETY: the same slots mirrored (in bounds, checked above); they belong to the same
+        // cells, whose reads are all done.
+        unsafe { scatter_mirrored(ptr.0, &slots, k, &blk) }
     });
 }
 
@@ -439,7 +520,7 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             unreachable!("in-place streaming has no pressure outlets (refused at construction)")
         }
     });
-    let pre = (F::SOLIDS && force.solid_row(y * edges.nx + x)).then_some(f);
+    let pre = (F::SOLIDS && force.solid_row(y)).then_some(f);
     op.collide(&mut f, F::FORCED.then(|| force.at(y * edges.nx + x)));
     if let Some(pre) = &pre {
         force.post(y * edges.nx + x, pre, &mut f);

@@ -9,10 +9,10 @@
 
 use rayon::prelude::*;
 
-use crate::lbm::boundary::Edges;
+use crate::lbm::boundary::{Edges, wrap};
 use crate::lbm::collision::Collide;
 use crate::lbm::distributions::Distributions;
-use crate::lbm::inplace::{PlaneRows, PlaneRowsMut};
+use crate::lbm::inplace::{PlaneRows, PlaneRowsMut, prefetch_planes};
 use crate::lbm::lattice::{C, Q};
 use crate::math::Real;
 
@@ -77,10 +77,12 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     /// skip the hook, and the copy of the pre-collision populations it needs, when not.
     const SOLIDS: bool = false;
 
-    /// Whether the row of `cell` may hold a covered cell (rows without any skip the hook and
-    /// its copy of the pre-collision populations).
+    /// Whether row `y` may hold a covered cell (rows without any skip the hook and its copy of
+    /// the pre-collision populations). Kernels ask once a row: asked once a block, the row's
+    /// index was a division of the cell's, and the divisions cost a run with one settling disk
+    /// about a third of its fluid stage.
     #[inline(always)]
-    fn solid_row(&self, _cell: usize) -> bool {
+    fn solid_row(&self, _y: usize) -> bool {
         Self::SOLIDS
     }
 
@@ -229,6 +231,13 @@ pub(crate) fn stream_collide<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let ranges = row_ranges(ny, src.nx(), force.covered_rows());
     row_chunks(dst.as_mut_slice(), row_len, &ranges).into_par_iter().for_each(|(y0, chunk)| {
         for (k, row) in chunk.chunks_exact_mut(row_len).enumerate() {
+            // The next rows' planes: the destination's, and the source's two below this row's
+            // reach (past the last row: a hint to nowhere, harmless).
+            let planes: [usize; Q] = std::array::from_fn(|i| i * src.stride());
+            prefetch_planes(row.as_ptr().wrapping_add(row_len), &planes);
+            let next = src.as_slice().as_ptr().wrapping_add((y0 + k + 1) * row_len);
+            prefetch_planes(next, &planes);
+            prefetch_planes(next.wrapping_add(row_len), &planes);
             sweep_row(src, row, y0 + k, edges, op, force);
         }
     });
@@ -295,17 +304,20 @@ fn wrapped_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 ) {
     let nx = src.nx();
     let offsets: [usize; Q] = std::array::from_fn(|i| {
-        let sx = (x as i64 - C[i][0] as i64).rem_euclid(nx as i64) as usize;
+        let sx = wrap(x as i64 - C[i][0] as i64, nx);
         src.index(sx, edges.source_row(y, C[i][1]), i)
     });
     let at: [usize; Q] = std::array::from_fn(|i| i * src.stride() + x);
     let mut blk = PlaneRows::new(src.as_slice(), offsets, 1).load::<1>(0);
-    collide_block_with_solids(&mut blk, y * nx + x, op, force);
+    let solid = F::SOLIDS && force.solid_row(y);
+    collide_block_with_solids(&mut blk, y * nx + x, solid, op, force);
     PlaneRowsMut::new(row, at, at, 1).store(0, &blk);
 }
 
-/// Cells `1..nx-1` of a row whose vertical neighbours all exist.
-#[inline(always)]
+/// Cells `1..nx-1` of a row whose vertical neighbours all exist, in a function of its own (as
+/// the in-place kernel's `odd_interior`: inlined into the row loop, its eighteen row pointers
+/// competed with the row's state for registers).
+#[inline(never)]
 fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     src: &Distributions<T>,
     row: &mut [T],
@@ -327,16 +339,19 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let at: [usize; Q] = std::array::from_fn(|i| i * stride + 1);
     let mut dsts = PlaneRowsMut::new(row, at, at, n);
     let base = y * nx + 1;
+    let solid = F::SOLIDS && force.solid_row(y);
     for_blocks!(T, n, |k, L| {
         let mut blk = srcs.load::<L>(k);
-        collide_block_with_solids(&mut blk, base + k, op, force);
+        collide_block_with_solids(&mut blk, base + k, solid, op, force);
         dsts.store(k, &blk);
     });
 }
 
 /// Collides the block of `L` cells from linear index `cell` in place and, where the force
-/// source has solids in its row, applies their update to the pre-collision copy (a fully
-/// covered block skips the fluid collision, whose share is zero). Every kernel's blocks.
+/// source has solids in its row (`solid_row`: `F::SOLIDS` and [`ForceSource::solid_row`] of the
+/// block's row, which the caller asks once a row), applies their update to the pre-collision
+/// copy (a fully covered block skips the fluid collision, whose share is zero). Every kernel's
+/// blocks.
 #[inline(always)]
 pub(crate) fn collide_block_with_solids<
     T: Real,
@@ -346,10 +361,11 @@ pub(crate) fn collide_block_with_solids<
 >(
     blk: &mut [[T; L]; Q],
     cell: usize,
+    solid_row: bool,
     op: &Op,
     force: &F,
 ) {
-    let pre = (F::SOLIDS && force.solid_row(cell)).then_some(*blk);
+    let pre = (F::SOLIDS && solid_row).then_some(*blk);
     if !(pre.is_some() && force.covered_block::<L>(cell)) {
         let fb = F::FORCED.then(|| force.block::<L>(cell));
         op.collide_block(blk, fb.as_ref());
@@ -375,7 +391,7 @@ fn edge_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let mut own = None;
     let here = force.at(y * nx + x);
     let mut f: [T; Q] = std::array::from_fn(|i| edges.pull(&get, x, y, i, here, &mut own));
-    let pre = (F::SOLIDS && force.solid_row(y * nx + x)).then_some(f);
+    let pre = (F::SOLIDS && force.solid_row(y)).then_some(f);
     op.collide(&mut f, F::FORCED.then_some(here));
     if let Some(pre) = &pre {
         force.post(y * nx + x, pre, &mut f);

@@ -355,8 +355,8 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
     }
 
     #[inline(always)]
-    fn solid_row(&self, cell: usize) -> bool {
-        self.map.rows[cell / self.map.nx] > 0
+    fn solid_row(&self, y: usize) -> bool {
+        self.map.rows[y] > 0
     }
 
     fn covered_rows(&self) -> Option<&[u32]> {
