@@ -283,16 +283,34 @@ pub(crate) fn even_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     row_chunks(a.as_mut_slice(), row_len, &ranges).into_par_iter().for_each(|(y0, chunk)| {
         for (r, row) in chunk.chunks_exact_mut(row_len).enumerate() {
             let base = (y0 + r) * nx;
-            let solid = F::SOLIDS && force.solid_row(y0 + r);
             // The next row's planes (past the last row: a hint to nowhere, harmless).
             prefetch_planes(row.as_ptr().wrapping_add(row_len), &reads);
             let mut planes = PlaneRowsMut::new(row, reads, writes, nx);
-            for_blocks!(T, nx, |k, L| {
-                let mut blk = planes.load::<L>(k);
-                collide_block_with_solids(&mut blk, base + k, solid, op, force);
-                planes.store(k, &blk);
-            });
+            // Rows with and without solids in loops of their own (a test in the loop, or the
+            // copy it guards, cost the loop without solids its registers: a run with one
+            // settling disk took 1.7 × as long).
+            if F::SOLIDS && force.solid_row(y0 + r) {
+                even_row::<T, Op, F, true>(&mut planes, nx, base, op, force);
+            } else {
+                even_row::<T, Op, F, false>(&mut planes, nx, base, op, force);
+            }
         }
+    });
+}
+
+/// The `nx` cells from linear index `cell` of one row of the even step, in blocks.
+#[inline(never)]
+fn even_row<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
+    planes: &mut PlaneRowsMut<'_, T>,
+    nx: usize,
+    cell: usize,
+    op: &Op,
+    force: &F,
+) {
+    for_blocks!(T, nx, |k, L| {
+        let mut blk = planes.load::<L>(k);
+        collide_block_with_solids::<T, Op, F, L, SOLID>(&mut blk, cell + k, op, force);
+        planes.store(k, &blk);
     });
 }
 
@@ -345,7 +363,11 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 // cells between them in blocks whose links across the side are the cell's own
                 // slots plus the side's terms.
                 odd_cell(ptr, len, &idx, edges, 0, y, op, force);
-                odd_wall_row(ptr, len, &idx, edges, y, op, force);
+                if F::SOLIDS && force.solid_row(y) {
+                    odd_wall_row::<T, Op, F, true>(ptr, len, &idx, edges, y, op, force);
+                } else {
+                    odd_wall_row::<T, Op, F, false>(ptr, len, &idx, edges, y, op, force);
+                }
                 odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
                 continue;
             }
@@ -364,7 +386,6 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             };
             let slots = offsets(1, false);
             let n = nx - 2;
-            let solid = F::SOLIDS && force.solid_row(y);
             assert!(slots.iter().all(|&o| o + n <= len), "row {y} out of bounds");
             let base = y * nx + 1;
             // The two edge cells: across a periodic side their links are the wrapped offsets,
@@ -372,15 +393,20 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
             if periodic_x {
                 let s = offsets(0, true);
                 assert!(s.iter().all(|&o| o < len), "row {y} out of bounds");
-                odd_block::<T, Op, F, 1>(ptr, &s, 0, y * nx, solid, op, force);
+                odd_block::<T, Op, F, 1, true>(ptr, &s, 0, y * nx, op, force);
             } else {
                 odd_cell(ptr, len, &idx, edges, 0, y, op, force);
             }
-            odd_interior(ptr, &slots, n, base, solid, op, force);
+            // Rows with and without solids in loops of their own (see `even_step`).
+            if F::SOLIDS && force.solid_row(y) {
+                odd_interior::<T, Op, F, true>(ptr, &slots, n, base, op, force);
+            } else {
+                odd_interior::<T, Op, F, false>(ptr, &slots, n, base, op, force);
+            }
             if periodic_x {
                 let s = offsets(nx - 1, true);
                 assert!(s.iter().all(|&o| o < len), "row {y} out of bounds");
-                odd_block::<T, Op, F, 1>(ptr, &s, 0, y * nx + nx - 1, solid, op, force);
+                odd_block::<T, Op, F, 1, true>(ptr, &s, 0, y * nx + nx - 1, op, force);
             } else {
                 odd_cell(ptr, len, &idx, edges, nx - 1, y, op, force);
             }
@@ -394,17 +420,16 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 ///
 /// The caller has checked that `slots[i] + n` lies inside the buffer for every `i`.
 #[inline(never)]
-fn odd_interior<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+fn odd_interior<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
     ptr: Shared<T>,
     slots: &[usize; Q],
     n: usize,
     cell: usize,
-    solid_row: bool,
     op: &Op,
     force: &F,
 ) {
     for_blocks!(T, n, |k, L| {
-        odd_block::<T, Op, F, L>(ptr, slots, k, cell, solid_row, op, force);
+        odd_block::<T, Op, F, L, SOLID>(ptr, slots, k, cell, op, force);
     });
 }
 
@@ -414,12 +439,11 @@ fn odd_interior<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 /// The caller has checked that `slots[i] + k + L` lies inside the buffer for every `i` (once
 /// per row, for the row's last block).
 #[inline(always)]
-fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
+fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize, const SOLID: bool>(
     ptr: Shared<T>,
     slots: &[usize; Q],
     k: usize,
     cell: usize,
-    solid_row: bool,
     op: &Op,
     force: &F,
 ) {
@@ -427,7 +451,7 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
     // row), and these slots `A[x − c_i][ī]` belong to cells `cell .. cell + L` (AA
     // exclusivity), which only this thread updates.
     let mut blk = unsafe { gather::<T, L>(ptr.0, slots, k) };
-    collide_block_with_solids(&mut blk, cell + k, solid_row, op, force);
+    collide_block_with_solids::<T, Op, F, L, SOLID>(&mut blk, cell + k, op, force);
     // SAFETY: the same slots (in bounds, checked by the caller), mirrored: `A[x + c_i][i]` is
     // the slot read for direction ī; they belong to the same cells, whose reads are all done.
     unsafe { scatter_mirrored(ptr.0, slots, k, &blk) }
@@ -439,7 +463,7 @@ fn odd_block<T: Real, Op: Collide<T>, F: ForceSource<T>, const L: usize>(
 /// cell or back into the cell's own slot `A[x][ī]` plus the term of `ī`: the operations of
 /// [`odd_cell`], on the same values.
 #[allow(clippy::too_many_arguments)]
-fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
     ptr: Shared<T>,
     len: usize,
     idx: &impl Fn(usize, usize, usize) -> usize,
@@ -461,7 +485,6 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     assert!(slots.iter().all(|&o| o + n <= len), "row {y} out of bounds");
     assert!(bounce.iter().flatten().all(|t| t.len() >= nx), "row {y}: terms shorter than the row");
     let cell = y * nx + 1;
-    let solid = F::SOLIDS && force.solid_row(y);
     for_blocks!(T, n, |k, L| {
         // SAFETY: `slots[i] + k + L <= slots[i] + n <= len` (checked above); the slots
         // `A[x − c_i][ī]` or, across the side, `A[x][i]` belong to cells `1 + k ..` of this
@@ -474,7 +497,7 @@ fn odd_wall_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
                 }
             }
         }
-        collide_block_with_solids(&mut blk, cell + k, solid, op, force);
+        collide_block_with_solids::<T, Op, F, L, SOLID>(&mut blk, cell + k, op, force);
         for i in 0..Q {
             let o = OPPOSITE[i];
             if let Some(terms) = bounce[o] {

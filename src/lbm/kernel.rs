@@ -286,7 +286,13 @@ fn sweep_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         false => edge_cell(src, row, x, y, edges, op, force),
     };
     edge(row, 0);
-    interior_row(src, row, y, edges, op, force);
+    // Rows with and without solids in loops of their own (a test in the loop, or the copy it
+    // guards, cost the loop without solids its registers).
+    if F::SOLIDS && force.solid_row(y) {
+        interior_row::<T, Op, F, true>(src, row, y, edges, op, force);
+    } else {
+        interior_row::<T, Op, F, false>(src, row, y, edges, op, force);
+    }
     edge(row, nx - 1);
 }
 
@@ -309,8 +315,11 @@ fn wrapped_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     });
     let at: [usize; Q] = std::array::from_fn(|i| i * src.stride() + x);
     let mut blk = PlaneRows::new(src.as_slice(), offsets, 1).load::<1>(0);
-    let solid = F::SOLIDS && force.solid_row(y);
-    collide_block_with_solids(&mut blk, y * nx + x, solid, op, force);
+    if F::SOLIDS && force.solid_row(y) {
+        collide_block_with_solids::<T, Op, F, 1, true>(&mut blk, y * nx + x, op, force);
+    } else {
+        collide_block_with_solids::<T, Op, F, 1, false>(&mut blk, y * nx + x, op, force);
+    }
     PlaneRowsMut::new(row, at, at, 1).store(0, &blk);
 }
 
@@ -318,7 +327,7 @@ fn wrapped_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
 /// the in-place kernel's `odd_interior`: inlined into the row loop, its eighteen row pointers
 /// competed with the row's state for registers).
 #[inline(never)]
-fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
+fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
     src: &Distributions<T>,
     row: &mut [T],
     y: usize,
@@ -339,33 +348,32 @@ fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let at: [usize; Q] = std::array::from_fn(|i| i * stride + 1);
     let mut dsts = PlaneRowsMut::new(row, at, at, n);
     let base = y * nx + 1;
-    let solid = F::SOLIDS && force.solid_row(y);
     for_blocks!(T, n, |k, L| {
         let mut blk = srcs.load::<L>(k);
-        collide_block_with_solids(&mut blk, base + k, solid, op, force);
+        collide_block_with_solids::<T, Op, F, L, SOLID>(&mut blk, base + k, op, force);
         dsts.store(k, &blk);
     });
 }
 
 /// Collides the block of `L` cells from linear index `cell` in place and, where the force
-/// source has solids in its row (`solid_row`: `F::SOLIDS` and [`ForceSource::solid_row`] of the
-/// block's row, which the caller asks once a row), applies their update to the pre-collision
-/// copy (a fully covered block skips the fluid collision, whose share is zero). Every kernel's
-/// blocks.
+/// source has solids in its row (`SOLID_ROW`: [`ForceSource::solid_row`] of the block's row,
+/// which the caller asks once a row and runs the row's loop for), applies their update to the
+/// pre-collision copy (a fully covered block skips the fluid collision, whose share is zero).
+/// Every kernel's blocks.
 #[inline(always)]
 pub(crate) fn collide_block_with_solids<
     T: Real,
     Op: Collide<T>,
     F: ForceSource<T>,
     const L: usize,
+    const SOLID_ROW: bool,
 >(
     blk: &mut [[T; L]; Q],
     cell: usize,
-    solid_row: bool,
     op: &Op,
     force: &F,
 ) {
-    let pre = (F::SOLIDS && solid_row).then_some(*blk);
+    let pre = if F::SOLIDS && SOLID_ROW { Some(*blk) } else { None };
     if !(pre.is_some() && force.covered_block::<L>(cell)) {
         let fb = F::FORCED.then(|| force.block::<L>(cell));
         op.collide_block(blk, fb.as_ref());
