@@ -323,10 +323,10 @@ fn wrapped_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     PlaneRowsMut::new(row, at, at, 1).store(0, &blk);
 }
 
-/// Cells `1..nx-1` of a row whose vertical neighbours all exist, in a function of its own (as
-/// the in-place kernel's `odd_interior`: inlined into the row loop, its eighteen row pointers
-/// competed with the row's state for registers).
-#[inline(never)]
+/// Cells `1..nx-1` of a row whose vertical neighbours all exist. Inlined: as a function of its
+/// own (as the in-place kernel's row loops are) its loop stalled on loads and ran at half the
+/// speed on one thread (86 against 185 MLUPS, 200 × 600 f64), and not on two.
+#[inline(always)]
 fn interior_row<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
     src: &Distributions<T>,
     row: &mut [T],
