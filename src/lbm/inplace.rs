@@ -347,8 +347,8 @@ pub(crate) fn odd_step<T: Real, Op: Collide<T>, F: ForceSource<T>>(
         #[allow(clippy::redundant_locals)]
         let ptr = ptr;
         for y in rows {
-            // The planes of the two rows below this row's reach: the next row reads rows y
-            // to y + 2.
+            // The planes of rows y + 1 and y + 2, ahead of the next row, which reads rows y
+            // to y + 2 (past the last row: a hint to nowhere, harmless).
             let planes: [usize; Q] = std::array::from_fn(|i| idx(0, y + 1, i));
             prefetch_planes(ptr.0, &planes);
             prefetch_planes(ptr.0.wrapping_add(Q * stride), &planes);
