@@ -78,9 +78,11 @@ pub(crate) trait ForceSource<T: Real>: Sync {
     const SOLIDS: bool = false;
 
     /// Whether row `y` may hold a covered cell (rows without any skip the hook and its copy of
-    /// the pre-collision populations). Kernels ask once a row: asked once a block, the row's
-    /// index was a division of the cell's, and the divisions cost a run with one settling disk
-    /// about a third of its fluid stage.
+    /// the pre-collision populations). Kernels ask once a row and run the row's own loop
+    /// (asked once a block, from the cell's index, it was a division a block). Both together
+    /// took what one settling disk adds to its lattice's fluid stage from 1.00 s to 0.35 s
+    /// (`slurry run settling-disk --set coupling.method='"imb"'`, with and without
+    /// `--set 'particles=[]'`).
     #[inline(always)]
     fn solid_row(&self, _y: usize) -> bool {
         Self::SOLIDS
@@ -231,8 +233,9 @@ pub(crate) fn stream_collide<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     let ranges = row_ranges(ny, src.nx(), force.covered_rows());
     row_chunks(dst.as_mut_slice(), row_len, &ranges).into_par_iter().for_each(|(y0, chunk)| {
         for (k, row) in chunk.chunks_exact_mut(row_len).enumerate() {
-            // The next rows' planes: the destination's, and the source's two below this row's
-            // reach (past the last row: a hint to nowhere, harmless).
+            // The next rows' planes: the destination's row y + 1, and the source's rows y + 1
+            // and y + 2, which the next row reads (past the last row: a hint to nowhere,
+            // harmless).
             let planes: [usize; Q] = std::array::from_fn(|i| i * src.stride());
             prefetch_planes(row.as_ptr().wrapping_add(row_len), &planes);
             let next = src.as_slice().as_ptr().wrapping_add((y0 + k + 1) * row_len);
