@@ -135,16 +135,17 @@ unsafe fn scatter_mirrored<T: Real, const L: usize>(
     }
 }
 
-/// Cache lines of each plane row that a sweep asks for before it reaches the row (4: a quarter
-/// of a 200-cell f64 plane row).
+/// Cache lines of each plane row that a sweep asks for before it reaches the row (4: about a
+/// sixth of a 200-cell f64 plane row, 25 lines).
 const PREFETCH_LINES: usize = 4;
 
 /// Asks the cache for the first [`PREFETCH_LINES`] lines of the nine plane rows starting at
 /// `base + offsets[i]`, a row before the sweep reads them. The planes of a row sit `stride`
 /// apart and the next row's `9·stride` on, so each plane row is a stream of its own, a few
 /// dozen lines long; the hardware's stream prefetcher learns each anew from its first misses,
-/// which cost a row about 100–150 ns (200 × 600 ran at 230 MLUPS against 256 for 2000 × 60,
-/// the same cell count, on one thread). Only a hint: no value changes, and where the target
+/// which cost a row about 100–150 ns (read off the speeds of grids of the same cell count on
+/// one thread before this prefetch, `slurry bench --nx NX --ny NY --threads 1`: 197, 230 and
+/// 256 MLUPS for 100 × 1200, 200 × 600 and 2000 × 60). Only a hint: no value changes, and where the target
 /// has no prefetch instruction it does nothing.
 #[inline(always)]
 pub(crate) fn prefetch_planes<T>(base: *const T, offsets: &[usize; Q]) {
