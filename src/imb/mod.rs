@@ -6,6 +6,8 @@ pub mod solid_fraction;
 
 pub use solid_fraction::{cell_fraction, for_each_covered_cell};
 
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use crate::lbm::SolidCell;
 use crate::math::Vec2;
 
@@ -33,10 +35,32 @@ pub struct ImbCoupling {
     periodic: [bool; 2],
     cells: Vec<SolidCell>,
     owner: Vec<usize>,
-    /// Per lattice cell, its index in `cells` when the last mapping covered it, else
-    /// `usize::MAX` (8 bytes a cell, made on the first mapping): cells two disks share are
-    /// found in one look-up, and clearing costs one write per covered cell.
-    slot: Vec<usize>,
+    /// Per lattice cell, the first disk (in disk order) covering it in the last mapping, else
+    /// `u32::MAX` (4 bytes a cell, made on the first mapping): written by the disks in
+    /// parallel, it tells each cell's first cover, and clearing costs one write per covered
+    /// cell.
+    first: FirstCover,
+    /// Each disk's cells of the last mapping, before the merge: kept, so that mapping again
+    /// allocates nothing (allocated anew each step, they cost a 1000-disk scene page faults
+    /// and heap growth every step).
+    per_disk: Vec<Vec<SolidCell>>,
+    /// Per disk, the positions in its `per_disk` list of the cells an earlier disk covers too.
+    later: Vec<Vec<u32>>,
+    /// Disk `k`'s first covers are `cells[offset[k]..offset[k + 1]]`.
+    offset: Vec<usize>,
+    /// `(disk, index in cells)` of the cells a disk took from an earlier one (it covers more of
+    /// them), sorted.
+    taken: Vec<(usize, usize)>,
+}
+
+/// One atomic a lattice cell (see [`ImbCoupling`]'s `first`), cloned by value.
+#[derive(Debug, Default)]
+struct FirstCover(Vec<AtomicU32>);
+
+impl Clone for FirstCover {
+    fn clone(&self) -> Self {
+        FirstCover(self.0.iter().map(|a| AtomicU32::new(a.load(Ordering::Relaxed))).collect())
+    }
 }
 
 impl ImbCoupling {
@@ -50,7 +74,11 @@ impl ImbCoupling {
             periodic,
             cells: Vec::new(),
             owner: Vec::new(),
-            slot: Vec::new(),
+            first: FirstCover::default(),
+            per_disk: Vec::new(),
+            later: Vec::new(),
+            offset: vec![0],
+            taken: Vec::new(),
         }
     }
 
@@ -62,62 +90,103 @@ impl ImbCoupling {
     /// Maps the disks onto the lattice: exact solid fraction `ε` of each covered cell, weight
     /// `B(ε, τ)`, and the rigid-body velocity `V + ω × (x − X)` at the cell centre. A cell
     /// covered by two disks (at a contact) goes to the one covering more of it (the first of
-    /// them on a tie). The disks' cells are computed in parallel and merged in disk order, so
-    /// the map does not depend on the thread count.
+    /// them on a tie), in the place of its first cover: the cells are the disks' in disk
+    /// order, each once. The disks' cells are computed and placed in parallel (only the cells
+    /// two disks share are settled one by one), so the map does not depend on the thread
+    /// count.
     pub fn map(&mut self, disks: &DiskGeometry<'_>) {
         use rayon::prelude::*;
         let nx = self.nx;
-        if self.slot.len() != nx * self.ny {
-            self.slot = vec![usize::MAX; nx * self.ny];
+        let n = disks.centre.len();
+        if self.first.0.len() != nx * self.ny {
+            self.first = FirstCover((0..nx * self.ny).map(|_| AtomicU32::new(u32::MAX)).collect());
         }
-        for c in &self.cells {
-            self.slot[c.y * nx + c.x] = usize::MAX;
+        let first = &self.first.0;
+        self.cells.par_iter().with_min_len(4096).for_each(|c| {
+            first[c.y * nx + c.x].store(u32::MAX, Ordering::Relaxed);
+        });
+        let grid = Grid {
+            weighting: self.weighting,
+            tau: self.tau,
+            nx,
+            ny: self.ny,
+            periodic: self.periodic,
+        };
+        self.per_disk.resize_with(n, Vec::new);
+        self.later.resize_with(n, Vec::new);
+        // Each disk's cells, and each cell's first cover.
+        self.per_disk.par_iter_mut().with_min_len(8).enumerate().for_each(|(k, out)| {
+            grid.disk_cells(disks, k, out);
+            for c in out.iter() {
+                first[c.y * nx + c.x].fetch_min(k as u32, Ordering::Relaxed);
+            }
+        });
+        // The cells each disk is not the first to cover.
+        self.per_disk.par_iter().zip(&mut self.later).with_min_len(8).enumerate().for_each(
+            |(k, (cells, later))| {
+                later.clear();
+                for (j, c) in cells.iter().enumerate() {
+                    if first[c.y * nx + c.x].load(Ordering::Relaxed) != k as u32 {
+                        later.push(j as u32);
+                    }
+                }
+            },
+        );
+        self.offset.clear();
+        self.offset.push(0);
+        for (cells, later) in self.per_disk.iter().zip(&self.later) {
+            let end = self.offset[self.offset.len() - 1] + cells.len() - later.len();
+            self.offset.push(end);
         }
+        let total = self.offset[n];
+        let blank = SolidCell { x: 0, y: 0, weight: 0.0, velocity: [0.0; 2] };
         self.cells.clear();
+        self.cells.resize(total, blank);
         self.owner.clear();
-        let this = &*self;
-        let per_disk: Vec<Vec<SolidCell>> = (0..disks.centre.len())
-            .into_par_iter()
-            .with_min_len(8)
-            .map(|k| this.disk_cells(disks, k))
-            .collect();
-        for (k, cells) in per_disk.into_iter().enumerate() {
-            for cell in cells {
+        self.owner.resize(total, 0);
+        // Each disk's first covers in its own part of the list.
+        let mut parts = Vec::with_capacity(n);
+        let (mut cells, mut owner) = (&mut self.cells[..], &mut self.owner[..]);
+        for k in 0..n {
+            let len = self.offset[k + 1] - self.offset[k];
+            let (c, rest_c) = std::mem::take(&mut cells).split_at_mut(len);
+            let (o, rest_o) = std::mem::take(&mut owner).split_at_mut(len);
+            parts.push((c, o));
+            (cells, owner) = (rest_c, rest_o);
+        }
+        parts.into_par_iter().with_min_len(8).enumerate().for_each(|(k, (out, owner))| {
+            let own = self.per_disk[k]
+                .iter()
+                .filter(|c| first[c.y * nx + c.x].load(Ordering::Relaxed) == k as u32);
+            for ((slot, who), c) in out.iter_mut().zip(owner.iter_mut()).zip(own) {
+                *slot = *c;
+                *who = k;
+            }
+        });
+        // The shared cells, in disk order: a later disk covering more takes the cell.
+        self.taken.clear();
+        for k in 0..n {
+            for &j in &self.later[k] {
+                let cell = self.per_disk[k][j as usize];
                 let at = cell.y * nx + cell.x;
-                match self.slot[at] {
-                    usize::MAX => {
-                        self.slot[at] = self.cells.len();
-                        self.cells.push(cell);
-                        self.owner.push(k);
-                    }
-                    idx if self.cells[idx].weight >= cell.weight => {}
-                    idx => {
-                        self.cells[idx] = cell;
-                        self.owner[idx] = k;
-                    }
+                let k1 = first[at].load(Ordering::Relaxed) as usize;
+                let part = self.offset[k1]..self.offset[k1 + 1];
+                let Some(idx) =
+                    part.clone().find(|&i| self.cells[i].x == cell.x && self.cells[i].y == cell.y)
+                else {
+                    continue;
+                };
+                if self.cells[idx].weight < cell.weight {
+                    self.cells[idx] = cell;
+                    self.owner[idx] = k;
+                    self.taken.push((k, idx));
                 }
             }
         }
-    }
-
-    /// The cells disk `k` covers, row by row.
-    fn disk_cells(&self, disks: &DiskGeometry<'_>, k: usize) -> Vec<SolidCell> {
-        let c = disks.centre[k];
-        let r = disks.radius[k];
-        let (v, w) = (disks.velocity[k], disks.omega[k]);
-        let mut out = Vec::with_capacity((std::f64::consts::PI * (r + 1.5) * (r + 1.5)) as usize);
-        for_each_covered_cell(c.x, c.y, r, |i, j, eps| {
-            let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
-            let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
-            let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
-            out.push(SolidCell {
-                x,
-                y,
-                weight: self.weighting.weight(eps, self.tau),
-                velocity: [v.x - w * ry, v.y + w * rx],
-            });
-        });
-        out
+        // A cell taken twice is its last taker's.
+        self.taken.retain(|&(k, idx)| self.owner[idx] == k);
+        self.taken.sort_unstable();
+        self.taken.dedup();
     }
 
     /// Sums the per-cell forces on the solid (`exchange`, in the order of [`Self::cells`]) into a
@@ -138,23 +207,97 @@ impl ImbCoupling {
         force: &mut [Vec2],
         torque: &mut [f64],
     ) {
-        force.fill(Vec2::ZERO);
-        torque.fill(0.0);
-        for ((cell, &k), fs) in self.cells.iter().zip(&self.owner).zip(exchange) {
-            let c = centres[k];
-            let mut r = Vec2::new(cell.x as f64 + 0.5 - c.x, cell.y as f64 + 0.5 - c.y);
-            // Minimum image across periodic sides.
-            if self.periodic[0] {
-                r.x -= self.nx as f64 * (r.x / self.nx as f64).round();
-            }
-            if self.periodic[1] {
-                r.y -= self.ny as f64 * (r.y / self.ny as f64).round();
-            }
-            let f = Vec2::new(fs[0], fs[1]) + body.scale(cell.weight);
-            force[k] = force[k] + f;
-            torque[k] += r.cross(f);
+        use rayon::prelude::*;
+        // Each disk's sum in the cells' order: the cells it took from earlier disks (they sit
+        // in those disks' parts, before its own), then its own part's (those no later disk took).
+        force.par_iter_mut().zip(torque.par_iter_mut()).with_min_len(8).enumerate().for_each(
+            |(k, (force, torque))| {
+                *force = Vec2::ZERO;
+                *torque = 0.0;
+                if k + 1 >= self.offset.len() {
+                    return;
+                }
+                let from = self.taken.partition_point(|&(o, _)| o < k);
+                let to = self.taken.partition_point(|&(o, _)| o <= k);
+                let taken = self.taken[from..to].iter().map(|&(_, idx)| idx);
+                let own = (self.offset[k]..self.offset[k + 1]).filter(|&idx| self.owner[idx] == k);
+                for idx in taken.chain(own) {
+                    let (cell, fs) = (&self.cells[idx], exchange[idx]);
+                    let c = centres[k];
+                    let mut r = Vec2::new(cell.x as f64 + 0.5 - c.x, cell.y as f64 + 0.5 - c.y);
+                    // Minimum image across periodic sides.
+                    if self.periodic[0] {
+                        r.x -= self.nx as f64 * (r.x / self.nx as f64).round();
+                    }
+                    if self.periodic[1] {
+                        r.y -= self.ny as f64 * (r.y / self.ny as f64).round();
+                    }
+                    let f = Vec2::new(fs[0], fs[1]) + body.scale(cell.weight);
+                    *force = *force + f;
+                    *torque += r.cross(f);
+                }
+            },
+        );
+    }
+}
+
+/// What a disk's cells depend on besides the disk: the lattice and the weighting.
+#[derive(Clone, Copy)]
+struct Grid {
+    weighting: Weighting,
+    tau: f64,
+    nx: usize,
+    ny: usize,
+    periodic: [bool; 2],
+}
+
+impl Grid {
+    /// The cells disk `k` covers, row by row, into `out` (cleared first).
+    fn disk_cells(&self, disks: &DiskGeometry<'_>, k: usize, out: &mut Vec<SolidCell>) {
+        let c = disks.centre[k];
+        let r = disks.radius[k];
+        let (v, w) = (disks.velocity[k], disks.omega[k]);
+        out.clear();
+        for_each_covered_cell(c.x, c.y, r, |i, j, eps| {
+            let Some(x) = wrap(i, self.nx, self.periodic[0]) else { return };
+            let Some(y) = wrap(j, self.ny, self.periodic[1]) else { return };
+            let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
+            out.push(SolidCell {
+                x,
+                y,
+                weight: self.weighting.weight(eps, self.tau),
+                velocity: [v.x - w * ry, v.y + w * rx],
+            });
+        });
+        // A disk as wide as a periodic box covers some cells from both sides.
+        let wide = |periodic: bool, n: usize| periodic && 2.0 * r + 2.0 >= n as f64;
+        if wide(self.periodic[0], self.nx) || wide(self.periodic[1], self.ny) {
+            once_each(out, self.nx);
         }
     }
+}
+
+/// Keeps each cell of `out` once, in the place of its first occurrence, with the values of its
+/// first occurrence of the largest weight (the rule [`ImbCoupling::map`] applies between
+/// disks).
+fn once_each(out: &mut Vec<SolidCell>, nx: usize) {
+    let mut order: Vec<(usize, usize)> =
+        out.iter().enumerate().map(|(j, c)| (c.y * nx + c.x, j)).collect();
+    order.sort_unstable();
+    let mut keep = vec![true; out.len()];
+    for group in order.chunk_by(|a, b| a.0 == b.0) {
+        let head = group[0].1;
+        let mut best = out[head];
+        for &(_, j) in &group[1..] {
+            keep[j] = false;
+            if out[j].weight > best.weight {
+                best = out[j];
+            }
+        }
+        out[head] = best;
+    }
+    let mut keep = keep.into_iter();
+    out.retain(|_| keep.next().unwrap_or(true));
 }
 
 fn wrap(i: i64, n: usize, periodic: bool) -> Option<usize> {
@@ -193,6 +336,124 @@ impl Weighting {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The merge and the reduction one cell at a time, in disk order (the rule of
+    /// [`ImbCoupling::map`] as written first).
+    fn serial_map_and_reduce(
+        imb: &ImbCoupling,
+        disks: &DiskGeometry<'_>,
+        exchange: impl Fn(usize) -> [f64; 2],
+        body: Vec2,
+    ) -> (Vec<SolidCell>, Vec<[f64; 2]>, Vec<Vec2>, Vec<f64>) {
+        let mut slot = std::collections::HashMap::new();
+        let (mut cells, mut owner) = (Vec::<SolidCell>::new(), Vec::new());
+        for k in 0..disks.centre.len() {
+            let mut mine = Vec::new();
+            for_each_covered_cell(
+                disks.centre[k].x,
+                disks.centre[k].y,
+                disks.radius[k],
+                |i, j, e| {
+                    mine.push((i, j, e));
+                },
+            );
+            // Every occurrence (a wide disk's cells twice), as the first merge saw them.
+            let mut raw = Vec::new();
+            for (i, j, eps) in mine {
+                let (Some(x), Some(y)) =
+                    (wrap(i, imb.nx, imb.periodic[0]), wrap(j, imb.ny, imb.periodic[1]))
+                else {
+                    continue;
+                };
+                let c = disks.centre[k];
+                let (rx, ry) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
+                let (v, w) = (disks.velocity[k], disks.omega[k]);
+                raw.push(SolidCell {
+                    x,
+                    y,
+                    weight: imb.weighting.weight(eps, imb.tau),
+                    velocity: [v.x - w * ry, v.y + w * rx],
+                });
+            }
+            for cell in raw {
+                match slot.get(&(cell.x, cell.y)) {
+                    None => {
+                        slot.insert((cell.x, cell.y), cells.len());
+                        cells.push(cell);
+                        owner.push(k);
+                    }
+                    Some(&idx) if cells[idx].weight >= cell.weight => {}
+                    Some(&idx) => {
+                        cells[idx] = cell;
+                        owner[idx] = k;
+                    }
+                }
+            }
+        }
+        let ex: Vec<[f64; 2]> = (0..cells.len()).map(&exchange).collect();
+        let n = disks.centre.len();
+        let (mut force, mut torque) = (vec![Vec2::ZERO; n], vec![0.0; n]);
+        for ((cell, &k), fs) in cells.iter().zip(&owner).zip(&ex) {
+            let c = disks.centre[k];
+            let mut r = Vec2::new(cell.x as f64 + 0.5 - c.x, cell.y as f64 + 0.5 - c.y);
+            if imb.periodic[0] {
+                r.x -= imb.nx as f64 * (r.x / imb.nx as f64).round();
+            }
+            if imb.periodic[1] {
+                r.y -= imb.ny as f64 * (r.y / imb.ny as f64).round();
+            }
+            let f = Vec2::new(fs[0], fs[1]) + body.scale(cell.weight);
+            force[k] = force[k] + f;
+            torque[k] += r.cross(f);
+        }
+        (cells, ex, force, torque)
+    }
+
+    #[test]
+    fn the_parallel_map_and_reduction_equal_the_serial_ones_bit_for_bit() {
+        // Disks in contact and overlapping (shared cells, one taken twice), a disk across the
+        // periodic side, one wider than the periodic box's height, apart ones; mapped twice
+        // (the second time over the first's marks).
+        let (nx, ny) = (60, 14);
+        let centre = [
+            Vec2::new(8.3, 7.1),
+            Vec2::new(14.1, 7.4),
+            Vec2::new(11.2, 9.9),
+            Vec2::new(58.7, 3.2),
+            Vec2::new(30.5, 6.6),
+            Vec2::new(45.0, 7.0),
+        ];
+        let radius = [3.2, 3.0, 2.6, 2.1, 7.3, 1.7];
+        let velocity: Vec<Vec2> =
+            (0..6).map(|k| Vec2::new(0.01 * k as f64, -0.003 * k as f64)).collect();
+        let omega: Vec<f64> = (0..6).map(|k| 1e-3 * (k as f64 - 2.0)).collect();
+        let body = Vec2::new(1e-6, -2e-6);
+        let exchange = |i: usize| [1e-4 * ((i * 7) % 11) as f64 - 5e-4, 3e-5 * (i % 5) as f64];
+        for weighting in [Weighting::NobleTorczynski, Weighting::Linear] {
+            let mut imb = ImbCoupling::new(weighting, 0.7, nx, ny, [true, true]);
+            for shift in [0.0, 0.37] {
+                let moved: Vec<Vec2> = centre.iter().map(|c| Vec2::new(c.x + shift, c.y)).collect();
+                let disks = DiskGeometry {
+                    centre: &moved,
+                    radius: &radius,
+                    velocity: &velocity,
+                    omega: &omega,
+                };
+                imb.map(&disks);
+                let (cells, ex, force, torque) =
+                    serial_map_and_reduce(&imb, &disks, exchange, body);
+                assert_eq!(imb.cells(), &cells[..], "{weighting:?} shift {shift}");
+                let mut seen = std::collections::HashSet::new();
+                assert!(cells.iter().all(|c| seen.insert((c.x, c.y))), "each cell once");
+                assert!(!imb.taken.is_empty(), "a shared cell changed hands");
+                let (mut f, mut t) = (vec![Vec2::ZERO; 7], vec![1.0; 7]);
+                imb.reduce(&ex, &moved, body, &mut f, &mut t);
+                assert_eq!(&f[..6], &force[..]);
+                assert_eq!(&t[..6], &torque[..]);
+                assert_eq!((f[6], t[6]), (Vec2::ZERO, 0.0), "a particle without cells");
+            }
+        }
+    }
 
     #[test]
     fn weights_span_fluid_to_solid_monotonically() {

@@ -439,8 +439,7 @@ impl<T: Real> LbmSolver<T> {
         map.record_exchange = exchange.is_some();
         self.sweep(Some(&map));
         if let Some(exchange) = exchange {
-            exchange.clear();
-            exchange.extend(map.cells().iter().map(|c| map.exchange(c)));
+            map.exchanges(exchange);
         }
         self.solids = Some(map);
     }
@@ -668,6 +667,11 @@ mod tests {
                     });
                 }
             }
+        }
+        // Two cells near the right side of row 3, far from the disk's: a row whose solids
+        // lie apart.
+        for x in [nx - 4, nx - 3] {
+            out.push(SolidCell { x, y: 3, weight: 0.5, velocity: [0.01 * speed, 0.0] });
         }
         out
     }

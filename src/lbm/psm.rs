@@ -14,6 +14,8 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use rayon::prelude::*;
+
 use crate::lbm::collision::{dot_c, equilibrium_stored, feq_i, moments};
 use crate::lbm::kernel::ForceSource;
 use crate::lbm::lattice::{C, OPPOSITE, Q, W};
@@ -225,9 +227,9 @@ fn collide_psm_lanes<
 /// Bytes per lattice cell of the solid map (weight, solid velocity, exchange).
 pub const SOLID_MAP_BYTES_PER_CELL: usize = 8 + 16 + 16;
 
-/// Bytes the solid map holds per covered cell: the cell as given and its index in the lattice
-/// (see `SolidMap::bytes`).
-pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = std::mem::size_of::<SolidCell>() + 8;
+/// Bytes the solid map holds per covered cell: the cell's index in the lattice, for this
+/// step's cells and the last step's (see `SolidMap::bytes`).
+pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = 16;
 
 /// The solid cells of a step as per-cell arrays the fused kernels read: weight, solid velocity,
 /// and the force on the solid each covered cell produced (stored as `f64` bits in atomics, so
@@ -239,8 +241,10 @@ pub(crate) struct SolidMap {
     weight: Vec<f64>,
     velocity: Vec<[f64; 2]>,
     exchange: Vec<[AtomicU64; 2]>,
+    /// Lattice index of each covered cell, in the order the cells were given.
     active: Vec<usize>,
-    last: Vec<SolidCell>,
+    /// `active` of the call before (kept to reuse its memory).
+    previous: Vec<usize>,
     /// Covered cells per row.
     rows: Vec<u32>,
     /// Whether every covered cell's solid velocity is zero (a fixed bed).
@@ -259,7 +263,7 @@ impl SolidMap {
             velocity: vec![[0.0; 2]; n],
             exchange: (0..n).map(|_| [AtomicU64::new(0), AtomicU64::new(0)]).collect(),
             active: Vec::new(),
-            last: Vec::new(),
+            previous: Vec::new(),
             rows: vec![0; ny],
             at_rest: true,
             record_exchange: true,
@@ -269,49 +273,61 @@ impl SolidMap {
     /// Bytes held.
     pub(crate) fn bytes(&self) -> usize {
         self.weight.len() * SOLID_MAP_BYTES_PER_CELL
-            + self.active.capacity() * 8
-            + self.last.capacity() * std::mem::size_of::<SolidCell>()
+            + (self.active.capacity() + self.previous.capacity()) * 8
     }
 
-    /// Replaces the covered cells by `cells` (each cell at most once).
+    /// Replaces the covered cells by `cells` (each cell at most once). The lattice's rows are
+    /// written in one band per worker, each band by the worker that owns it (every cell's
+    /// values are its own, so the bands change nothing but the time: done serially it was the
+    /// largest serial part of a 1000-disk step).
     pub(crate) fn set(&mut self, cells: &[SolidCell]) {
-        self.last.clear();
-        // Exact capacities, so the memory held is what the validation estimates.
-        self.last.reserve_exact(cells.len());
-        self.last.extend_from_slice(cells);
-        for &k in &self.active {
-            self.weight[k] = 0.0;
-            self.rows[k / self.nx] = 0;
-        }
+        let nx = self.nx;
+        let ny = self.rows.len();
+        std::mem::swap(&mut self.active, &mut self.previous);
         self.active.clear();
         self.active.reserve_exact(cells.len());
+        self.active.extend(cells.iter().map(|c| c.y * nx + c.x));
         self.at_rest = cells.iter().all(|c| c.velocity == [0.0, 0.0]);
+        self.rows.fill(0);
         for c in cells {
-            let k = c.y * self.nx + c.x;
-            self.weight[k] = c.weight;
-            self.velocity[k] = c.velocity;
-            // A weight too small for the storage float is never written by the sweep.
-            for a in &self.exchange[k] {
-                a.store(0, Ordering::Relaxed);
-            }
             self.rows[c.y] += 1;
-            self.active.push(k);
         }
+        let ranges = crate::lbm::kernel::row_ranges(ny, nx, None);
+        let weights = crate::lbm::kernel::row_chunks(&mut self.weight, nx, &ranges);
+        let velocities = crate::lbm::kernel::row_chunks(&mut self.velocity, nx, &ranges);
+        let (previous, exchange) = (&self.previous, &self.exchange);
+        weights.into_par_iter().zip(velocities).for_each(|((y0, weight), (_, velocity))| {
+            let band = y0 * nx..y0 * nx + weight.len();
+            for &k in previous {
+                if band.contains(&k) {
+                    weight[k - band.start] = 0.0;
+                }
+            }
+            for c in cells {
+                let k = c.y * nx + c.x;
+                if band.contains(&k) {
+                    weight[k - band.start] = c.weight;
+                    velocity[k - band.start] = c.velocity;
+                    // A weight too small for the storage float is never written by the sweep.
+                    for a in &exchange[k] {
+                        a.store(0, Ordering::Relaxed);
+                    }
+                }
+            }
+        });
     }
 
-    /// The covered cells as last set.
-    pub(crate) fn cells(&self) -> &[SolidCell] {
-        &self.last
-    }
-
-    /// The force on the solid from `cell` in the last sweep (zero for a weight of zero).
-    pub(crate) fn exchange(&self, cell: &SolidCell) -> [f64; 2] {
-        let k = cell.y * self.nx + cell.x;
-        if self.weight[k] == 0.0 {
-            return [0.0; 2];
-        }
-        let [a, b] = &self.exchange[k];
-        [f64::from_bits(a.load(Ordering::Relaxed)), f64::from_bits(b.load(Ordering::Relaxed))]
+    /// The force on the solid from each covered cell in the last sweep (zero for a weight of
+    /// zero), in the order the cells were last set, into `out`.
+    pub(crate) fn exchanges(&self, out: &mut Vec<[f64; 2]>) {
+        out.clear();
+        out.par_extend(self.active.par_iter().map(|&k| {
+            if self.weight[k] == 0.0 {
+                return [0.0; 2];
+            }
+            let [a, b] = &self.exchange[k];
+            [f64::from_bits(a.load(Ordering::Relaxed)), f64::from_bits(b.load(Ordering::Relaxed))]
+        }));
     }
 }
 
@@ -324,7 +340,7 @@ impl Clone for SolidMap {
             velocity: self.velocity.clone(),
             exchange: self.exchange.iter().map(|[a, b]| [load(a), load(b)]).collect(),
             active: self.active.clone(),
-            last: self.last.clone(),
+            previous: self.previous.clone(),
             rows: self.rows.clone(),
             at_rest: self.at_rest,
             record_exchange: self.record_exchange,

@@ -128,8 +128,8 @@ pub(super) fn memory(
 }
 
 /// Bytes of the fluid a scenario builds on an `nx × ny` lattice: the per-cell buffers, and for
-/// IMB the solid map's list of covered cells (a cell and its index per covered cell, up to
-/// `π (r/h + 1)²` cells a disk).
+/// IMB the solid map's lists of covered cells (two lattice indices per covered cell, this
+/// step's and the last's, up to `π (r/h + 1)²` cells a disk).
 fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize) -> u64 {
     let cells = (nx as u64).saturating_mul(ny as u64);
     let (buffers, per_cell) = buffers_and_bytes_per_cell(file, precision);
