@@ -147,23 +147,48 @@ pub enum Cancelled {
 /// Speed assumed for a job's wall-time estimate [MLUPS], by what the scene holds and its
 /// storage float: what the 2-core development machine reaches running one job at a time
 /// (`slurry bench --scenario`, `slurry run --summary`): a pure fluid about 165–210 in f64
-/// (forced or not), f32 about 1.5 × that; a fixed IMB bed 80–95, f32 about 1.2 ×; moving disks
-/// 90–120, with f32 1.4 × faster for IMB and 1.15 × for IBM, whose marker iteration does not
-/// shrink.
+/// (forced or not), f32 about 1.5 × that; a fixed IMB bed 80–95, f32 about 1.2 ×; one moving
+/// disk 90–120, with f32 1.4 × faster for IMB and 1.15 × for IBM, whose marker iteration does
+/// not shrink. Each further moving disk adds [`disk_step_seconds`] to a step.
 pub fn estimate_mlups(v: &Validated) -> f64 {
     let f32_storage = v.precision == Precision::F32;
     let pick = |f64_rate: f64, f32_rate: f64| if f32_storage { f32_rate } else { f64_rate };
-    match &v.particles {
-        None => pick(180.0, 270.0),
-        Some(p) if p.coupling.ibm().is_some() => pick(100.0, 115.0),
-        Some(_) if !v.has_moving_particles() => pick(85.0, 105.0),
-        Some(_) => pick(100.0, 140.0),
+    let Some(p) = &v.particles else { return pick(180.0, 270.0) };
+    let ibm = p.coupling.ibm().is_some();
+    let one = match () {
+        _ if ibm => pick(100.0, 115.0),
+        _ if !v.has_moving_particles() => return pick(85.0, 105.0),
+        _ => pick(100.0, 140.0),
+    };
+    let cells = (v.derived.nx * v.derived.ny) as f64;
+    // The rates above hold for one moving disk; the others cost what they add.
+    let extra: f64 = p
+        .disks
+        .iter()
+        .filter(|d| !d.fixed)
+        .skip(1)
+        .map(|d| disk_step_seconds(ibm, 2.0 * d.radius / v.derived.h))
+        .sum();
+    if extra == 0.0 {
+        return one;
     }
+    cells / (cells / (one * 1e6) + extra) / 1e6
+}
+
+/// What one more moving disk of `d_over_h` cells across adds to a step [s] on the 2-core
+/// development machine, measured with `python3 docs/many-particles.py` (400 and 1000 disks of
+/// D/h = 10, 2026-12-22): IMB about 6 µs (its cells' partially saturated update, their
+/// mapping, the DEM), growing with the covered cells as (D/h)²; IBM about 50 µs (the forcing
+/// solve), growing with the markers as D/h.
+pub fn disk_step_seconds(ibm: bool, d_over_h: f64) -> f64 {
+    let size = d_over_h.max(1.0) / 10.0;
+    if ibm { 50e-6 * size } else { 6e-6 * size * size }
 }
 
 /// The kind of scene a speed figure holds for: what it holds (a pure fluid, IBM-coupled
-/// disks, a fixed IMB bed, moving IMB disks) and its storage float, as `KIND-f64` or
-/// `KIND-f32`; the cost estimates measure speeds per kind.
+/// disks, a fixed IMB bed, moving IMB disks), for moving disks how many by their order of
+/// magnitude (`-x10` for 10 to 99, `-x100` for 100 to 999, and so on; none below 10), and its
+/// storage float, as `KIND-f64` or `KIND-f32`; the cost estimates measure speeds per kind.
 pub fn speed_class(v: &Validated) -> String {
     let kind = match &v.particles {
         None => "fluid",
@@ -171,8 +196,13 @@ pub fn speed_class(v: &Validated) -> String {
         Some(_) if !v.has_moving_particles() => "fixed-bed",
         Some(_) => "moving-imb",
     };
+    let moving = v.particles.as_ref().map_or(0, |p| p.disks.iter().filter(|d| !d.fixed).count());
+    let size = match moving {
+        0..10 => String::new(),
+        n => format!("-x{}", 10usize.pow(n.ilog10())),
+    };
     let float = if v.precision == Precision::F32 { "f32" } else { "f64" };
-    format!("{kind}-{float}")
+    format!("{kind}{size}-{float}")
 }
 
 /// How many of the newest successful jobs of a kind a measured speed takes, at most (20).
@@ -987,6 +1017,16 @@ mod tests {
         // A pure fluid runs the bare kernel; the bed pays its partially saturated cells.
         assert_eq!((fluid, bed, bed32), (180.0, 85.0, 105.0));
         assert_eq!((disk, disk32, ibm), (100.0, 140.0, 100.0));
+        // Many moving disks: each one more adds its cost to a step. 250 disks of D/h 10 to 15
+        // on 400 × 600 cells: 2.4 ms of lattice and about 2.4 ms of disks a step.
+        let many = scene("sedimentation", &[]);
+        let cells = (many.derived.nx * many.derived.ny) as f64;
+        let step = cells / (estimate_mlups(&many) * 1e6);
+        assert!((4.2e-3..5.2e-3).contains(&step), "{step}");
+        let many_ibm = scene("sedimentation", &["coupling.method=\"ibm\""]);
+        assert!(estimate_mlups(&many_ibm) < 0.3 * estimate_mlups(&many));
+        assert_eq!(disk_step_seconds(false, 20.0), 4.0 * disk_step_seconds(false, 10.0));
+        assert_eq!(disk_step_seconds(true, 20.0), 2.0 * disk_step_seconds(true, 10.0));
     }
 
     fn job(class: &str, mlups: f64) -> (String, String) {
@@ -1003,6 +1043,8 @@ mod tests {
             speed_class(&scene("settling-disk", &["coupling.method=\"imb\""])),
             "moving-imb-f64"
         );
+        // 250 moving disks: their own kind, as they run at a fraction of one disk's speed.
+        assert_eq!(speed_class(&scene("sedimentation", &[])), "moving-imb-x100-f64");
         // Other kinds, failed summaries (no speed, or none that is a speed) are passed over.
         let mut rows =
             vec![job("fluid-f64", 300.0), job("ibm-f64", 90.0), job("ibm-f64", f64::NAN)];
