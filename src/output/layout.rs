@@ -24,7 +24,7 @@ use serde_json::{Value, json};
 
 use crate::output::recorder::topic;
 use crate::output::scene::FRAME;
-use crate::scenario::{FieldKind, Validated};
+use crate::scenario::{FieldKind, ParticleFields, Validated};
 
 /// What a layout is made from, known when the recording starts.
 #[derive(Clone, Debug, PartialEq)]
@@ -39,8 +39,10 @@ pub struct LayoutScene {
     pub particles: bool,
     /// `/solver/stats` recorded.
     pub stats: bool,
-    /// The id of the first moving disk, if any.
+    /// The id of the first moving disk recorded, if any.
     pub moving: Option<u32>,
+    /// The per-disk fields `/particles` holds.
+    pub disk_fields: ParticleFields,
     /// Disks coupled by IBM (iterations and residual recorded).
     pub ibm: bool,
 }
@@ -55,7 +57,15 @@ impl LayoutScene {
             scene: v.output.scene,
             particles: v.output.particles && p.is_some(),
             stats: v.output.stats,
-            moving: p.and_then(|p| p.disks.iter().position(|d| !d.fixed)).map(|i| i as u32),
+            moving: p
+                .and_then(|p| {
+                    let ids = v.output.particle_ids.as_deref();
+                    let recorded =
+                        |i: usize| ids.is_none_or(|ids| ids.binary_search(&(i as u32)).is_ok());
+                    (0..p.disks.len()).find(|&i| !p.disks[i].fixed && recorded(i))
+                })
+                .map(|i| i as u32),
+            disk_fields: v.output.particle_fields,
             ibm: p.is_some_and(|p| p.coupling.ibm().is_some()),
         }
     }
@@ -174,33 +184,40 @@ pub fn layout(scene: &LayoutScene, first_field: Option<[f32; 2]>) -> Value {
     };
     if let (Some(k), true) = (scene.moving, scene.particles) {
         let disk = |field: &str| format!("{}.particles[:]{{id=={k}}}.{field}", topic::PARTICLES);
-        add(
-            "Plot!velocity",
-            plot(
-                &format!("Disk {k}: velocity [m/s]"),
-                &[("vx", disk("velocity.x")), ("vy", disk("velocity.y"))],
-                "m/s",
-            ),
-            &mut plots,
-        );
-        add(
-            "Plot!position",
-            plot(
-                &format!("Disk {k}: position [m]"),
-                &[("x", disk("position.x")), ("y", disk("position.y"))],
-                "m",
-            ),
-            &mut plots,
-        );
-        add(
-            "Plot!force",
-            plot(
-                &format!("Disk {k}: hydrodynamic force [N/m]"),
-                &[("Fx", disk("hydro_force.x")), ("Fy", disk("hydro_force.y"))],
-                "N/m",
-            ),
-            &mut plots,
-        );
+        let f = scene.disk_fields;
+        if f.velocity {
+            add(
+                "Plot!velocity",
+                plot(
+                    &format!("Disk {k}: velocity [m/s]"),
+                    &[("vx", disk("velocity.x")), ("vy", disk("velocity.y"))],
+                    "m/s",
+                ),
+                &mut plots,
+            );
+        }
+        if f.position {
+            add(
+                "Plot!position",
+                plot(
+                    &format!("Disk {k}: position [m]"),
+                    &[("x", disk("position.x")), ("y", disk("position.y"))],
+                    "m",
+                ),
+                &mut plots,
+            );
+        }
+        if f.hydro_force {
+            add(
+                "Plot!force",
+                plot(
+                    &format!("Disk {k}: hydrodynamic force [N/m]"),
+                    &[("Fx", disk("hydro_force.x")), ("Fy", disk("hydro_force.y"))],
+                    "N/m",
+                ),
+                &mut plots,
+            );
+        }
     }
     if scene.stats {
         let stat = |f: &str| format!("{}.{f}", topic::SOLVER_STATS);
@@ -281,6 +298,7 @@ mod tests {
             particles: true,
             stats: true,
             moving: moving.then_some(0),
+            disk_fields: ParticleFields::ALL,
             ibm,
         }
     }

@@ -59,20 +59,27 @@ pub struct ParticleMsg {
     pub fixed: bool,
     /// Radius [m].
     pub radius: f64,
-    /// Centre [m].
-    pub position: Xy,
+    /// Centre [m] (unless `output.particle_fields` leaves it out, as each field below).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<Xy>,
     /// Velocity [m/s].
-    pub velocity: Xy,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Xy>,
     /// Rotation angle, counter-clockwise [rad].
-    pub angle: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angle: Option<f64>,
     /// Angular velocity, counter-clockwise [rad/s].
-    pub angular_velocity: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angular_velocity: Option<f64>,
     /// Hydrodynamic force [N/m] (per unit depth).
-    pub hydro_force: Xy,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hydro_force: Option<Xy>,
     /// Hydrodynamic torque about the centre [N·m/m].
-    pub hydro_torque: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hydro_torque: Option<f64>,
     /// Contact force from walls and other disks at the last DEM sub-step [N/m].
-    pub contact_force: Xy,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_force: Option<Xy>,
     /// IBM forcing iterations used this step (IBM coupling only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ibm_iterations: Option<u32>,

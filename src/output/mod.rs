@@ -7,6 +7,7 @@ pub mod checkpoint;
 pub mod fields;
 pub mod layout;
 pub mod messages;
+mod pipe;
 pub mod recorder;
 pub mod recover;
 pub mod scene;

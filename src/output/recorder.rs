@@ -30,6 +30,7 @@ use crate::output::fields::{self, DiskShapes};
 use crate::output::messages::{
     ParticleMsg, ParticlesMsg, SolverStatsMsg, StageMs, Time, schema_of, units_of,
 };
+use crate::output::pipe::Pipe;
 use crate::output::scene::{self, DiskView, DomainView, Level};
 use crate::output::warnings::RunWarnings;
 use crate::scenario::{OutputPlan, Severity, Validated};
@@ -102,7 +103,8 @@ struct Channels {
 
 /// Writes a run into an MCAP file; see the module documentation for the layout.
 pub struct Recorder {
-    writer: mcap::Writer<BufWriter<File>>,
+    /// The writer, on a thread of its own from the first message on.
+    writer: Pipe,
     partial: PathBuf,
     target: PathBuf,
     plan: OutputPlan,
@@ -318,6 +320,8 @@ impl Recorder {
             )?);
         }
         ch.log = proto(&mut writer, topic::LOG, foxglove::messages::Log::get_schema())?;
+        let writer = Pipe::new(writer)
+            .map_err(|source| OutputError::Io { path: partial.clone(), source })?;
         let mut rec = Recorder {
             writer,
             partial,
@@ -402,7 +406,7 @@ impl Recorder {
         };
         self.last_ns = self.last_ns.max(ns);
         self.writer
-            .write_to_known_channel(&header, data)
+            .write(header, data.to_vec())
             .map_err(|source| OutputError::Mcap { path: self.partial.clone(), source })
     }
 
@@ -486,14 +490,14 @@ impl Recorder {
             move |source| OutputError::Mcap { path: p, source }
         };
         let result = result_metadata(report);
-        self.writer.write_metadata(&result).map_err(mc(&self.partial))?;
-        self.writer.finish().map_err(mc(&self.partial))?;
+        let mut writer = self.writer.into_writer().map_err(mc(&self.partial))?;
+        writer.write_metadata(&result).map_err(mc(&self.partial))?;
+        writer.finish().map_err(mc(&self.partial))?;
         let io = |p: &Path| {
             let p = p.to_path_buf();
             move |source| OutputError::Io { path: p, source }
         };
-        let file = self
-            .writer
+        let file = writer
             .into_inner()
             .into_inner()
             .map_err(|e| e.into_error())
@@ -600,8 +604,8 @@ impl Recorder {
     }
 }
 
-/// How every recording is written: zstd chunks (compressed on the writing thread), the
-/// library named, no profile.
+/// How every recording is written: zstd chunks (compressed on the thread that writes the file,
+/// [`Pipe`]), the library named, no profile.
 pub(crate) fn write_options() -> mcap::WriteOptions {
     mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -638,28 +642,33 @@ impl Observer for Recorder {
         if !reported {
             return Ok(Control::Continue);
         }
+        // Held apart from `self`, which the writes below borrow.
+        let ids = self.plan.particle_ids.clone();
+        let recorded = |id: u32| ids.as_deref().is_none_or(|ids| ids.binary_search(&id).is_ok());
         if let (Some(id), Some(pp)) = (self.ch.particles, frame.particles) {
             let p = pp.dem().particles();
             // The initial state has no IBM iteration yet.
             let conv = if frame.step == 0 { &[][..] } else { pp.ibm_convergence() };
+            let f = self.plan.particle_fields;
             let msg = ParticlesMsg {
                 timestamp: Time::from_nanos(ns),
                 step: frame.step,
                 sim_time_s: frame.sim_time,
                 particles: (0..p.len())
+                    .filter(|&i| recorded(p.id(i).0))
                     .map(|i| {
-                        let c = conv.get(i);
+                        let c = conv.get(i).filter(|_| f.ibm);
                         ParticleMsg {
                             id: p.id(i).0,
                             fixed: p.is_fixed(i),
                             radius: p.radius(i),
-                            position: p.position(i).into(),
-                            velocity: p.velocity(i).into(),
-                            angle: p.angle(i),
-                            angular_velocity: p.omega(i),
-                            hydro_force: pp.hydro_force()[i].into(),
-                            hydro_torque: pp.hydro_torque()[i],
-                            contact_force: p.contact_force(i).into(),
+                            position: f.position.then(|| p.position(i).into()),
+                            velocity: f.velocity.then(|| p.velocity(i).into()),
+                            angle: f.angle.then(|| p.angle(i)),
+                            angular_velocity: f.angular_velocity.then(|| p.omega(i)),
+                            hydro_force: f.hydro_force.then(|| pp.hydro_force()[i].into()),
+                            hydro_torque: f.hydro_torque.then(|| pp.hydro_torque()[i]),
+                            contact_force: f.contact_force.then(|| p.contact_force(i).into()),
                             ibm_iterations: c.map(|c| c.iterations),
                             ibm_residual: c.map(|c| c.residual),
                             ibm_converged: c.map(|c| c.converged),
@@ -673,7 +682,7 @@ impl Observer for Recorder {
             let p = pp.dem().particles();
             let arrows = self.plan.force_arrows;
             let disks: Vec<DiskView> = (0..p.len())
-                .filter(|&i| !p.is_fixed(i))
+                .filter(|&i| !p.is_fixed(i) && recorded(p.id(i).0))
                 .map(|i| DiskView {
                     id: p.id(i).0,
                     position: [p.position(i).x, p.position(i).y],

@@ -114,39 +114,106 @@ fn disk_primitives(d: &DiskView, color: Color, e: &mut SceneEntity, arrow_len: f
         && arrow_len > 0.0
         && (fx != 0.0 || fy != 0.0)
     {
-        e.arrows.push(ArrowPrimitive {
-            pose: Some(pose(x, y, thick, fy.atan2(fx))),
-            shaft_length: 0.75 * arrow_len,
-            shaft_diameter: 0.1 * r,
-            head_length: 0.25 * arrow_len,
-            head_diameter: 0.25 * r,
-            color: Some(ARROW),
-        });
+        e.arrows.push(arrow(x, y, thick, fy.atan2(fx), r, arrow_len));
     }
 }
 
-/// `/scene/particles`: one entity `particle/<id>` per moving disk. Force arrows, when drawn,
-/// are scaled so the largest force of the frame is two diameters long.
+/// Moving disks above which `/scene/particles` draws them all in one entity
+/// ([`crate::scenario::SCENE_ONE_ENTITY_ABOVE`], which the recording's size estimate uses).
+pub const ONE_ENTITY_ABOVE: usize = crate::scenario::SCENE_ONE_ENTITY_ABOVE;
+
+/// `/scene/particles`: one entity `particle/<id>` per moving disk, or, above
+/// [`ONE_ENTITY_ABOVE`] disks, one entity `particles` holding them all ([`compact_disks`]).
+/// Force arrows, when drawn, are scaled so the largest force of the frame is two diameters
+/// long.
 pub fn particles_update(ns: u64, disks: &[DiskView]) -> SceneUpdate {
     let fmax = disks.iter().filter_map(|d| d.force.map(|[x, y]| x.hypot(y))).fold(0.0f64, f64::max);
+    let arrow_len = |d: &DiskView| match d.force {
+        Some([x, y]) if fmax > 0.0 => 4.0 * d.radius * x.hypot(y) / fmax,
+        _ => 0.0,
+    };
+    let entity = |id: String| SceneEntity {
+        timestamp: Some(timestamp(ns)),
+        frame_id: FRAME.into(),
+        id,
+        ..Default::default()
+    };
+    if disks.len() > ONE_ENTITY_ABOVE {
+        let mut e = entity("particles".into());
+        compact_disks(disks, MOVING, &mut e, arrow_len);
+        return SceneUpdate { deletions: Vec::new(), entities: vec![e] };
+    }
     let entities = disks
         .iter()
         .map(|d| {
-            let mut e = SceneEntity {
-                timestamp: Some(timestamp(ns)),
-                frame_id: FRAME.into(),
-                id: format!("particle/{}", d.id),
-                ..Default::default()
-            };
-            let len = match d.force {
-                Some([x, y]) if fmax > 0.0 => 4.0 * d.radius * x.hypot(y) / fmax,
-                _ => 0.0,
-            };
-            disk_primitives(d, MOVING, &mut e, len);
+            let mut e = entity(format!("particle/{}", d.id));
+            disk_primitives(d, MOVING, &mut e, arrow_len(d));
             e
         })
         .collect();
     SceneUpdate { deletions: Vec::new(), entities }
+}
+
+/// Many disks in one entity, a few dozen bytes each: the two-stroke outline as two flat
+/// cylinders under the disk's own (a light halo 1.08 r, a dark core 1.04 r, the disk 0.96 r,
+/// each face a little above the last, so a top view shows two rings around the fill), the
+/// rotation marks together in one line list, and the force arrows: 409 bytes a disk a frame
+/// (1000 disks, no arrows), where the loops of [`disk_primitives`] (48 points a stroke) take
+/// 3208.
+fn compact_disks(
+    disks: &[DiskView],
+    color: Color,
+    e: &mut SceneEntity,
+    arrow_len: impl Fn(&DiskView) -> f64,
+) {
+    let mut marks = Vec::with_capacity(2 * disks.len());
+    for d in disks {
+        let [x, y] = d.position;
+        let r = d.radius;
+        let thick = 0.1 * r;
+        for (k, (scale, c)) in [(1.08, HALO), (1.04, CORE), (0.96, color)].into_iter().enumerate() {
+            // Round: no need of the disk's angle (the mark shows it).
+            e.cylinders.push(CylinderPrimitive {
+                pose: Some(pose(x, y, 0.01 * r * k as f64, 0.0)),
+                size: Some(Vector3 { x: 2.0 * scale * r, y: 2.0 * scale * r, z: thick }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: Some(c),
+            });
+        }
+        let (s, c) = d.angle.sin_cos();
+        marks.push(Point3 { x, y, z: thick });
+        marks.push(Point3 { x: x + r * c, y: y + r * s, z: thick });
+        let len = arrow_len(d);
+        if let Some([fx, fy]) = d.force
+            && len > 0.0
+        {
+            e.arrows.push(arrow(x, y, thick, fy.atan2(fx), r, len));
+        }
+    }
+    let thickness = disks.iter().map(|d| 0.08 * d.radius).fold(f64::INFINITY, f64::min);
+    e.lines.push(LinePrimitive {
+        r#type: line_primitive::Type::LineList as i32,
+        pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+        thickness,
+        scale_invariant: false,
+        points: marks,
+        color: Some(MARK),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    });
+}
+
+/// A force arrow from `(x, y, z)` along angle `angle`, `len` long, for a disk of radius `r`.
+fn arrow(x: f64, y: f64, z: f64, angle: f64, r: f64, len: f64) -> ArrowPrimitive {
+    ArrowPrimitive {
+        pose: Some(pose(x, y, z, angle)),
+        shaft_length: 0.75 * len,
+        shaft_diameter: 0.1 * r,
+        head_length: 0.25 * len,
+        head_diameter: 0.25 * r,
+        color: Some(ARROW),
+    }
 }
 
 /// Which sides of the domain are walls (`true`) or periodic (`false`): left, right, bottom, top.
@@ -399,6 +466,45 @@ mod tests {
                 .iter()
                 .any(|l| l.r#type == line_primitive::Type::LineLoop as i32)
         );
+    }
+
+    #[test]
+    fn many_disks_share_one_entity_at_a_fraction_of_the_bytes_with_the_same_outline_colours() {
+        use foxglove::Encode;
+        let disks: Vec<DiskView> = (0..=ONE_ENTITY_ABOVE as u32)
+            .map(|k| DiskView {
+                id: k,
+                position: [0.01 * f64::from(k), 0.02],
+                radius: 0.004,
+                angle: 0.1 * f64::from(k),
+                force: Some([1.0, f64::from(k)]),
+            })
+            .collect();
+        let bytes = |u: &SceneUpdate| {
+            let mut buf = Vec::new();
+            u.encode(&mut buf).expect("encode");
+            buf.len() as f64 / u.entities.iter().map(|e| e.cylinders.len()).sum::<usize>() as f64
+        };
+        let one = particles_update(7, &disks);
+        let apart = particles_update(7, &disks[..ONE_ENTITY_ABOVE]);
+        assert_eq!((one.entities.len(), apart.entities.len()), (1, ONE_ENTITY_ABOVE));
+        let e = &one.entities[0];
+        assert_eq!(e.id, "particles");
+        let n = disks.len();
+        assert_eq!((e.cylinders.len(), e.arrows.len(), e.lines[0].points.len()), (3 * n, n, 2 * n));
+        // Per disk (three cylinders each here, one apart): under a fifth.
+        assert!(3.0 * bytes(&one) < 0.2 * bytes(&apart), "{} {}", bytes(&one), bytes(&apart));
+        // The outline strokes and the fill, as apart: halo, core, then the disk on top.
+        let colours: Vec<Color> = e.cylinders[..3].iter().map(|c| c.color.expect("c")).collect();
+        assert_eq!(colours, [HALO, CORE, MOVING]);
+        let z = |k: usize| e.cylinders[k].pose.and_then(|p| p.position).expect("at").z;
+        let size = |k: usize| e.cylinders[k].size.expect("size").x;
+        assert!(z(0) < z(1) && z(1) < z(2) && size(0) > size(1) && size(1) > 2.0 * 0.004);
+        assert!(size(2) < 2.0 * 0.004);
+        // A rotation mark from the centre along the disk's angle, one radius long.
+        let p = &e.lines[0].points;
+        let (dx, dy) = (p[3].x - p[2].x, p[3].y - p[2].y);
+        assert!((dy.atan2(dx) - 0.1).abs() < 1e-12 && (dx.hypot(dy) - 0.004).abs() < 1e-15);
     }
 
     #[test]

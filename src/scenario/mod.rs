@@ -23,7 +23,7 @@ pub use model::{
     CheckpointPlan, Derived, InitialState, ParticlesConfig, Validated, ValidationLimits,
 };
 pub use overrides::{OverrideError, apply_override};
-pub use plan::{FieldKind, OutputPlan};
+pub use plan::{FieldKind, OutputPlan, ParticleFields, SCENE_ONE_ENTITY_ABOVE, recording_bytes};
 pub use schema::ScenarioFile;
 
 /// Why a scenario was not accepted.

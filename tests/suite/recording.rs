@@ -308,6 +308,43 @@ fn a_stopped_run_is_valid_up_to_its_last_step_and_unasked_channels_are_absent() 
 }
 
 #[test]
+fn a_scene_records_the_disks_and_fields_it_names_and_no_others() {
+    // Two moving disks side by side; the second recorded, with its position and velocity only.
+    let two = "particles=[{\"type\":\"disk\",\"position\":[0.006,0.04],\"radius\":0.00125,\"density\":1010},{\"type\":\"disk\",\"position\":[0.014,0.04],\"radius\":0.00125,\"density\":1010}]";
+    let v = coarse_settling(&[
+        two,
+        "output.particle_ids=[1]",
+        "output.particle_fields=[\"velocity\",\"position\"]",
+        "output.fields=[]",
+    ]);
+    let path = out_path("chosen");
+    let rec = Recorder::create(&path, &v, &RecorderInfo::default()).expect("create");
+    let mut obs = StopAfter { rec, after: 3, seen: 0 };
+    let report = v.build().expect("build").run(&mut obs);
+    obs.rec.finish(&report).expect("finish");
+    let r = read(&path);
+    assert_eq!(r.messages["/particles"].len(), 3);
+    for (_, _, data) in &r.messages["/particles"] {
+        let (_, m) = json_ns(data);
+        let disks = m["particles"].as_array().expect("particles");
+        assert_eq!(disks.len(), 1, "{m}");
+        let d = disks[0].as_object().expect("disk");
+        assert_eq!(d["id"], 1);
+        let mut keys: Vec<&str> = d.keys().map(String::as_str).collect();
+        keys.sort_unstable();
+        assert_eq!(keys, ["fixed", "id", "position", "radius", "velocity"]);
+        assert!((d["position"]["x"].as_f64().expect("x") - 0.014).abs() < 1e-3);
+    }
+    use foxglove::Decode;
+    for (_, _, data) in &r.messages["/scene/particles"] {
+        let u = foxglove::messages::SceneUpdate::decode(data.as_slice()).expect("scene");
+        let ids: Vec<&str> = u.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["particle/1"]);
+    }
+    std::fs::remove_file(&path).expect("clean up");
+}
+
+#[test]
 fn monitor_steps_between_reported_ones_add_statistics_only() {
     let v = coarse_settling(&["monitor.every=5", "output.fields=[]"]);
     assert_eq!(v.derived.steps, 30);

@@ -147,6 +147,39 @@ fn recording_plan_defaults_and_a_field_message_too_large_for_a_viewer() {
 }
 
 #[test]
+fn recorded_disks_and_fields_are_checked_by_id_and_name() {
+    // The settling disk has one disk, id 0: id 3 is none of its disks; id 0 twice; a field twice.
+    let v = with(
+        bundled("settling-disk"),
+        &["output.particle_ids=[0,3,0]", "output.particle_fields=[\"velocity\",\"velocity\"]"],
+    );
+    let Err(e) = scenario::from_value(v, &ValidationLimits::default()) else {
+        panic!("accepted a disk that does not exist")
+    };
+    let issues = e.issues();
+    let at = |p: &str| issues.iter().find(|i| i.pointer == p).unwrap_or_else(|| panic!("{p}"));
+    assert_eq!(at("/output/particle_ids/1").allowed.as_deref(), Some("0 to 0"));
+    assert_eq!(at("/output/particle_ids/1").value, Some(json!(3)));
+    assert!(at("/output/particle_ids/2").message.contains("twice"));
+    assert!(at("/output/particle_fields/1").message.contains("twice"));
+    // What is recorded shrinks the recording's estimate: one field of two disks of 250.
+    let limits = ValidationLimits::default();
+    let all = with(bundled("sedimentation"), &["output.fields=[]"]);
+    let all = scenario::from_value(all, &limits).expect("valid");
+    let some = with(
+        bundled("sedimentation"),
+        &["output.fields=[]", "output.particle_ids=[7,3]", "output.particle_fields=[\"position\"]"],
+    );
+    let some = scenario::from_value(some, &limits).expect("valid");
+    assert_eq!(some.output.particle_ids.as_deref(), Some(&[3, 7][..]));
+    assert_eq!((some.output.particle_fields.count(), all.output.particle_fields.count()), (1, 8));
+    let bytes = |v: &scenario::Validated| {
+        scenario::recording_bytes(&v.output, v.derived.nx, v.derived.ny, v.derived.steps, 250)
+    };
+    assert!(bytes(&some) < bytes(&all) / 10, "{} {}", bytes(&some), bytes(&all));
+}
+
+#[test]
 fn unknown_and_mistyped_fields_are_parse_errors_with_pointers() {
     let base = bundled("poiseuille-channel");
     let mut v = base.clone();

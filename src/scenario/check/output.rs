@@ -6,9 +6,10 @@ use serde_json::json;
 
 use crate::scenario::issue::Collector;
 use crate::scenario::plan::{
-    DEFAULT_FIELD_CELLS, FieldKind, MAX_FIELD_MESSAGE_BYTES, OutputPlan, recording_bytes,
+    DEFAULT_FIELD_CELLS, FieldKind, MAX_FIELD_MESSAGE_BYTES, OutputPlan, ParticleFields,
+    recording_bytes,
 };
-use crate::scenario::schema::{FieldSpec, OutputSpec};
+use crate::scenario::schema::{FieldSpec, OutputSpec, ParticleFieldSpec};
 
 /// The recorded field for the wire form's.
 fn field_kind(f: FieldSpec) -> FieldKind {
@@ -99,6 +100,23 @@ pub(super) fn plan(
             &format!("≥ {fit}"),
         );
     }
+    let particle_fields = particle_fields(c, o.particle_fields.as_deref());
+    let particle_ids = o.particle_ids.as_ref().map(|ids| {
+        let mut seen = std::collections::BTreeSet::new();
+        for (k, &id) in ids.iter().enumerate() {
+            let at = format!("/output/particle_ids/{k}");
+            if u64::from(id) >= disks {
+                let allowed = match disks {
+                    0 => "none: the scenario has no disk".to_string(),
+                    n => format!("0 to {}", n - 1),
+                };
+                c.error(&at, "no disk has this id", json!(id), &allowed);
+            } else if !seen.insert(id) {
+                c.error(&at, "id listed twice", json!(id), "each id once");
+            }
+        }
+        seen.into_iter().collect::<Vec<u32>>()
+    });
     let plan = OutputPlan {
         every,
         particles: o.particles,
@@ -108,6 +126,8 @@ pub(super) fn plan(
         fields,
         fields_every,
         fields_stride,
+        particle_fields,
+        particle_ids,
     };
     let total = recording_bytes(&plan, nx, ny, steps, disks);
     if lattice.is_some() && total > max_bytes {
@@ -127,6 +147,34 @@ pub(super) fn plan(
         );
     }
     plan
+}
+
+/// The per-disk fields of `/particles` from their list (`None`: all), each at most once.
+fn particle_fields(c: &mut Collector, list: Option<&[ParticleFieldSpec]>) -> ParticleFields {
+    let Some(list) = list else { return ParticleFields::ALL };
+    let mut f = ParticleFields::NONE;
+    for (k, spec) in list.iter().enumerate() {
+        let slot = match spec {
+            ParticleFieldSpec::Position => &mut f.position,
+            ParticleFieldSpec::Velocity => &mut f.velocity,
+            ParticleFieldSpec::Angle => &mut f.angle,
+            ParticleFieldSpec::AngularVelocity => &mut f.angular_velocity,
+            ParticleFieldSpec::HydroForce => &mut f.hydro_force,
+            ParticleFieldSpec::HydroTorque => &mut f.hydro_torque,
+            ParticleFieldSpec::ContactForce => &mut f.contact_force,
+            ParticleFieldSpec::Ibm => &mut f.ibm,
+        };
+        if *slot {
+            c.error(
+                &format!("/output/particle_fields/{k}"),
+                "field listed twice",
+                serde_json::to_value(spec).unwrap_or_default(),
+                "each field once",
+            );
+        }
+        *slot = true;
+    }
+    f
 }
 
 /// The smallest stride `s` with `⌈nx/s⌉·⌈ny/s⌉ ≤ limit` (at least 1), by bisection: the

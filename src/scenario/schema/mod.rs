@@ -347,6 +347,16 @@ pub struct OutputSpec {
     /// 256 × 256 cells.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fields_stride: Option<u32>,
+    /// The fields of each disk in `/particles` besides its id, radius and whether it is fixed.
+    /// Default all: `["position", "velocity", "angle", "angular_velocity", "hydro_force",
+    /// "hydro_torque", "contact_force", "ibm"]` (`ibm`: iterations, residual and convergence,
+    /// recorded with IBM only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particle_fields: Option<Vec<ParticleFieldSpec>>,
+    /// The disks recorded in `/particles` and drawn in `/scene/particles`, by id (the index in
+    /// the scenario's disk list, generated disks included). Default all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particle_ids: Option<Vec<u32>>,
 }
 
 impl Default for OutputSpec {
@@ -360,6 +370,8 @@ impl Default for OutputSpec {
             fields: None,
             fields_every: None,
             fields_stride: None,
+            particle_fields: None,
+            particle_ids: None,
         }
     }
 }
@@ -370,6 +382,28 @@ fn default_every() -> u64 {
 
 fn default_true() -> bool {
     true
+}
+
+/// A per-disk field of `/particles`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ParticleFieldSpec {
+    /// `position` [m].
+    Position,
+    /// `velocity` [m/s].
+    Velocity,
+    /// `angle` [rad].
+    Angle,
+    /// `angular_velocity` [rad/s].
+    AngularVelocity,
+    /// `hydro_force` [N/m].
+    HydroForce,
+    /// `hydro_torque` [N·m/m].
+    HydroTorque,
+    /// `contact_force` [N/m].
+    ContactForce,
+    /// `ibm_iterations`, `ibm_residual` and `ibm_converged` (IBM coupling only).
+    Ibm,
 }
 
 /// A fluid field of `/fluid/grid` (float32 per cell, SI units).
