@@ -99,6 +99,9 @@ pub struct DemSolver {
     full_search_steps: u64,
     /// Scale of the contact skin (1; the tests shrink it to exercise the redone steps).
     skin_scale: f64,
+    /// Whether disks in free flight take the `n` sub-steps of the step one by one (false: one
+    /// step of the whole `dt`; the tests' reference for it).
+    substep_free: bool,
 }
 
 /// Key offset for wall contacts in the history map.
@@ -122,6 +125,7 @@ impl DemSolver {
             deepest_overlap: 0.0,
             full_search_steps: 0,
             skin_scale: 1.0,
+            substep_free: false,
         }
     }
 
@@ -185,10 +189,11 @@ impl DemSolver {
     /// than a skin `s` at its start, `s` four times the farthest any disk would travel in `dt`
     /// under its present velocity and load (Verlet lists; Allen & Tildesley 1987, §5.3.1).
     /// While no disk has moved more than `s/2` from where the step began, no other pair can
-    /// touch. The disks of no candidate pair or wall fly free: each takes its `n` sub-steps on
-    /// its own, in parallel, with no contact search; the others sub-step together over the
-    /// candidates. Every disk goes through the same arithmetic as with a search every
-    /// sub-step, so the result is the same bit for bit. A disk that outruns the bound (a
+    /// touch. The disks of no candidate pair or wall fly free: each takes one velocity-Verlet
+    /// step of the whole `dt` on its own, in parallel, with no contact search (the `n`
+    /// sub-steps' motion to rounding: its load does not change within the step, see
+    /// `free_flight`); the others sub-step together over the candidates, through the same
+    /// arithmetic as with a search every sub-step, bit for bit. A disk that outruns the bound (a
     /// collision that speeds it up more than the estimate allows) sends the step back to its
     /// start, to be redone with a search every sub-step ([`DemSolver::full_search_steps`]
     /// counts those).
@@ -379,9 +384,9 @@ impl DemSolver {
         }
     }
 
-    /// The `n` sub-steps of `h` [s] of every moving disk not in `active` (sorted), each on its
-    /// own and in parallel: no contact can reach it while it stays within `bound` [m] of the
-    /// step's start, which it returns `false` for leaving (the state then half stepped).
+    /// The step `n h` [s] of every moving disk not in `active` (sorted), each on its own and in
+    /// parallel: no contact can reach it while it stays within `bound` [m] of the step's
+    /// start, which it returns `false` for leaving (the state then half stepped).
     fn free_flight(
         &mut self,
         active: &[usize],
@@ -406,6 +411,7 @@ impl DemSolver {
             return Ok(true);
         }
         let (params, periodic) = (&self.params, self.params.periodic);
+        let substep_free = self.substep_free;
         let start = &self.step_start;
         // Each disk's state through its own sub-steps: the kick, drift, kick of `substep`.
         let flown: Vec<(Vec2, Vec2, f64, f64, bool)> = free
@@ -425,10 +431,17 @@ impl DemSolver {
                     hydro_force.get(i).copied().unwrap_or(Vec2::ZERO),
                     hydro_torque.get(i).copied().unwrap_or(0.0),
                 );
+                // One kick, drift, kick over the whole step: under a load that does not change
+                // within it (no contact; gravity and the hydrodynamic force held), the `n`
+                // sub-steps give the same motion to rounding (velocity Verlet is exact for a
+                // constant acceleration); with global damping the load follows the velocity,
+                // and the one step differs from them by O((α dt)²) of the damping's change.
+                let (steps, h) = if substep_free { (n, h) } else { (1, n as f64 * h) };
                 let mut within = true;
-                for _ in 0..n {
+                for _ in 0..steps {
                     one.kick(0.5 * h, f_h, t_h);
                     one.drift(h, periodic);
+                    // A constant acceleration's path stays within its end's `|v| h + ½ |a| h²`.
                     if neighbors::separation(start[i], one.pos, periodic).norm() > bound {
                         within = false;
                         break;

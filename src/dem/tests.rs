@@ -195,8 +195,9 @@ fn crowd(count: usize, w: f64, speed: f64, seed: u64) -> ParticleSet {
 fn contacts_found_once_a_step_give_the_same_motion_bit_for_bit_as_a_search_every_substep() {
     // 80 disks colliding with each other and the walls (closed box, then periodic in x) under
     // gravity and a fixed hydrodynamic load, 150 steps of 0.1 ms: the candidate lists of
-    // `advance` against a search every sub-step. With the skin shrunk ten-thousandfold the
-    // disks outrun it and the steps are redone: the same motion again.
+    // `advance` (the disks in free flight sub-stepped too) against a search every sub-step.
+    // With the skin shrunk ten-thousandfold the disks outrun it and the steps are redone: the
+    // same motion again.
     let w = 0.02;
     for periodic in [None, Some(w)] {
         for scale in [1.0, 1e-4] {
@@ -215,6 +216,7 @@ fn contacts_found_once_a_step_give_the_same_motion_bit_for_bit_as_a_search_every
             let spin: Vec<f64> = (0..set.len()).map(|i| 1e-7 * (i % 3) as f64).collect();
             let mut fast = DemSolver::new(p.clone(), set.clone());
             fast.skin_scale = scale;
+            fast.substep_free = true;
             let mut plain = DemSolver::new(p, set);
             let dt = 1e-4;
             let n = fast.substeps_for(dt, 50.0);
@@ -237,5 +239,67 @@ fn contacts_found_once_a_step_give_the_same_motion_bit_for_bit_as_a_search_every
                 assert!(fast.full_search_steps() > 100, "redone {}", fast.full_search_steps());
             }
         }
+    }
+}
+
+/// Whether two sets hold the same disks in the same state, to 1e-12 of each quantity's scale:
+/// positions of `w`, velocities of `v`, angles of `angle`, spins of `omega`.
+fn close_sets(a: &ParticleSet, b: &ParticleSet, w: f64, v: f64, angle: f64, omega: f64) -> bool {
+    let tol = 1e-12;
+    let near2 =
+        |p: &[Vec2], q: &[Vec2], s: f64| p.iter().zip(q).all(|(x, y)| (*x - *y).norm() <= tol * s);
+    let near =
+        |p: &[f64], q: &[f64], s: f64| p.iter().zip(q).all(|(x, y)| (x - y).abs() <= tol * s);
+    a.id == b.id
+        && a.fixed == b.fixed
+        && near2(&a.position, &b.position, w)
+        && near2(&a.velocity, &b.velocity, v)
+        && near(&a.angle, &b.angle, angle)
+        && near(&a.omega, &b.omega, omega)
+        && a.contact_force == b.contact_force
+        && a.contact_torque == b.contact_torque
+}
+
+#[test]
+fn a_disk_in_free_flight_takes_one_step_with_the_motion_of_its_substeps() {
+    // The crowd of the test above: from the same state, every step, `advance` with the disks
+    // in free flight stepped once over the whole step against sub-stepped. Velocity Verlet is
+    // exact for a constant acceleration, so only rounding may differ (1e-12 of each scale);
+    // the disks in contact, and so every contact force, are the same bit for bit. (Over many
+    // steps the two would part: collisions pass rounding differences on and grow them.)
+    let w = 0.02;
+    for periodic in [None, Some(w)] {
+        let walls = WallSet {
+            left: periodic.is_none().then_some(0.0),
+            right: periodic.is_none().then_some(w),
+            bottom: Some(0.0),
+            top: Some(w),
+        };
+        let mut p = params(0.5, 0.3, walls);
+        p.gravity = Vec2::new(0.0, -9.81);
+        p.periodic = [periodic, None];
+        let set = crowd(80, w, 0.3, 5);
+        let hydro: Vec<Vec2> =
+            (0..set.len()).map(|i| Vec2::new(1e-3 * (i % 7) as f64, 2e-3)).collect();
+        let spin: Vec<f64> = (0..set.len()).map(|i| 1e-7 * (i % 3) as f64).collect();
+        let mut reference = DemSolver::new(p, set);
+        reference.substep_free = true;
+        let dt = 1e-4;
+        let n = reference.substeps_for(dt, 50.0);
+        let (mut differed, mut touching) = (0, 0);
+        for step in 0..150 {
+            let mut one = reference.clone();
+            one.substep_free = false;
+            one.advance(dt, n, &hydro, &spin).expect("advance");
+            reference.advance(dt, n, &hydro, &spin).expect("advance");
+            let (a, b) = (one.particles(), reference.particles());
+            assert!(close_sets(a, b, w, 0.3, 0.2, 50.0), "step {step}, {periodic:?}");
+            assert_eq!(one.history, reference.history, "step {step}");
+            assert_eq!(one.time(), reference.time());
+            differed += usize::from(a != b);
+            touching += reference.history.len();
+        }
+        assert!(touching > 50, "too few contacts to tell: {touching}");
+        assert!(differed > 0, "the one-step flight never ran");
     }
 }

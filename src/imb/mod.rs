@@ -38,9 +38,9 @@ pub struct ImbCoupling {
     cells: Vec<SolidCell>,
     owner: Vec<usize>,
     /// Per lattice cell, the first disk (in disk order) covering it in the last mapping, else
-    /// `u32::MAX` (4 bytes a cell, made on the first mapping): written by the disks in
-    /// parallel, it tells each cell's first cover, and clearing costs one write per covered
-    /// cell.
+    /// `u32::MAX` (4 bytes a cell, made on the first mapping): written band by band of rows,
+    /// each band's disks in order, it tells each cell's first cover, and clearing costs one
+    /// write per covered cell.
     first: FirstCover,
     /// Each disk's cells of the last mapping, before the merge: kept, so that mapping again
     /// allocates nothing (allocated anew each step, they cost a 1000-disk scene page faults
@@ -116,24 +116,65 @@ impl ImbCoupling {
         };
         self.per_disk.resize_with(n, Vec::new);
         self.later.resize_with(n, Vec::new);
-        // Each disk's cells, and each cell's first cover.
+        // Each disk's cells.
         self.per_disk.par_iter_mut().with_min_len(8).enumerate().for_each(|(k, out)| {
             grid.disk_cells(disks, k, out);
-            for c in out.iter() {
-                first[c.y * nx + c.x].fetch_min(k as u32, Ordering::Relaxed);
-            }
         });
-        // The cells each disk is not the first to cover.
-        self.per_disk.par_iter().zip(&mut self.later).with_min_len(8).enumerate().for_each(
-            |(k, (cells, later))| {
-                later.clear();
-                for (j, c) in cells.iter().enumerate() {
-                    if first[c.y * nx + c.x].load(Ordering::Relaxed) != k as u32 {
-                        later.push(j as u32);
+        // Each cell's first cover, and the cells of each disk an earlier one covers too: the
+        // disks in order through each band of rows, every band's cells written by one worker
+        // (plain loads and stores, not an atomic read-modify-write per covered cell on cache
+        // lines the workers share).
+        let per_disk = &self.per_disk;
+        let rows_of = |k: usize| -> Option<std::ops::Range<usize>> {
+            // A disk's rows, unless it wraps across a periodic side (then any band's).
+            let (c, r) = (disks.centre[k], disks.radius[k]);
+            let (j0, j1) = ((c.y - r).floor(), (c.y + r).ceil());
+            (j0 >= 0.0 && j1 <= self.ny as f64).then(|| j0 as usize..j1 as usize)
+        };
+        // Bands of about equal cells (each disk's spread evenly over its rows): disks crowded
+        // in one part of the box would leave the other bands' workers idle.
+        let mut load = vec![0.0f64; self.ny];
+        for k in 0..n {
+            if let Some(rows) = rows_of(k) {
+                let share = per_disk[k].len() as f64 / rows.len().max(1) as f64;
+                load[rows].iter_mut().for_each(|l| *l += share);
+            }
+        }
+        let tasks = rayon::current_num_threads().clamp(1, self.ny.max(1));
+        let bands = crate::lbm::split_rows(self.ny, tasks, |y| load[y]);
+        let shared: Vec<Vec<(u32, u32)>> = bands
+            .par_iter()
+            .map(|band| {
+                let mut shared = Vec::new();
+                for (k, cells) in per_disk.iter().enumerate() {
+                    if rows_of(k)
+                        .is_some_and(|rows| rows.end <= band.start || rows.start >= band.end)
+                    {
+                        continue;
+                    }
+                    for (j, c) in cells.iter().enumerate() {
+                        if !band.contains(&c.y) {
+                            continue;
+                        }
+                        let mark = &first[c.y * nx + c.x];
+                        if mark.load(Ordering::Relaxed) == u32::MAX {
+                            mark.store(k as u32, Ordering::Relaxed);
+                        } else {
+                            shared.push((k as u32, j as u32));
+                        }
                     }
                 }
-            },
-        );
+                shared
+            })
+            .collect();
+        for later in &mut self.later {
+            later.clear();
+        }
+        let mut shared: Vec<(u32, u32)> = shared.into_iter().flatten().collect();
+        shared.sort_unstable();
+        for (k, j) in shared {
+            self.later[k as usize].push(j);
+        }
         self.offset.clear();
         self.offset.push(0);
         for (cells, later) in self.per_disk.iter().zip(&self.later) {
@@ -157,9 +198,16 @@ impl ImbCoupling {
             (cells, owner) = (rest_c, rest_o);
         }
         parts.into_par_iter().with_min_len(8).enumerate().for_each(|(k, (out, owner))| {
-            let own = self.per_disk[k]
-                .iter()
-                .filter(|c| first[c.y * nx + c.x].load(Ordering::Relaxed) == k as u32);
+            // Its cells but those an earlier disk covers (`later`, in increasing order).
+            let mut later = self.later[k].iter().peekable();
+            let own = self.per_disk[k].iter().enumerate().filter_map(|(j, c)| {
+                if later.peek() == Some(&&(j as u32)) {
+                    later.next();
+                    None
+                } else {
+                    Some(c)
+                }
+            });
             for ((slot, who), c) in out.iter_mut().zip(owner.iter_mut()).zip(own) {
                 *slot = *c;
                 *who = k;

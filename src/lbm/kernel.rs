@@ -181,8 +181,17 @@ pub(crate) fn row_ranges(
     let Some(covered) = covered.filter(|c| c.len() == ny && tasks > 1) else {
         return (0..tasks).map(move |t| t * ny / tasks..(t + 1) * ny / tasks).collect();
     };
-    let cost = |y: usize| nx as f64 + (COVERED_CELL_COST - 1.0) * covered[y] as f64;
-    let total: f64 = (0..ny).map(cost).sum();
+    split_rows(ny, tasks, |y| nx as f64 + (COVERED_CELL_COST - 1.0) * covered[y] as f64)
+}
+
+/// The rows `0..ny` cut into `tasks` contiguous ranges of about equal total `cost` (per row),
+/// each at least one row (`tasks ≤ ny`).
+pub(crate) fn split_rows(
+    ny: usize,
+    tasks: usize,
+    cost: impl Fn(usize) -> f64,
+) -> Vec<std::ops::Range<usize>> {
+    let total: f64 = (0..ny).map(&cost).sum();
     let mut out = Vec::with_capacity(tasks);
     let (mut start, mut acc) = (0, 0.0);
     for y in 0..ny {

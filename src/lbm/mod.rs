@@ -34,6 +34,8 @@ pub use psm::{
 };
 pub use walls::{WallError, WallInterpolation, WallLink};
 
+pub(crate) use kernel::split_rows;
+
 use crate::math::Real;
 use boundary::Edges;
 #[cfg(test)]

@@ -276,23 +276,38 @@ impl SolidMap {
             + (self.active.capacity() + self.previous.capacity()) * 8
     }
 
-    /// Replaces the covered cells by `cells` (each cell at most once). The lattice's rows are
-    /// written in one band per worker, each band by the worker that owns it (every cell's
-    /// values are its own, so the bands change nothing but the time: done serially it was the
-    /// largest serial part of a 1000-disk step).
+    /// Replaces the covered cells by `cells` (each cell at most once). Every pass is parallel:
+    /// the cells' rows and whether all are at rest in chunks of the list, then the lattice's
+    /// rows written in one band per worker (bands of about equal covered cells), each band by
+    /// the worker that owns it (every cell's values are its own, so the bands change nothing
+    /// but the time).
     pub(crate) fn set(&mut self, cells: &[SolidCell]) {
         let nx = self.nx;
         let ny = self.rows.len();
         std::mem::swap(&mut self.active, &mut self.previous);
         self.active.clear();
-        self.active.reserve_exact(cells.len());
-        self.active.extend(cells.iter().map(|c| c.y * nx + c.x));
-        self.at_rest = cells.iter().all(|c| c.velocity == [0.0, 0.0]);
-        self.rows.fill(0);
-        for c in cells {
-            self.rows[c.y] += 1;
-        }
-        let ranges = crate::lbm::kernel::row_ranges(ny, nx, None);
+        self.active.par_extend(cells.par_iter().map(|c| c.y * nx + c.x));
+        let (rows, at_rest) = cells
+            .par_chunks(8192)
+            .map(|chunk| {
+                let mut rows = vec![0u32; ny];
+                for c in chunk {
+                    rows[c.y] += 1;
+                }
+                (rows, chunk.iter().all(|c| c.velocity == [0.0, 0.0]))
+            })
+            .reduce(
+                || (vec![0u32; ny], true),
+                |(mut a, ra), (b, rb)| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    (a, ra && rb)
+                },
+            );
+        self.rows = rows;
+        self.at_rest = at_rest;
+        let tasks = rayon::current_num_threads().clamp(1, ny.max(1));
+        let counts = &self.rows;
+        let ranges = crate::lbm::kernel::split_rows(ny, tasks, |y| f64::from(counts[y]));
         let weights = crate::lbm::kernel::row_chunks(&mut self.weight, nx, &ranges);
         let velocities = crate::lbm::kernel::row_chunks(&mut self.velocity, nx, &ranges);
         let (previous, exchange) = (&self.previous, &self.exchange);
@@ -454,7 +469,13 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
                 us[0][l] = T::from_f64(v[l][0]);
                 us[1][l] = T::from_f64(v[l][1]);
             }
-            lanes!(false)
+            // A moving disk's interior: fully covered blocks without the fluid's share, as
+            // for a fixed bed.
+            if !superposition && weight.iter().all(|&b| b == 1.0) {
+                collide_psm_lanes::<T, L, false, true, false>(pre, post, &force, &w, &us, base)
+            } else {
+                lanes!(false)
+            }
         };
         if !self.map.record_exchange {
             return;

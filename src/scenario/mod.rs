@@ -200,6 +200,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cylinder-channel", include_str!("../../scenarios/cylinder-channel.json")),
     ("channel-lift", include_str!("../../scenarios/channel-lift.json")),
     ("sedimentation", include_str!("../../scenarios/sedimentation.json")),
+    ("many-disks", include_str!("../../scenarios/many-disks.json")),
 ];
 
 /// The text of a bundled scenario.
