@@ -66,8 +66,8 @@ pub fn cell_fraction(i: i64, j: i64, cx: f64, cy: f64, r: f64) -> f64 {
 
 /// `G_{|y|}(x)` of one grid line `y` (relative to the centre) at the column edges of a disk's
 /// box, each computed once when first asked for: a cell shares its edges' values with its
-/// neighbour in the row and its lines' with the rows above and below, so a crossed cell costs
-/// about one `asin` instead of four.
+/// neighbour in the row and its lines' with the rows above and below (at D/h = 10 that halves
+/// the `asin` calls of one integral a cell).
 struct Line {
     h: f64,
     s: f64,
