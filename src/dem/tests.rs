@@ -191,6 +191,25 @@ fn crowd(count: usize, w: f64, speed: f64, seed: u64) -> ParticleSet {
     set
 }
 
+/// The colliding crowd of the `advance` tests: 80 disks in a 2 cm box (closed, or periodic in
+/// x for `periodic`) under gravity, with a fixed hydrodynamic force and torque per disk.
+fn crowd_scene(periodic: Option<f64>) -> (DemParams, ParticleSet, Vec<Vec2>, Vec<f64>) {
+    let w = 0.02;
+    let walls = WallSet {
+        left: periodic.is_none().then_some(0.0),
+        right: periodic.is_none().then_some(w),
+        bottom: Some(0.0),
+        top: Some(w),
+    };
+    let mut p = params(0.5, 0.3, walls);
+    p.gravity = Vec2::new(0.0, -9.81);
+    p.periodic = [periodic, None];
+    let set = crowd(80, w, 0.3, 5);
+    let hydro: Vec<Vec2> = (0..set.len()).map(|i| Vec2::new(1e-3 * (i % 7) as f64, 2e-3)).collect();
+    let spin: Vec<f64> = (0..set.len()).map(|i| 1e-7 * (i % 3) as f64).collect();
+    (p, set, hydro, spin)
+}
+
 #[test]
 fn contacts_found_once_a_step_give_the_same_motion_bit_for_bit_as_a_search_every_substep() {
     // 80 disks colliding with each other and the walls (closed box, then periodic in x) under
@@ -201,19 +220,7 @@ fn contacts_found_once_a_step_give_the_same_motion_bit_for_bit_as_a_search_every
     let w = 0.02;
     for periodic in [None, Some(w)] {
         for scale in [1.0, 1e-4] {
-            let walls = WallSet {
-                left: periodic.is_none().then_some(0.0),
-                right: periodic.is_none().then_some(w),
-                bottom: Some(0.0),
-                top: Some(w),
-            };
-            let mut p = params(0.5, 0.3, walls);
-            p.gravity = Vec2::new(0.0, -9.81);
-            p.periodic = [periodic, None];
-            let set = crowd(80, w, 0.3, 5);
-            let hydro: Vec<Vec2> =
-                (0..set.len()).map(|i| Vec2::new(1e-3 * (i % 7) as f64, 2e-3)).collect();
-            let spin: Vec<f64> = (0..set.len()).map(|i| 1e-7 * (i % 3) as f64).collect();
+            let (p, set, hydro, spin) = crowd_scene(periodic);
             let mut fast = DemSolver::new(p.clone(), set.clone());
             fast.skin_scale = scale;
             fast.substep_free = true;
@@ -269,19 +276,7 @@ fn a_disk_in_free_flight_takes_one_step_with_the_motion_of_its_substeps() {
     // steps the two would part: collisions pass rounding differences on and grow them.)
     let w = 0.02;
     for periodic in [None, Some(w)] {
-        let walls = WallSet {
-            left: periodic.is_none().then_some(0.0),
-            right: periodic.is_none().then_some(w),
-            bottom: Some(0.0),
-            top: Some(w),
-        };
-        let mut p = params(0.5, 0.3, walls);
-        p.gravity = Vec2::new(0.0, -9.81);
-        p.periodic = [periodic, None];
-        let set = crowd(80, w, 0.3, 5);
-        let hydro: Vec<Vec2> =
-            (0..set.len()).map(|i| Vec2::new(1e-3 * (i % 7) as f64, 2e-3)).collect();
-        let spin: Vec<f64> = (0..set.len()).map(|i| 1e-7 * (i % 3) as f64).collect();
+        let (p, set, hydro, spin) = crowd_scene(periodic);
         let mut reference = DemSolver::new(p, set);
         reference.substep_free = true;
         let dt = 1e-4;
