@@ -413,7 +413,8 @@ impl DemSolver {
         let (params, periodic) = (&self.params, self.params.periodic);
         let substep_free = self.substep_free;
         let start = &self.step_start;
-        // Each disk's state through its own sub-steps: the kick, drift, kick of `substep`.
+        // Each disk's state through its step (or, for the tests, its sub-steps): the kick, drift,
+        // kick of `substep`.
         let flown: Vec<(Vec2, Vec2, f64, f64, bool)> = free
             .par_iter()
             .with_min_len(64)
