@@ -455,10 +455,12 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
                 }
             };
         }
+        // Fully covered blocks go without the fluid's share (not with the superposition term,
+        // which reads it).
+        let covered = !superposition && weight.iter().all(|&b| b == 1.0);
         let exchange = if self.map.at_rest {
-            // A fixed bed: no solid velocity to read, and fully covered blocks without the
-            // fluid's share (not with the superposition term, which reads it).
-            if !superposition && weight.iter().all(|&b| b == 1.0) {
+            // A fixed bed: no solid velocity to read.
+            if covered {
                 collide_psm_lanes::<T, L, true, true, false>(pre, post, &force, &w, &us, base)
             } else {
                 lanes!(true)
@@ -469,9 +471,8 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
                 us[0][l] = T::from_f64(v[l][0]);
                 us[1][l] = T::from_f64(v[l][1]);
             }
-            // A moving disk's interior: fully covered blocks without the fluid's share, as
-            // for a fixed bed.
-            if !superposition && weight.iter().all(|&b| b == 1.0) {
+            // A moving disk's interior.
+            if covered {
                 collide_psm_lanes::<T, L, false, true, false>(pre, post, &force, &w, &us, base)
             } else {
                 lanes!(false)
