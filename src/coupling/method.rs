@@ -5,7 +5,7 @@
 use crate::coupling::ibm_phase::{IbmCoupling, InternalMass, ParticleUpdate};
 use crate::ibm::ForcingConfig;
 use crate::imb::{ImbCoupling, Weighting};
-use crate::lbm::{FluidParams, SolidCollision, WallInterpolation};
+use crate::lbm::{CollisionModel, FluidParams, SolidCollision, WallInterpolation};
 
 /// The coupling of a scene's disks to its fluid, as validated (scenario key `coupling.method`,
 /// default `ibm`).
@@ -123,13 +123,84 @@ impl Method {
     }
 }
 
-/// What would cure a runaway disk of density ratio `ratio` under `coupling`.
-pub(crate) fn runaway_hint(coupling: &Coupling, ratio: f64) -> String {
+/// What would cure a runaway disk of density ratio `ratio` under `coupling`, on a fluid of
+/// collision model `collision` and relaxation time `tau`.
+///
+/// With the implicit update, the runaway known to remain is IBM at τ − ½ ≲ 1e-3 with BGK
+/// (TRT's `Λ` then makes its odd rate tiny): in the channel-migration scenario (τ = 0.50001)
+/// the disk's spin and sideways speed grow together, about ×1.6 every 10 000 steps from
+/// step 330 000, until it runs away at step 550 854; with MRT the same run completes.
+pub(crate) fn runaway_hint(
+    coupling: &Coupling,
+    ratio: f64,
+    collision: CollisionModel,
+    tau: f64,
+) -> String {
     match coupling {
         Coupling::Ibm(c) if ratio < 1.5 && c.update == ParticleUpdate::Explicit => format!(
             "with ρ_s/ρ_f = {ratio:.2} the immersed boundary's internal-fluid term nearly cancels the disk's inertia and the explicit particle update is unstable; use coupling.particle_update = \"implicit\" (with relaxation = \"cg\"), or coupling.method = \"imb\""
         ),
+        Coupling::Ibm(_) if tau - 0.5 < NEAR_HALF && !matches!(collision, CollisionModel::Mrt(_)) => {
+            format!(
+                "with fluid.collision = \"{}\" at τ − ½ = {:.1e} the lattice barely damps its non-hydrodynamic modes, and an immersed boundary disk's spin and sideways drift can grow together over many thousand steps; use fluid.collision = \"mrt\", or coupling.method = \"imb\"",
+                collision.name(),
+                tau - 0.5
+            )
+        }
         Coupling::Ibm(_) => "shorten the time step (τ closer to ½ or a finer lattice), or use coupling.method = \"imb\"".into(),
         Coupling::Imb { .. } => "shorten the time step, or refine the lattice".into(),
+    }
+}
+
+/// Below this `τ − ½` a runaway IBM disk on a BGK or TRT fluid is pointed to MRT.
+const NEAR_HALF: f64 = 1e-3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ibm::{DeltaKernel, Relaxation};
+    use crate::lbm::MrtRates;
+
+    fn ibm(update: ParticleUpdate) -> Coupling {
+        Coupling::Ibm(IbmConfig {
+            markers: vec![94],
+            forcing: ForcingConfig {
+                kernel: DeltaKernel::Peskin4,
+                tolerance: 1e-5,
+                max_iterations: 100,
+                relaxation: Relaxation::ConjugateGradient,
+            },
+            internal: InternalMass::Grid,
+            update,
+            retraction: 0.3,
+        })
+    }
+
+    #[test]
+    fn a_runaway_is_pointed_to_the_cure_of_its_own_cause() {
+        let (bgk, trt) = (CollisionModel::Bgk, CollisionModel::Trt { magic: 3.0 / 16.0 });
+        let mrt = CollisionModel::Mrt(MrtRates::default());
+        let implicit = ibm(ParticleUpdate::Implicit);
+        // A light disk with the explicit update: the update, whatever the fluid.
+        let light = runaway_hint(&ibm(ParticleUpdate::Explicit), 1.0, bgk, 0.50001);
+        assert!(light.contains("particle_update = \"implicit\""), "{light}");
+        // The implicit update on BGK or TRT at τ − ½ = 1e-5 (the channel-migration scenario):
+        // MRT, which completes that run, naming the model and τ − ½.
+        for model in [bgk, trt] {
+            let near = runaway_hint(&implicit, 1.0, model, 0.50001);
+            assert!(near.contains("fluid.collision = \"mrt\""), "{near}");
+            assert!(near.contains(model.name()) && near.contains("1.0e-5"), "{near}");
+        }
+        // Already MRT, or τ away from ½: the time step, as before.
+        for (model, tau) in [(mrt, 0.50001), (bgk, 0.6)] {
+            let far = runaway_hint(&implicit, 1.0, model, tau);
+            assert!(far.contains("shorten the time step") && !far.contains("mrt"), "{far}");
+        }
+        let imb = Coupling::Imb {
+            weighting: Weighting::NobleTorczynski,
+            solid: SolidCollision::NobleTorczynski,
+            fixed: FixedBoundary::PartiallySaturated,
+        };
+        assert!(!runaway_hint(&imb, 1.0, bgk, 0.50001).contains("mrt"));
     }
 }

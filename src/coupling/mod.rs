@@ -752,7 +752,12 @@ impl Simulation {
                         speed: surface,
                         lattice_speed,
                         limit,
-                        hint: runaway_hint(&pp.coupling, ratio),
+                        hint: runaway_hint(
+                            &pp.coupling,
+                            ratio,
+                            self.fluid.params().collision,
+                            self.fluid.params().tau,
+                        ),
                     });
                 }
                 pp.peak_speed = pp.peak_speed.max(speed);
