@@ -15,6 +15,8 @@
 //! `I*` those of the streamed momentum before it, `L` the particle's other loads: buoyant
 //! weight, last contact force, damping):
 //!
+//! 0. the fluid inside each moving disk's marker ring, which stands for the solid, is set to
+//!    the equilibrium of its own density and momentum (see `enclosed_cells`);
 //! 1. the prediction `q̂ = qⁿ + m⁻¹ (L + I* − Iⁿ − ½ Fⁿ)`;
 //! 2. the forcing solve with the markers' targets `R_l qⁿ⁺¹`, `qⁿ⁺¹ = q̂ − ½ m⁻¹ Fⁿ⁺¹`
 //!    (implicit; the explicit update holds the target at `qⁿ`, the seed paper's scheme);
@@ -73,6 +75,9 @@ pub struct IbmCoupling {
     update: ParticleUpdate,
     /// Marker offsets at angle 0 and arc lengths (lattice units), a range per particle.
     layout: Markers,
+    /// Radius of each particle's marker ring (lattice units): the cells whose centres lie
+    /// inside it hold the fluid that stands for the solid.
+    rings: Vec<f64>,
     grid: Grid,
     /// The markers' corrections of the last two steps, oldest first.
     corrections: std::collections::VecDeque<Vec<Vec2>>,
@@ -118,6 +123,7 @@ impl IbmCoupling {
             internal,
             update,
             layout: Markers::on_disks(radii, counts),
+            rings: radii.to_vec(),
             grid,
             forced: Vec::new(),
             corrections: std::collections::VecDeque::new(),
@@ -260,6 +266,8 @@ impl IbmCoupling {
         let p = dem.particles();
         let (h, dt) = (units.h, units.dt);
         let n = p.len();
+        let enclosed = self.enclosed_cells(p, h);
+        fluid.relax_to_equilibrium(&enclosed);
         // A scene of fixed disks has nothing to predict.
         let implicit = self.update == ParticleUpdate::Implicit && (0..n).any(|i| !p.is_fixed(i));
         if self.previous.is_none() {
@@ -340,6 +348,46 @@ impl IbmCoupling {
             self.residual_max = self.residual_max.max(c.residual);
         }
         self.convergence = result.convergence;
+    }
+
+    /// The cells whose centres lie inside a moving disk's marker ring (column, row), disk by
+    /// disk: the fluid there stands for the solid, and [`Fluid::relax_to_equilibrium`] sets
+    /// it to equilibrium before each forcing solve. The fluid inside a disk is no part of the
+    /// flow, but it is part of the disk's hydrodynamic force through the internal integrals;
+    /// left to the fluid's own viscosity it would need `r²/ν` steps to follow the disk's
+    /// rotation (6.5e7 steps for the migration disk at τ = 0.50001, where the run has 7.5e5), and on BGK near τ = ½ it
+    /// would keep the non-equilibrium moments that flip sign every step almost undamped
+    /// (`|1 − 1/τ|` ≈ 1), through which the disk's spin and sideways speed start to alternate
+    /// from step to step and run away (`docs/stability.md`). Relaxed, it follows the disk within
+    /// about `6 r²` steps, and ρ and ρu, which the internal integrals read, are unchanged by it.
+    /// Fixed disks are left alone (their force is only read).
+    fn enclosed_cells(&self, p: &ParticleSet, h: f64) -> Vec<(usize, usize)> {
+        let (nx, ny) = (self.grid.nx as i64, self.grid.ny as i64);
+        let [px, py] = self.grid.periodic;
+        let wrap = |v: i64, n: i64, periodic: bool| {
+            if periodic {
+                Some(v.rem_euclid(n) as usize)
+            } else {
+                (0..n).contains(&v).then_some(v as usize)
+            }
+        };
+        let mut out = Vec::new();
+        for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
+            let c = p.position(i).scale(1.0 / h);
+            let r = self.rings[i];
+            for cj in (c.y - r).floor() as i64..=(c.y + r).ceil() as i64 {
+                for ci in (c.x - r).floor() as i64..=(c.x + r).ceil() as i64 {
+                    let (dx, dy) = (ci as f64 + 0.5 - c.x, cj as f64 + 0.5 - c.y);
+                    if dx * dx + dy * dy >= r * r {
+                        continue;
+                    }
+                    if let (Some(x), Some(y)) = (wrap(ci, nx, px), wrap(cj, ny, py)) {
+                        out.push((x, y));
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// The cells a disk covers: `(x, y, ε, offset of the cell centre from the disk's)`.

@@ -6,6 +6,7 @@ use crate::coupling::ibm_phase::{IbmCoupling, InternalMass, ParticleUpdate};
 use crate::ibm::ForcingConfig;
 use crate::imb::{ImbCoupling, Weighting};
 use crate::lbm::{CollisionModel, FluidParams, SolidCollision, WallInterpolation};
+use crate::math::Vec2;
 
 /// The coupling of a scene's disks to its fluid, as validated (scenario key `coupling.method`,
 /// default `ibm`).
@@ -128,8 +129,12 @@ impl Method {
 ///
 /// With the implicit update, the runaway known to remain is IBM at τ − ½ ≲ 1e-3 with BGK
 /// (TRT's `Λ` then makes its odd rate tiny): in the channel-migration scenario (τ = 0.50001)
-/// the disk's spin and sideways speed grow together, about ×1.6 every 10 000 steps from
-/// step 330 000, until it runs away at step 550 854; with MRT the same run completes.
+/// the disk's spin, sideways speed and sideways force alternate in sign from step to step, a
+/// period-two oscillation whose amplitude stays near 0.005 rad/s until step 250 000 and then
+/// grows, faster and faster (×2.4 to ×14 every 50 000 steps), until it runs away at step
+/// 550 854; BGK's relaxation 1/τ ≈ 2 leaves the lattice's non-hydrodynamic moments flipping
+/// sign every step almost undamped (`|1 − 1/τ|` = 0.99996). With MRT, which damps them, the
+/// same run completes.
 pub(crate) fn runaway_hint(
     coupling: &Coupling,
     ratio: f64,
@@ -142,7 +147,7 @@ pub(crate) fn runaway_hint(
         ),
         Coupling::Ibm(_) if tau - 0.5 < NEAR_HALF && !matches!(collision, CollisionModel::Mrt(_)) => {
             format!(
-                "with fluid.collision = \"{}\" at τ − ½ = {:.1e} the lattice barely damps its non-hydrodynamic modes, and an immersed boundary disk's spin and sideways drift can grow together over many thousand steps; use fluid.collision = \"mrt\", or coupling.method = \"imb\"",
+                "with fluid.collision = \"{}\" at τ − ½ = {:.1e} the lattice barely damps its non-hydrodynamic modes, and an immersed boundary disk's spin and sideways speed can alternate from step to step with an amplitude that grows over many thousand steps; use fluid.collision = \"mrt\", or coupling.method = \"imb\"",
                 collision.name(),
                 tau - 0.5
             )
@@ -150,6 +155,32 @@ pub(crate) fn runaway_hint(
         Coupling::Ibm(_) => "shorten the time step (τ closer to ½ or a finer lattice), or use coupling.method = \"imb\"".into(),
         Coupling::Imb { .. } => "shorten the time step, or refine the lattice".into(),
     }
+}
+
+/// How a disk of radius `radius` [m] moved over its last step, `before` and `now` each its
+/// velocity [m/s] and spin [rad/s], when its spin or a velocity component changed sign over
+/// that step while carrying at least a tenth of its surface speed `|V| + |ω| r` now: a motion
+/// that alternates from step to step (a period-two oscillation), which output written every
+/// even number of steps samples in one phase only and shows as a smooth curve. `None`
+/// otherwise.
+pub(crate) fn alternation(before: (Vec2, f64), now: (Vec2, f64), radius: f64) -> Option<String> {
+    let surface = now.0.norm() + now.1.abs() * radius;
+    let flips = |a: f64, b: f64, scale: f64| a * b < 0.0 && b.abs() * scale >= 0.1 * surface;
+    let mut parts = Vec::new();
+    if flips(before.1, now.1, radius) {
+        parts.push(format!("its spin went from {:.3e} to {:.3e} rad/s", before.1, now.1));
+    }
+    for (name, a, b) in [("x", before.0.x, now.0.x), ("y", before.0.y, now.0.y)] {
+        if flips(a, b, 1.0) {
+            parts.push(format!("its {name} velocity went from {a:.3e} to {b:.3e} m/s"));
+        }
+    }
+    (!parts.is_empty()).then(|| {
+        format!(
+            "in its last step {}: its motion alternates from step to step (a period-two oscillation, which output written every even number of steps samples in one phase only)",
+            parts.join(", ")
+        )
+    })
 }
 
 /// Below this `τ − ½` a runaway IBM disk on a BGK or TRT fluid is pointed to MRT.
@@ -174,6 +205,26 @@ mod tests {
             update,
             retraction: 0.3,
         })
+    }
+
+    #[test]
+    fn an_alternating_runaway_is_told_from_a_steady_one() {
+        let r = 1.5e-3;
+        // The last step of the migration disk on BGK (step 550 853 to 550 854).
+        let m = alternation((Vec2::new(4.7, 0.1198), -104.9), (Vec2::new(4.7, 0.9607), 1500.0), r)
+            .expect("the spin changed sign");
+        assert!(
+            m.contains("spin went from -1.049e2 to 1.500e3") && m.contains("period-two"),
+            "{m}"
+        );
+        assert!(!m.contains("y velocity") && !m.contains("x velocity"), "{m}");
+        // Both the spin and the sideways speed flip (three steps before).
+        let both = alternation((Vec2::new(4.5, 0.377), 592.7), (Vec2::new(4.5, -0.553), -348.4), r);
+        assert!(both.is_some_and(|m| m.contains("spin") && m.contains("y velocity")));
+        // A disk that speeds up steadily does not alternate, nor one whose spin crosses zero
+        // while its speed is elsewhere.
+        assert_eq!(alternation((Vec2::new(1.0, 2.0), 3.0), (Vec2::new(1.5, 2.5), 4.0), r), None);
+        assert_eq!(alternation((Vec2::new(1.0, 2.0), 3.0), (Vec2::new(1.0, 2.0), -3.0), r), None);
     }
 
     #[test]

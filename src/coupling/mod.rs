@@ -20,7 +20,7 @@ use crate::lbm::{FieldStats, Fluid, FluidParams, LbmError, MonitorLimits, Solids
 use crate::math::{Vec2, visit_vec2s};
 use crate::state::{Restorer, Saver, State, StateError, Visit};
 use crate::units::UnitSystem;
-use method::{Method, runaway_hint};
+use method::{Method, alternation, runaway_hint};
 
 /// Whether any of a scene's disks moves (then the coupling runs every step).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -61,6 +61,9 @@ pub struct ParticlePhase {
     hydro_torque: Vec<f64>,
     peak_speed: f64,
     first_contact: Vec<Option<f64>>,
+    /// Each disk's velocity [m/s] and spin [rad/s] after the last step (to tell a runaway
+    /// that alternates from step to step from one that grows steadily).
+    last_motion: Vec<(Vec2, f64)>,
 }
 
 impl ParticlePhase {
@@ -72,7 +75,6 @@ impl ParticlePhase {
         let radius: Vec<f64> = (0..n).map(|i| dem.particles().radius(i) / h).collect();
         ParticlePhase {
             method: Method::new(&coupling, &radius, fluid),
-            dem,
             coupling,
             substeps: substeps.max(1),
             motion: if all_fixed { Motion::AllFixed } else { Motion::SomeMoving },
@@ -85,7 +87,15 @@ impl ParticlePhase {
             hydro_torque: vec![0.0; n],
             peak_speed: 0.0,
             first_contact: vec![None; n],
+            last_motion: Self::motion_of(&dem),
+            dem,
         }
+    }
+
+    /// Each disk's velocity and spin now.
+    fn motion_of(dem: &DemSolver) -> Vec<(Vec2, f64)> {
+        let p = dem.particles();
+        (0..p.len()).map(|i| (p.velocity(i), p.omega(i))).collect()
     }
 
     /// The DEM state.
@@ -164,6 +174,7 @@ impl ParticlePhase {
             }
             self.solid = Solid::Unmapped;
             self.exchange.clear();
+            self.last_motion = Self::motion_of(&self.dem);
         }
     }
 
@@ -264,7 +275,7 @@ pub enum ParticleError {
     /// A disk outran the lattice: the coupling has become unstable (its hydrodynamic force
     /// feeds its own acceleration).
     #[error(
-        "particle {particle} ran away at step {step}: its surface moves at up to {speed:.3e} m/s (speed plus spin times radius), {lattice_speed:.3} in lattice units, above the Mach limit's {limit:.3}; {hint}"
+        "particle {particle} ran away at step {step}: its surface moves at up to {speed:.3e} m/s (speed plus spin times radius), {lattice_speed:.3} in lattice units, above the Mach limit's {limit:.3}; {motion}{hint}"
     )]
     Runaway {
         /// Fluid step.
@@ -278,6 +289,9 @@ pub enum ParticleError {
         lattice_speed: f64,
         /// Largest admissible lattice speed (`mach_max · c_s`).
         limit: f64,
+        /// How its last two steps moved it, when its spin or velocity changed sign between
+        /// them (a step-to-step alternation; empty otherwise, ending in "; " when not).
+        motion: String,
         /// What would help.
         hint: String,
     },
@@ -752,6 +766,13 @@ impl Simulation {
                         speed: surface,
                         lattice_speed,
                         limit,
+                        motion: alternation(
+                            pp.last_motion[i],
+                            (p.velocity(i), p.omega(i)),
+                            p.radius(i),
+                        )
+                        .map(|m| format!("{m}; "))
+                        .unwrap_or_default(),
                         hint: runaway_hint(
                             &pp.coupling,
                             ratio,
@@ -761,6 +782,7 @@ impl Simulation {
                     });
                 }
                 pp.peak_speed = pp.peak_speed.max(speed);
+                pp.last_motion[i] = (p.velocity(i), p.omega(i));
                 if pp.first_contact[i].is_none() && p.contact_force(i) != Vec2::ZERO {
                     pp.first_contact[i] = Some(now);
                 }

@@ -164,6 +164,11 @@ impl Fluid {
         each!(self, s => s.macroscopic(x, y))
     }
 
+    /// [`LbmSolver::relax_to_equilibrium`].
+    pub fn relax_to_equilibrium(&mut self, cells: &[(usize, usize)]) {
+        each!(self, s => s.relax_to_equilibrium(cells))
+    }
+
     /// The coupling force density on cell `(x, y)` (lattice units, 0 without a field).
     pub fn field_force(&self, x: usize, y: usize) -> (f64, f64) {
         each!(self, s => s.force_field().map_or((0.0, 0.0), |f| f.get(x, y)))

@@ -537,6 +537,44 @@ impl<T: Real> LbmSolver<T> {
         (self.repr.base::<f64>() + sum, jx, jy)
     }
 
+    /// Sets the pre-collision populations of each cell in `cells` (column, row) to the
+    /// equilibrium of its own density and momentum, `f_i = f_i^eq(ρ, j/ρ)` with `ρ = Σ f_i`
+    /// and `j = Σ f_i c_i` of the streamed populations: ρ and j are kept (to rounding), every
+    /// other moment is relaxed at once, as a BGK step with τ = 1 would. The coming step then
+    /// collides them as usual. For the fluid an immersed boundary encloses, which stands for
+    /// the solid: it then follows the body's rigid motion by its own viscosity `ν = 1/6`
+    /// (lattice units) instead of the fluid's, and keeps none of the modes that BGK near τ = ½
+    /// leaves flipping sign every step. A cell with a pressure-outlet link is left as it is;
+    /// cells may repeat (the second visit finds the equilibrium already). Lattice units.
+    pub fn relax_to_equilibrium(&mut self, cells: &[(usize, usize)]) {
+        let base = self.repr.base::<T>();
+        for &(x, y) in cells {
+            if (0..Q).any(|i| matches!(self.edges.link(x, y, i), boundary::Link::AntiBounce(..))) {
+                continue;
+            }
+            let f = self.pre_collision(x, y);
+            let (sum, jx, jy) = collision::moments(&f);
+            let rho = base + sum;
+            let eq = collision::equilibrium_stored(sum, rho, jx / rho, jy / rho);
+            let even = self.steps.is_multiple_of(2);
+            for (i, &v) in eq.iter().enumerate() {
+                // The slot `pre_collision` read population `i` from.
+                match (self.streaming, self.edges.link(x, y, i)) {
+                    (Streaming::InPlace, _) if even => self.f.set(x, y, i, v),
+                    (Streaming::InPlace, boundary::Link::Cell(sx, sy)) => {
+                        self.f.set(sx, sy, lattice::OPPOSITE[i], v)
+                    }
+                    (Streaming::InPlace, boundary::Link::Bounce(t)) => self.f.set(x, y, i, v - t),
+                    (Streaming::Pull, boundary::Link::Cell(sx, sy)) => self.f.set(sx, sy, i, v),
+                    (Streaming::Pull, boundary::Link::Bounce(t)) => {
+                        self.f.set(x, y, lattice::OPPOSITE[i], v - t)
+                    }
+                    (_, boundary::Link::AntiBounce(..)) => {}
+                }
+            }
+        }
+    }
+
     /// Pre-collision populations `f_i(x, y)` of the coming step (streamed, boundary rules
     /// applied).
     fn pre_collision(&self, x: usize, y: usize) -> [T; Q] {
@@ -894,6 +932,68 @@ mod tests {
                     fused.step_with_solids(&[], &mut e1);
                     plain.step();
                     assert_eq!(fused.distributions(), plain.distributions(), "{what}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn relaxing_to_equilibrium_keeps_the_moments_and_only_the_cells_named() {
+        // Both streaming patterns on both parities of the in-place pattern, a wall row (its
+        // bounce-back links) and the periodic edge, f64 raw and f32 shifted.
+        relax_on::<f64>(1e-14);
+        relax_on::<f32>(2e-6);
+    }
+
+    fn relax_on<T: Real>(tol: f64) {
+        let (nx, ny) = (12, 7);
+        let cells = [(0, 0), (5, 3), (11, 6), (6, 3), (5, 3)];
+        for streaming in [Streaming::Pull, Streaming::InPlace] {
+            for steps in [3, 4] {
+                let params = FluidParams {
+                    nx,
+                    ny,
+                    tau: 0.50001,
+                    collision: CollisionModel::Bgk,
+                    boundaries: sliding_lid_channel(),
+                    body_force: [1e-6, 0.0],
+                };
+                let init = |x: usize, y: usize| {
+                    (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 7.0), -0.002)
+                };
+                let mut a =
+                    LbmSolver::<T>::with_streaming(params, streaming, init).expect("solver");
+                for _ in 0..steps {
+                    a.step();
+                }
+                let before = a.clone();
+                a.relax_to_equilibrium(&cells);
+                let what = format!("{} {streaming:?} after {steps} steps", T::NAME);
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let (m0, m1) = (before.streamed_moments(x, y), a.streamed_moments(x, y));
+                        let f = a.pre_collision(x, y).map(Real::to_f64);
+                        if !cells.contains(&(x, y)) {
+                            assert_eq!(before.pre_collision(x, y), a.pre_collision(x, y), "{what}");
+                            continue;
+                        }
+                        for (p, q) in [(m0.0, m1.0), (m0.1, m1.1), (m0.2, m1.2)] {
+                            assert!(
+                                (p - q).abs() <= tol,
+                                "{what} ({x}, {y}): {m0:?} against {m1:?}"
+                            );
+                        }
+                        let (rho, jx, jy) = m1;
+                        let eq = collision::equilibrium(rho, jx / rho, jy / rho);
+                        let base = a.repr.base::<f64>();
+                        for i in 0..Q {
+                            let want = eq[i] - base * lattice::W[i];
+                            assert!((f[i] - want).abs() <= tol, "{what} ({x}, {y}) f_{i}");
+                        }
+                        // BGK's non-equilibrium was there to be removed.
+                        let old = before.pre_collision(x, y).map(Real::to_f64);
+                        assert!(old.iter().zip(&f).any(|(o, n)| (o - n).abs() > 1e-7), "{what}");
+                    }
                 }
             }
         }

@@ -103,3 +103,82 @@ fn the_explicit_update_runs_away_with_a_neutrally_buoyant_disk() {
         assert!(report.steps < 100, "ρ_s/ρ_f = {ratio}: ran {} steps", report.steps);
     }
 }
+
+/// The seed's migration channel at half the lattice (h = 0.2 mm, D/h = 15) and half the drive
+/// (187.5 Pa/m: peak speed u_max = G H²/(8μ) = 2.34 m/s, so the cell Reynolds number stays
+/// the seed's 470), 4 cm long, BGK at τ = 0.50001, 0.0125 s (93 750 steps); the disk released
+/// at rest on the centre line.
+fn channel(density: f64, method: &str) -> String {
+    format!(
+        r#"{{
+  "version": 1,
+  "name": "migration-at-half-the-lattice",
+  "domain": {{
+    "width": 0.04, "height": 0.01, "spacing": 0.0002,
+    "boundaries": {{
+      "left": {{ "type": "periodic" }}, "right": {{ "type": "periodic" }},
+      "bottom": {{ "type": "wall" }}, "top": {{ "type": "wall" }}
+    }}
+  }},
+  "fluid": {{
+    "density": 1000.0, "viscosity": 1e-6, "collision": "bgk", "body_force": [187.5, 0.0],
+    "initial": {{ "type": "poiseuille" }}
+  }},
+  "time": {{ "tau": 0.50001, "duration": 0.0125 }},
+  "particles": [
+    {{ "type": "disk", "position": [0.02, 0.005], "radius": 0.0015, "density": {density} }}
+  ],
+  "coupling": {{ "method": "{method}" }},
+  "gravity": [0.0, 0.0],
+  "output": {{ "every": 93750 }},
+  "monitor": {{ "every": 1000 }}
+}}"#
+    )
+}
+
+fn ride(density: f64, method: &str) -> slurry::coupling::ParticleState {
+    let v = scenario::parse_value(&channel(density, method)).expect("json");
+    let valid = scenario::from_value(v, &ValidationLimits::default()).expect("valid");
+    let report = valid.build().expect("build").run(&mut NullObserver);
+    let at = format!("{method}, ρ_s = {density}");
+    assert_eq!(report.status, RunStatus::Completed, "{at}");
+    assert_eq!(report.steps, 93_750, "{at}");
+    report.particles.expect("particles").moving[0]
+}
+
+#[test]
+fn an_ibm_disk_rides_a_bgk_channel_near_tau_one_half_without_alternating() {
+    // Before the fluid inside the marker ring was relaxed to equilibrium each step, this IBM
+    // disk's spin, sideways speed and force alternated in sign from step to step with a
+    // growing amplitude (BGK at τ − ½ = 1e-5 damps the lattice's non-equilibrium moments by
+    // 4e-5 a step), and the run stopped as a runaway at step 58 803 (ρ_s/ρ_f = 1) and 9924
+    // (0.5), measured; the seed's full case at step 550 854.
+    //
+    // Reference: IMB on the same lattice at ρ_s/ρ_f = 1 (the seed's comparison; IMB itself
+    // does not run the light disk: its explicit exchange runs away at step 12). Measured: IBM
+    // travels 2.4 % farther (2.177 against 2.127 cm; the seed's full case 3.1 %); allowed 5 %.
+    // Both disks stay on the centre line (symmetry: offset below 1e-3 D, spin below 1 rad/s;
+    // measured 1e-5 D and 0.01 rad/s), and neither outruns the flow's peak speed.
+    let u_max = 187.5 * 0.01 * 0.01 / (8.0 * 1e-3);
+    let imb = ride(1000.0, "imb");
+    let travelled = |d: &slurry::coupling::ParticleState| (d.position.x - 0.02).rem_euclid(0.04);
+    for density in [1000.0, 500.0] {
+        let d = ride(density, "ibm");
+        eprintln!(
+            "ρ_s = {density}: x {:.5} m, travelled {:.5} m (IMB {:.5}), v {:?}, ω {:.3e}",
+            d.position.x,
+            travelled(&d),
+            travelled(&imb),
+            d.velocity,
+            d.omega
+        );
+        let at = format!("ρ_s = {density}");
+        assert!((d.position.y - 0.005).abs() < 3e-6, "{at}: off the centre line {:?}", d.position);
+        assert!(d.omega.abs() < 1.0 && d.velocity.y.abs() < 1e-3, "{at}: {d:?}");
+        assert!(d.velocity.x > 0.5 * u_max && d.velocity.x < u_max, "{at}: {d:?}");
+        if density == 1000.0 {
+            let gap = travelled(&d) / travelled(&imb) - 1.0;
+            assert!(gap.abs() < 0.05, "{at}: {gap:+.3} against IMB");
+        }
+    }
+}
