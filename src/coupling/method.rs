@@ -127,14 +127,12 @@ impl Method {
 /// What would cure a runaway disk of density ratio `ratio` under `coupling`, on a fluid of
 /// collision model `collision` and relaxation time `tau`.
 ///
-/// With the implicit update, the runaway known to remain is IBM at τ − ½ ≲ 1e-3 with BGK
-/// (TRT's `Λ` then makes its odd rate tiny): in the channel-migration scenario (τ = 0.50001)
-/// the disk's spin, sideways speed and sideways force alternate in sign from step to step, a
-/// period-two oscillation whose amplitude stays near 0.005 rad/s until step 250 000 and then
-/// grows, faster and faster (×2.4 to ×14 every 50 000 steps), until it runs away at step
-/// 550 854; BGK's relaxation 1/τ ≈ 2 leaves the lattice's non-hydrodynamic moments flipping
-/// sign every step almost undamped (`|1 − 1/τ|` = 0.99996). With MRT, which damps them, the
-/// same run completes.
+/// With the implicit update, the runaway that remains is IBM at τ − ½ ≲ 1e-3 with BGK (TRT's
+/// `Λ` then makes its odd rate tiny), where the lattice's non-equilibrium moments flip sign
+/// every step almost undamped (`|1 − 1/τ|` ≈ 1): a disk's spin and sideways speed can take up
+/// that alternation and grow with it. The channel-migration scenario (τ = 0.50001) ran away
+/// so at step 550 854 until the fluid inside the marker rings was set to equilibrium each step
+/// (`ibm_phase`); with MRT, which damps those moments, it completed before as after.
 pub(crate) fn runaway_hint(
     coupling: &Coupling,
     ratio: f64,
