@@ -355,22 +355,17 @@ impl IbmCoupling {
     /// it to equilibrium before each forcing solve. The fluid inside a disk is no part of the
     /// flow, but it is part of the disk's hydrodynamic force through the internal integrals;
     /// left to the fluid's own viscosity it would need `r²/ν` steps to follow the disk's
-    /// rotation (6.5e7 steps for the migration disk at τ = 0.50001, where the run has 7.5e5), and on BGK near τ = ½ it
-    /// would keep the non-equilibrium moments that flip sign every step almost undamped
+    /// rotation (6.5e7 steps for the migration disk at τ = 0.50001, where the run has 7.5e5),
+    /// and on BGK near τ = ½ it would keep the non-equilibrium moments that flip sign every
+    /// step almost undamped
     /// (`|1 − 1/τ|` ≈ 1), through which the disk's spin and sideways speed start to alternate
     /// from step to step and run away (`docs/stability.md`). Relaxed, it follows the disk within
     /// about `6 r²` steps, and ρ and ρu, which the internal integrals read, are unchanged by it.
     /// Fixed disks are left alone (their force is only read).
     fn enclosed_cells(&self, p: &ParticleSet, h: f64) -> Vec<(usize, usize)> {
-        let (nx, ny) = (self.grid.nx as i64, self.grid.ny as i64);
+        use crate::lbm::lattice::wrap;
+        let (nx, ny) = (self.grid.nx, self.grid.ny);
         let [px, py] = self.grid.periodic;
-        let wrap = |v: i64, n: i64, periodic: bool| {
-            if periodic {
-                Some(v.rem_euclid(n) as usize)
-            } else {
-                (0..n).contains(&v).then_some(v as usize)
-            }
-        };
         let mut out = Vec::new();
         for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
             let c = p.position(i).scale(1.0 / h);
