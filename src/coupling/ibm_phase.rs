@@ -357,10 +357,10 @@ impl IbmCoupling {
     /// left to the fluid's own viscosity it would need `r²/ν` steps to follow the disk's
     /// rotation (6.5e7 steps for the migration disk at τ = 0.50001, where the run has 7.5e5),
     /// and on BGK near τ = ½ it would keep the non-equilibrium moments that flip sign every
-    /// step almost undamped
-    /// (`|1 − 1/τ|` ≈ 1), through which the disk's spin and sideways speed start to alternate
-    /// from step to step and run away (`docs/stability.md`). Relaxed, it follows the disk within
-    /// about `6 r²` steps, and ρ and ρu, which the internal integrals read, are unchanged by it.
+    /// step almost undamped (`|1 − 1/τ|` ≈ 1), through which the disk's spin and sideways
+    /// speed start to alternate from step to step and run away (`docs/stability.md`).
+    /// Relaxed, it follows the disk within about `6 r²` steps, and ρ and ρu, which the internal
+    /// integrals read, are unchanged by it.
     /// Fixed disks are left alone (their force is only read).
     fn enclosed_cells(&self, p: &ParticleSet, h: f64) -> Vec<(usize, usize)> {
         use crate::lbm::lattice::wrap;

@@ -548,6 +548,7 @@ impl<T: Real> LbmSolver<T> {
     /// cells may repeat (the second visit finds the equilibrium already). Lattice units.
     pub fn relax_to_equilibrium(&mut self, cells: &[(usize, usize)]) {
         let base = self.repr.base::<T>();
+        let even = self.steps.is_multiple_of(2);
         for &(x, y) in cells {
             if (0..Q).any(|i| matches!(self.edges.link(x, y, i), boundary::Link::AntiBounce(..))) {
                 continue;
@@ -556,7 +557,6 @@ impl<T: Real> LbmSolver<T> {
             let (sum, jx, jy) = collision::moments(&f);
             let rho = base + sum;
             let eq = collision::equilibrium_stored(sum, rho, jx / rho, jy / rho);
-            let even = self.steps.is_multiple_of(2);
             for (i, &v) in eq.iter().enumerate() {
                 // The slot `pre_collision` read population `i` from.
                 match (self.streaming, self.edges.link(x, y, i)) {
