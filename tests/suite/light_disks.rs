@@ -156,9 +156,10 @@ fn an_ibm_disk_rides_a_bgk_channel_near_tau_one_half_without_alternating() {
     //
     // Reference: IMB on the same lattice at ρ_s/ρ_f = 1 (the seed's comparison; IMB itself
     // does not run the light disk: its explicit exchange runs away at step 12). Measured: IBM
-    // travels 2.4 % farther (2.177 against 2.127 cm; the seed's full case 3.1 %); allowed 5 %.
+    // travels 2.4 % farther (2.177 against 2.127 cm; the seed's full case 1.3 % of its
+    // travel); allowed 5 %.
     // Both disks stay on the centre line (symmetry: offset below 1e-3 D, spin below 1 rad/s;
-    // measured 1e-5 D and 0.01 rad/s), and neither outruns the flow's peak speed.
+    // measured about 1e-6 D and 0.01 rad/s), and neither outruns the flow's peak speed.
     let u_max = 187.5 * 0.01 * 0.01 / (8.0 * 1e-3);
     let imb = ride(1000.0, "imb");
     let travelled = |d: &slurry::coupling::ParticleState| (d.position.x - 0.02).rem_euclid(0.04);
