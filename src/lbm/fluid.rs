@@ -180,6 +180,25 @@ impl Fluid {
         each!(self, s => s.force_field_mut().add(x, y, fx, fy))
     }
 
+    /// Sets the coupling force on each cell of `clear` to zero, then adds each `(cell, force)`
+    /// of `add` (creating the field on first use; lattice units): a coupling's forcing of one
+    /// step replacing its last.
+    pub fn replace_field_forces(
+        &mut self,
+        clear: &[(usize, usize)],
+        add: &[((usize, usize), [f64; 2])],
+    ) {
+        each!(self, s => {
+            let ff = s.force_field_mut();
+            for &(x, y) in clear {
+                ff.zero(x, y);
+            }
+            for &((x, y), [fx, fy]) in add {
+                ff.add(x, y, fx, fy);
+            }
+        })
+    }
+
     /// [`LbmSolver::scan`].
     pub fn scan(&self, limits: &MonitorLimits) -> (FieldStats, Option<Violation>) {
         each!(self, s => s.scan(limits))

@@ -560,6 +560,69 @@ fn odd_cell<T: Real, Op: Collide<T>, F: ForceSource<T>>(
     }
 }
 
+/// Sets the pre-collision populations of each of `cells` (distinct, inside the lattice) to the
+/// equilibrium of its own density and momentum, the cells in parallel: the in-place pattern's
+/// half of [`crate::lbm::LbmSolver::relax_to_equilibrium`]. `even`: whether the coming step is
+/// an even one (the populations sit in the cell's own slots) or odd (in the neighbours'
+/// mirrored slots, or the cell's own across a wall). A cell with a pressure-outlet link is
+/// left as it is. Each cell reads and writes only the slots its own coming step will read, and
+/// those of distinct cells are distinct (AA exclusivity), so no slot is touched by two threads.
+pub(crate) fn relax_cells<T: Real>(
+    a: &mut Distributions<T>,
+    edges: &Edges<T>,
+    cells: &[(usize, usize)],
+    base: T,
+    even: bool,
+) {
+    use crate::lbm::collision::{equilibrium_stored, moments};
+    let (nx, ny) = (a.nx(), a.ny());
+    assert!(cells.iter().all(|&(x, y)| x < nx && y < ny), "cells outside the lattice");
+    let stride = a.stride();
+    let idx = |x: usize, y: usize, i: usize| (y * Q + i) * stride + x;
+    let ptr = Shared(a.as_mut_slice().as_mut_ptr());
+    cells.par_chunks(256).for_each(|chunk| {
+        let ptr = ptr;
+        for &(x, y) in chunk {
+            // Where population `i` sits, and the wall term added on reading it.
+            let mut slot = [0usize; Q];
+            let mut term: [Option<T>; Q] = [None; Q];
+            let mut outlet = false;
+            for i in 0..Q {
+                if even {
+                    slot[i] = idx(x, y, i);
+                    continue;
+                }
+                match edges.link(x, y, i) {
+                    Link::Cell(sx, sy) => slot[i] = idx(sx, sy, OPPOSITE[i]),
+                    Link::Bounce(t) => {
+                        slot[i] = idx(x, y, i);
+                        term[i] = Some(t);
+                    }
+                    Link::AntiBounce(..) => outlet = true,
+                }
+            }
+            if outlet {
+                continue;
+            }
+            let f: [T; Q] = std::array::from_fn(|i| {
+                // SAFETY: the slot is inside the buffer (`x < nx`, `y < ny`, checked above, and
+                // a link's source cell inside the lattice), and the cells are distinct, so it
+                // is read and written by this cell alone (AA exclusivity).
+                let v = unsafe { *ptr.0.add(slot[i]) };
+                term[i].map_or(v, |t| v + t)
+            });
+            let (sum, jx, jy) = moments(&f);
+            let rho = base + sum;
+            let eq = equilibrium_stored(sum, rho, jx / rho, jy / rho);
+            for i in 0..Q {
+                let v = term[i].map_or(eq[i], |t| eq[i] - t);
+                // SAFETY: as for the reads above.
+                unsafe { *ptr.0.add(slot[i]) = v };
+            }
+        }
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

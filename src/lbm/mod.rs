@@ -175,6 +175,14 @@ impl<T: Real> ForceField<T> {
         self.fy[k] += T::from_f64(fy);
     }
 
+    /// Sets cell `(x, y)`'s force to zero.
+    #[inline]
+    pub fn zero(&mut self, x: usize, y: usize) {
+        let k = y * self.nx + x;
+        self.fx[k] = T::ZERO;
+        self.fy[k] = T::ZERO;
+    }
+
     /// Force on cell `(x, y)`.
     #[inline]
     pub fn get(&self, x: usize, y: usize) -> (f64, f64) {
@@ -545,8 +553,32 @@ impl<T: Real> LbmSolver<T> {
     /// the solid: it then follows the body's rigid motion by its own viscosity `ν = 1/6`
     /// (lattice units) instead of the fluid's, and keeps none of the modes that BGK near τ = ½
     /// leaves flipping sign every step. A cell with a pressure-outlet link is left as it is;
-    /// cells may repeat (the second visit finds the equilibrium already). Lattice units.
+    /// cells may repeat. With in-place streaming the cells are relaxed in parallel, each once
+    /// ([`inplace::relax_cells`]). Lattice units.
     pub fn relax_to_equilibrium(&mut self, cells: &[(usize, usize)]) {
+        match self.streaming {
+            Streaming::InPlace => {
+                let (nx, ny) = (self.params.nx, self.params.ny);
+                // Each cell once (the first time it is listed), so that no two threads share
+                // a slot.
+                let mut seen = vec![false; nx * ny];
+                let distinct: Vec<(usize, usize)> = cells
+                    .iter()
+                    .copied()
+                    .filter(|&(x, y)| {
+                        x < nx && y < ny && !std::mem::replace(&mut seen[y * nx + x], true)
+                    })
+                    .collect();
+                let (base, even) = (self.repr.base::<T>(), self.steps.is_multiple_of(2));
+                inplace::relax_cells(&mut self.f, &self.edges, &distinct, base, even);
+            }
+            Streaming::Pull => self.relax_cell_by_cell(cells),
+        }
+    }
+
+    /// [`LbmSolver::relax_to_equilibrium`] one cell after the other, for either streaming (the
+    /// pull kernel's path, and the in-place path's reference in the tests).
+    fn relax_cell_by_cell(&mut self, cells: &[(usize, usize)]) {
         let base = self.repr.base::<T>();
         let even = self.steps.is_multiple_of(2);
         for &(x, y) in cells {
@@ -997,5 +1029,46 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_parallel_in_place_relaxation_is_the_cell_by_cell_one_bit_for_bit() {
+        // Every third cell of a sliding-lid channel (walls top and bottom, periodic sides), a
+        // few thousand so that several threads share them, listed with repeats: the parallel
+        // in-place path equals the cell-by-cell one, in f64 and f32, after odd and even steps.
+        fn on<T: Real>() {
+            let (nx, ny) = (90, 40);
+            let mut cells: Vec<(usize, usize)> =
+                (0..nx * ny).filter(|k| k % 3 != 1).map(|k| (k % nx, k / nx)).collect();
+            cells.extend_from_slice(&cells[..50].to_vec());
+            for steps in [3, 4] {
+                let params = FluidParams {
+                    nx,
+                    ny,
+                    tau: 0.50001,
+                    collision: CollisionModel::Bgk,
+                    boundaries: sliding_lid_channel(),
+                    body_force: [1e-6, 0.0],
+                };
+                let init = |x: usize, y: usize| {
+                    (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 40.0), -0.002)
+                };
+                let mut a = LbmSolver::<T>::with_streaming(params, Streaming::InPlace, init)
+                    .expect("solver");
+                for _ in 0..steps {
+                    a.step();
+                }
+                let before = a.clone();
+                let mut b = a.clone();
+                a.relax_to_equilibrium(&cells);
+                b.relax_cell_by_cell(&cells[..cells.len() - 50]);
+                let what = format!("{} after {steps} steps", T::NAME);
+                assert!(a.f.as_slice() == b.f.as_slice(), "{what}");
+                // The relaxation did change the populations (BGK's non-equilibrium removed).
+                assert!(a.f.as_slice() != before.f.as_slice(), "{what}");
+            }
+        }
+        on::<f64>();
+        on::<f32>();
     }
 }
