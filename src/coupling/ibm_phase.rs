@@ -89,6 +89,9 @@ pub struct IbmCoupling {
     previous_streamed: Option<Vec<(Vec2, f64)>>,
     /// Covered cells `(x, y, ε, offset from the centre)` of each fixed particle, computed once.
     fixed_cells: Vec<Option<Vec<CoveredCell>>>,
+    /// Those of each moving particle with the position (m) they were computed at: the
+    /// integrals before the forcing and after the fluid step read the same step's cells.
+    moving_cells: Vec<Option<(Vec2, Vec<CoveredCell>)>>,
     /// Marker force and torque of the step before the current one; zero before the first
     /// step (nothing forced the fluid before it, so the particle and the fluid, whose momentum
     /// changes by the mean of two consecutive forces, exchange the same momentum every step).
@@ -130,6 +133,7 @@ impl IbmCoupling {
             previous: None,
             previous_streamed: None,
             fixed_cells: vec![None; n],
+            moving_cells: vec![None; n],
             last_marker: (vec![Vec2::ZERO; n], vec![0.0; n]),
             marker_force: vec![Vec2::ZERO; n],
             marker_torque: vec![0.0; n],
@@ -327,15 +331,11 @@ impl IbmCoupling {
             self.corrections.pop_front();
         }
         self.corrections.push_back(std::mem::take(&mut result.marker_corrections));
-        for &(x, y) in &self.forced {
-            let (fx, fy) = fluid.field_force(x, y);
-            fluid.add_field_force(x, y, -fx, -fy);
-        }
+        let add: Vec<((usize, usize), [f64; 2])> =
+            result.node_force.iter().map(|&(k, f)| (k, [f.x, f.y])).collect();
+        fluid.replace_field_forces(&self.forced, &add);
         self.forced.clear();
-        for &((x, y), f) in &result.node_force {
-            fluid.add_field_force(x, y, f.x, f.y);
-            self.forced.push((x, y));
-        }
+        self.forced.extend(add.iter().map(|&(k, _)| k));
         self.marker_force = result.body_force;
         self.marker_torque = result.body_torque;
         self.steps += 1;
@@ -405,7 +405,8 @@ impl IbmCoupling {
     /// `∫ ρu dV` and `∫ (x − X_c) × ρu dV` per particle (lattice units) of the momentum
     /// `moment` names (the rigid approximation: of the particle's own velocity), in parallel
     /// over the particles (each sum in a fixed cell order, so the result does not depend on
-    /// threads); the covered cells of fixed particles are computed once.
+    /// threads); the covered cells of fixed particles are computed once, those of moving ones
+    /// once a position.
     fn internal_integrals(
         &mut self,
         p: &ParticleSet,
@@ -421,6 +422,16 @@ impl IbmCoupling {
                 if p.is_fixed(i) && self.fixed_cells[i].is_none() {
                     self.fixed_cells[i] = Some(Self::covered(p, i, h, nx, ny));
                 }
+            }
+            let cached = &self.moving_cells;
+            let stale: Vec<usize> = (0..p.len())
+                .filter(|&i| !p.is_fixed(i))
+                .filter(|&i| cached[i].as_ref().is_none_or(|(c, _)| *c != p.position(i)))
+                .collect();
+            let fresh: Vec<Vec<CoveredCell>> =
+                stale.par_iter().map(|&i| Self::covered(p, i, h, nx, ny)).collect();
+            for (i, cells) in stale.into_iter().zip(fresh) {
+                self.moving_cells[i] = Some((p.position(i), cells));
             }
         }
         let this = &*self;
@@ -449,9 +460,9 @@ impl IbmCoupling {
                 }
                 InternalMass::Grid => {
                     let moving;
-                    let cells = match &this.fixed_cells[i] {
-                        Some(c) => c,
-                        None => {
+                    let cells = match (&this.fixed_cells[i], &this.moving_cells[i]) {
+                        (Some(c), _) | (None, Some((_, c))) => c,
+                        (None, None) => {
                             moving = Self::covered(p, i, h, nx, ny);
                             &moving
                         }

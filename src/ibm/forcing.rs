@@ -18,6 +18,7 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use crate::ibm::delta::DeltaKernel;
+use crate::ibm::precondition::Preconditioner;
 use crate::ibm::transfer::Grid;
 use crate::math::Vec2;
 
@@ -52,10 +53,22 @@ pub enum Relaxation {
     Jacobi,
     /// Conjugate gradients on the same system, `M h = δU` with `M_lj = Σ_x δ_l(x) δ_j(x)`
     /// symmetric positive (semi-)definite and `h_l = Δs_l × correction` (Hestenes & Stiefel
-    /// 1952). It reaches the same fixed point as the iterations above in about √κ rather than
-    /// κ sweeps (κ the condition number of `M`, large when markers are dense), each sweep one
-    /// interpolation and one spreading as before. The default.
+    /// 1952), preconditioned by each body's own block of the system solved exactly
+    /// ([`super::precondition`]): a body whose kernels share no node with another's converges
+    /// in one sweep, bodies that share nodes in a few. The same fixed point as the iterations
+    /// above. The default (scenario value `cg`).
     ConjugateGradient,
+    /// Conjugate gradients without the preconditioner (scenario value `plain_cg`): the same
+    /// fixed point in about √κ sweeps rather than κ (κ the condition number of `M`, large when
+    /// markers are dense), each sweep one interpolation and one spreading; for comparison.
+    PlainConjugateGradient,
+}
+
+impl Relaxation {
+    /// Whether this is one of the conjugate-gradient solves (which take the implicit update).
+    pub fn is_conjugate_gradient(self) -> bool {
+        matches!(self, Relaxation::ConjugateGradient | Relaxation::PlainConjugateGradient)
+    }
 }
 
 /// A marker for one step: position, desired velocity, arc length, owner.
@@ -136,7 +149,7 @@ pub fn solve(
 /// they solve `M h = δU`: the implicit particle–fluid momentum exchange that keeps light and
 /// neutrally buoyant bodies stable (the strong coupling of Tschisgale, Kempe & Fröhlich 2018,
 /// J. Comput. Phys. 339; here inside the multi-direct forcing solve rather than by their
-/// fluid-layer estimate). Only [`Relaxation::ConjugateGradient`] takes a nonzero mobility; the
+/// fluid-layer estimate). Only the conjugate-gradient relaxations take a nonzero mobility; the
 /// other relaxations ignore it. `start`, when it holds one value a marker, is where conjugate
 /// gradients begin (a previous step's [`ForcingResult::marker_corrections`]; it costs one
 /// interpolation and spreading more, and saves the sweeps that would rebuild it from zero);
@@ -360,6 +373,66 @@ impl std::hash::Hasher for NodeHasher {
 }
 
 /// [`solve_coupled`] on one system, whatever its bodies' links.
+/// Where each node the markers reach sits in the solve's compact node list: a table over the
+/// box of nodes the markers' kernels span when it is shorter than a periodic side (a cluster of
+/// disks), else a hash map.
+enum NodeIndex {
+    Table { lo: [i64; 2], width: [i64; 2], len: [i64; 2], slots: Vec<usize> },
+    Hash(HashMap<(usize, usize), usize, NodeHash>),
+}
+
+impl NodeIndex {
+    fn new(grid: &Grid, kernel: DeltaKernel, markers: &[MarkerState]) -> Self {
+        let w = kernel.width() as i64;
+        let (mut lo, mut hi) = ([i64::MAX; 2], [i64::MIN; 2]);
+        for m in markers {
+            let first =
+                [kernel.stencil(m.position.x - 0.5).0, kernel.stencil(m.position.y - 0.5).0];
+            for a in 0..2 {
+                lo[a] = lo[a].min(first[a]);
+                hi[a] = hi[a].max(first[a] + w);
+            }
+        }
+        let len = [grid.nx as i64, grid.ny as i64];
+        let width = [hi[0] - lo[0], hi[1] - lo[1]];
+        // About eight distinct nodes a marker when markers are a cell apart (a 4 × 4 stencil).
+        let hashed =
+            || NodeIndex::Hash(HashMap::with_capacity_and_hasher(8 * markers.len(), NodeHash));
+        if markers.is_empty() || (0..2).any(|a| width[a] >= len[a]) {
+            return hashed();
+        }
+        match usize::try_from(width[0] * width[1]) {
+            Ok(cells) if cells <= 64 * (16 * markers.len()).max(256) => {
+                NodeIndex::Table { lo, width, len, slots: vec![usize::MAX; cells] }
+            }
+            _ => hashed(),
+        }
+    }
+
+    /// The index of node `(x, y)` (wrapped, as the kernels give it) in `nodes`, appended there
+    /// on its first visit.
+    fn slot(&mut self, x: usize, y: usize, nodes: &mut Vec<(usize, usize)>) -> usize {
+        let mut push = || {
+            nodes.push((x, y));
+            nodes.len() - 1
+        };
+        match self {
+            NodeIndex::Table { lo, width, len, slots } => {
+                // A node's distance from the box's low corner along a side it may wrap across.
+                let dx = (x as i64 - lo[0]).rem_euclid(len[0]);
+                let dy = (y as i64 - lo[1]).rem_euclid(len[1]);
+                debug_assert!(dx < width[0] && dy < width[1], "node outside the markers' box");
+                let k = (dy * width[0] + dx) as usize;
+                if slots[k] == usize::MAX {
+                    slots[k] = push();
+                }
+                slots[k]
+            }
+            NodeIndex::Hash(map) => *map.entry((x, y)).or_insert_with(push),
+        }
+    }
+}
+
 fn solve_system(
     grid: &Grid,
     cfg: &ForcingConfig,
@@ -370,22 +443,23 @@ fn solve_system(
     moments: &(impl Fn(usize, usize) -> (f64, Vec2) + Sync),
 ) -> ForcingResult {
     let n_bodies = centres.len();
-    // Compact node list and stencils.
-    let mut index: HashMap<(usize, usize), usize, NodeHash> = HashMap::default();
-    let mut nodes: Vec<(usize, usize)> = Vec::new();
+    // Compact node list (in the order the markers first reach the nodes) and stencils.
+    let mut index = NodeIndex::new(grid, cfg.kernel, markers);
+    let mut nodes: Vec<(usize, usize)> = Vec::with_capacity(8 * markers.len());
     let mut stencils: Vec<Vec<(usize, f64)>> = Vec::with_capacity(markers.len());
     for m in markers {
         let mut st = Vec::with_capacity(16);
         grid.for_each_node(cfg.kernel, m.position, |x, y, w| {
-            let k = *index.entry((x, y)).or_insert_with(|| {
-                nodes.push((x, y));
-                nodes.len() - 1
-            });
-            st.push((k, w));
+            st.push((index.slot(x, y, &mut nodes), w));
         });
         stencils.push(st);
     }
-    let state: Vec<(f64, Vec2)> = nodes.par_iter().map(|&(x, y)| moments(x, y)).collect();
+    // A disk's few hundred nodes are cheaper on the thread that solves its cluster.
+    let state: Vec<(f64, Vec2)> = if nodes.len() < 4096 {
+        nodes.iter().map(|&(x, y)| moments(x, y)).collect()
+    } else {
+        nodes.par_iter().map(|&(x, y)| moments(x, y)).collect()
+    };
     let rho: Vec<f64> = state.iter().map(|s| s.0).collect();
     let mut u: Vec<Vec2> = state.iter().map(|s| s.1).collect();
     let mut force = vec![Vec2::ZERO; nodes.len()];
@@ -395,7 +469,7 @@ fn solve_system(
     let mut iterations = 0;
     let mut du = vec![Vec2::ZERO; nodes.len()];
     let mut speed_scale = vec![0.0f64; n_bodies];
-    if cfg.relaxation == Relaxation::ConjugateGradient {
+    if cfg.relaxation.is_conjugate_gradient() {
         let h = vec![Vec2::ZERO; markers.len()];
         let mut st = CgState { u, force, body_force, body_torque, conv, speed_scale, h };
         let start = start.filter(|s| s.len() == markers.len());
@@ -412,7 +486,9 @@ fn solve_system(
     }
     // Row sums of A = D E for the Jacobi scaling.
     let scale: Vec<f64> = match cfg.relaxation {
-        Relaxation::None | Relaxation::ConjugateGradient => vec![1.0; markers.len()],
+        Relaxation::None | Relaxation::ConjugateGradient | Relaxation::PlainConjugateGradient => {
+            vec![1.0; markers.len()]
+        }
         Relaxation::Jacobi => {
             let mut s_node = vec![0.0; nodes.len()];
             for (m, st) in markers.iter().zip(&stencils) {
@@ -630,12 +706,32 @@ fn conjugate_gradient(
         .zip(&answer)
         .map(|((m, ui), a)| m.velocity - *ui - *a)
         .collect();
-    let mut p = r.clone();
-    let mut rr = dot(&r, &r);
+    // Preconditioned (the default): `z = P⁻¹ r` with each body's block solved exactly; plain,
+    // `z = r`. The residual that decides convergence is the slip `r` either way.
+    let pre = (cfg.relaxation == Relaxation::ConjugateGradient).then(|| {
+        let refs: Vec<&[(usize, f64)]> = stencils.iter().map(Vec::as_slice).collect();
+        let bodies: Vec<usize> = markers.iter().map(|m| m.body).collect();
+        let mob: Vec<(f64, f64)> = if coupled {
+            mobility
+                .iter()
+                .zip(&rho_body)
+                .map(|(m, r)| (m.inv_mass * r, m.inv_inertia * r))
+                .collect()
+        } else {
+            vec![(0.0, 0.0); centres.len()]
+        };
+        Preconditioner::new(&refs, st.u.len(), &bodies, &arm, &mob)
+    });
+    let mut z = r.clone();
+    if let Some(pre) = &pre {
+        pre.apply(&r, &mut z);
+    }
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
     let mut iterations = 0;
     loop {
         let done = record_convergence(cfg, markers, &r, &st.speed_scale, iterations, &mut st.conv);
-        if done || iterations >= cfg.max_iterations || rr == 0.0 {
+        if done || iterations >= cfg.max_iterations || rz.is_nan() || rz <= 0.0 {
             break;
         }
         iterations += 1;
@@ -649,16 +745,20 @@ fn conjugate_gradient(
         if pq.is_nan() || pq <= 0.0 {
             break; // p in the null space of M: nothing more to correct
         }
-        let alpha = rr / pq;
+        let alpha = rz / pq;
         st.apply(markers, &arm, rho, &rho_l, &du, &p, alpha);
         for (rl, ql) in r.iter_mut().zip(&q) {
             *rl = *rl - ql.scale(alpha);
         }
-        let rr_new = dot(&r, &r);
-        let beta = rr_new / rr;
-        rr = rr_new;
-        for (pl, rl) in p.iter_mut().zip(&r) {
-            *pl = *rl + pl.scale(beta);
+        match &pre {
+            Some(pre) => pre.apply(&r, &mut z),
+            None => z.copy_from_slice(&r),
+        }
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for (pl, zl) in p.iter_mut().zip(&z) {
+            *pl = *zl + pl.scale(beta);
         }
     }
     for c in st.conv.iter_mut().filter(|c| !c.converged) {
@@ -785,8 +885,8 @@ mod tests {
     #[test]
     fn conjugate_gradients_converge_for_dense_markers_where_jacobi_stalls() {
         // D/h = 25 with ⌈πD/h⌉ = 79 markers (spacing 0.99 h), the default layout: 100 Jacobi
-        // sweeps leave a relative slip of 7e-4, CG reaches 1e-5 in 66, and both head for the
-        // same force.
+        // sweeps leave a relative slip of 7e-4, plain CG reaches 1e-5 in 66, and both head for
+        // the same force.
         let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
         let markers = ring(79, 12.5, Vec2::new(0.0, -0.005));
         let centre = [Vec2::new(32.3, 31.8)];
@@ -799,7 +899,7 @@ mod tests {
         };
         let jacobi = solve(&grid, &cfg, &markers, &centre, &rest);
         assert!(!jacobi.convergence[0].converged, "{:?}", jacobi.convergence[0]);
-        cfg.relaxation = Relaxation::ConjugateGradient;
+        cfg.relaxation = Relaxation::PlainConjugateGradient;
         let cg = solve(&grid, &cfg, &markers, &centre, &rest);
         let c = cg.convergence[0];
         assert!(c.converged && c.iterations < 100, "{c:?}");
@@ -932,7 +1032,8 @@ mod tests {
         let markers = ring(79, 12.5, Vec2::new(0.0, -0.005));
         let centre = [Vec2::new(32.3, 31.8)];
         let rest = |_: usize, _: usize| (1.0, Vec2::new(0.001, 0.0));
-        let cfg = cg(1e-5, 100);
+        // Plain conjugate gradients: the preconditioned ones meet a lone ring in one sweep cold.
+        let cfg = ForcingConfig { relaxation: Relaxation::PlainConjugateGradient, ..cg(1e-5, 100) };
         let still = [Mobility::default()];
         let cold = solve_coupled(&grid, &cfg, &markers, &centre, &still, None, &rest);
         let start = Some(cold.marker_corrections.as_slice());
@@ -960,6 +1061,61 @@ mod tests {
                 MarkerState { position: c + off, body, ..m }
             })
             .collect()
+    }
+
+    #[test]
+    fn a_lone_body_is_solved_in_one_preconditioned_sweep_with_the_plain_solves_force() {
+        // The dense ring (79 markers, D/h = 25) in a shear flow, fixed and free (ρ_s/ρ_f = 0.1):
+        // its own block is the whole system, so the preconditioned solve meets a tolerance of
+        // 1e-10 in one sweep, where plain conjugate gradients take dozens, and both land on the
+        // same force and torque.
+        let grid = Grid { nx: 64, ny: 64, periodic: [true, true] };
+        let centre = Vec2::new(32.3, 31.8);
+        let markers = ring(79, 12.5, Vec2::new(0.002, -0.005));
+        let shear = |_: usize, y: usize| (1.0, Vec2::new(1e-4 * (y as f64 - 32.0), 0.0));
+        let m = 0.1 * std::f64::consts::PI * 12.5 * 12.5;
+        let free = Mobility { inv_mass: 1.0 / m, inv_inertia: 2.0 / (m * 12.5 * 12.5) };
+        for mob in [Mobility::default(), free] {
+            let mut cfg = cg(1e-10, 2000);
+            let pre = solve_coupled(&grid, &cfg, &markers, &[centre], &[mob], None, &shear);
+            cfg.relaxation = Relaxation::PlainConjugateGradient;
+            let plain = solve_coupled(&grid, &cfg, &markers, &[centre], &[mob], None, &shear);
+            let (a, b) = (pre.convergence[0], plain.convergence[0]);
+            assert!(a.converged && a.iterations == 1, "{a:?}");
+            assert!(b.converged && b.iterations > 20, "{b:?}");
+            let (f, g) = (pre.body_force[0], plain.body_force[0]);
+            assert!((f - g).norm() < 1e-7 * g.norm(), "{f:?} vs {g:?}");
+            let (t, u) = (pre.body_torque[0], plain.body_torque[0]);
+            assert!((t - u).abs() < 1e-7 * g.norm() * 12.5, "{t} vs {u}");
+        }
+    }
+
+    #[test]
+    fn bodies_that_share_nodes_converge_in_a_few_preconditioned_sweeps() {
+        // Two free rings 1.5 cells apart at the gap (their kernels share nodes: one cluster),
+        // moving towards each other: block Jacobi leaves their coupling to the outer iteration,
+        // which converges to 1e-10 in under twenty sweeps, less than half the plain solve's, to
+        // the plain solve's forces.
+        let grid = Grid { nx: 96, ny: 64, periodic: [true, true] };
+        let (r, n) = (8.0, 51);
+        let (c0, c1) = (Vec2::new(30.2, 31.7), Vec2::new(47.7, 32.1));
+        let mut markers = ring_at(c0, n, r, Vec2::new(0.004, 0.0), 0);
+        markers.extend(ring_at(c1, n, r, Vec2::new(-0.004, 0.001), 1));
+        let rest = |_: usize, _: usize| (1.0, Vec2::ZERO);
+        let m = 0.5 * std::f64::consts::PI * r * r;
+        let mob = [Mobility { inv_mass: 1.0 / m, inv_inertia: 2.0 / (m * r * r) }; 2];
+        assert_eq!(clusters(&grid, DeltaKernel::Peskin4, &markers, 2).len(), 1);
+        let mut cfg = cg(1e-10, 2000);
+        let pre = solve_coupled(&grid, &cfg, &markers, &[c0, c1], &mob, None, &rest);
+        cfg.relaxation = Relaxation::PlainConjugateGradient;
+        let plain = solve_coupled(&grid, &cfg, &markers, &[c0, c1], &mob, None, &rest);
+        assert!(pre.convergence.iter().all(|c| c.converged), "{:?}", pre.convergence);
+        let (a, b) = (pre.iterations, plain.iterations);
+        assert!(a > 1 && a <= 20 && b > 2 * a, "{a} preconditioned sweeps against {b} plain");
+        for b in 0..2 {
+            let (f, g) = (pre.body_force[b], plain.body_force[b]);
+            assert!((f - g).norm() < 1e-7 * g.norm(), "body {b}: {f:?} vs {g:?}");
+        }
     }
 
     #[test]

@@ -6,6 +6,7 @@
 pub mod delta;
 pub mod forcing;
 pub mod markers;
+mod precondition;
 pub mod transfer;
 
 pub use delta::DeltaKernel;

@@ -151,13 +151,15 @@ fn the_kernel_bench_times_is_the_fluid_stage_of_the_run() {
 
 /// A fixed IBM disk meets the default tolerance on every step while the flow develops, and its
 /// drag then is the one of the iteration run to a far tighter tolerance, to within the
-/// tolerance's share of it. (The stopping rule's regression test, a step with nothing left to
-/// correct, is `ibm::forcing::tests::a_fixed_ring_in_the_flow_its_last_step_stopped_is_done_at_once`.)
+/// tolerance's share of it. Plain conjugate gradients, whose sweeps grow as the tolerance
+/// tightens (the preconditioned default solves a lone disk in one sweep whatever the
+/// tolerance). (The stopping rule's regression test, a step with nothing left to correct, is
+/// `ibm::forcing::tests::a_fixed_ring_in_the_flow_its_last_step_stopped_is_done_at_once`.)
 #[test]
 fn a_fixed_ibm_disk_meets_its_tolerance_every_step_with_the_converged_drag() {
-    let sets = ["coupling.markers=36", "time.duration=0.01"];
+    let sets = ["coupling.markers=36", "time.duration=0.01", "coupling.relaxation=\"plain_cg\""];
     let default = fixed_disk_run("ibm", &sets);
-    let tight = fixed_disk_run("ibm", &[sets[0], sets[1], "coupling.tolerance=1e-12"]);
+    let tight = fixed_disk_run("ibm", &[sets[0], sets[1], sets[2], "coupling.tolerance=1e-12"]);
     let (d, t) = (default.particles.expect("particles"), tight.particles.expect("particles"));
     let (di, ti) = (d.ibm.expect("ibm"), t.ibm.expect("ibm"));
     assert_eq!(di.unconverged_steps, 0, "{di:?}");

@@ -839,13 +839,18 @@ async fn a_sweep_through_the_service_measures_what_the_command_line_measures() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_status_carries_the_warnings_its_run_raised() {
-    // One IBM sweep a step cannot meet a tolerance of 1e-12: every step is unconverged.
+    // One sweep a step of plain conjugate gradients cannot meet a tolerance of 1e-12: every
+    // step is unconverged (the preconditioned default would solve the lone disk in that sweep).
     let dir = data_dir("warned");
     let s = spawn("127.0.0.1:0", config(&dir)).await.expect("start");
     let api = Api::new(&s);
     let mut scene = quick();
-    for set in ["coupling.method=\"ibm\"", "coupling.max_iterations=1", "coupling.tolerance=1e-12"]
-    {
+    for set in [
+        "coupling.method=\"ibm\"",
+        "coupling.relaxation=\"plain_cg\"",
+        "coupling.max_iterations=1",
+        "coupling.tolerance=1e-12",
+    ] {
         scenario::apply_override(&mut scene, set).expect("override");
     }
     let r = api.post("/v1/jobs", &scene).await;

@@ -59,22 +59,23 @@ pub(super) fn ibm_settings(c: &mut Collector, cp: &CouplingSpec) -> Option<IbmSe
     // relaxations would need a step size of their own for it.
     let update = match (cp.particle_update, cp.relaxation) {
         (Some(ParticleUpdateSpec::Explicit), _) => ParticleUpdate::Explicit,
-        (None, RelaxationSpec::Cg) | (Some(ParticleUpdateSpec::Implicit), RelaxationSpec::Cg) => {
-            ParticleUpdate::Implicit
-        }
+        (
+            None | Some(ParticleUpdateSpec::Implicit),
+            RelaxationSpec::Cg | RelaxationSpec::PlainCg,
+        ) => ParticleUpdate::Implicit,
         (None, _) => ParticleUpdate::Explicit,
         (Some(ParticleUpdateSpec::Implicit), r) => {
             c.error(
                 "/coupling/particle_update",
                 format!(
-                    "the implicit update needs relaxation = \"cg\" (here \"{}\")",
+                    "the implicit update needs relaxation = \"cg\" or \"plain_cg\" (here \"{}\")",
                     match r {
                         RelaxationSpec::Jacobi => "jacobi",
                         _ => "none",
                     }
                 ),
                 json!("implicit"),
-                "\"explicit\" with relaxation \"jacobi\" or \"none\"; \"implicit\" or \"explicit\" with \"cg\"",
+                "\"explicit\" with relaxation \"jacobi\" or \"none\"; \"implicit\" or \"explicit\" with \"cg\" or \"plain_cg\"",
             );
             ParticleUpdate::Explicit
         }
@@ -93,6 +94,7 @@ pub(super) fn ibm_settings(c: &mut Collector, cp: &CouplingSpec) -> Option<IbmSe
             max_iterations: cp.max_iterations,
             relaxation: match cp.relaxation {
                 RelaxationSpec::Cg => Relaxation::ConjugateGradient,
+                RelaxationSpec::PlainCg => Relaxation::PlainConjugateGradient,
                 RelaxationSpec::Jacobi => Relaxation::Jacobi,
                 RelaxationSpec::None => Relaxation::None,
             },

@@ -210,10 +210,13 @@ pub enum ParticleUpdateSpec {
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, JsonSchema, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum RelaxationSpec {
-    /// Conjugate gradients on the interpolation–spreading system: the same fixed point,
-    /// reached in far fewer sweeps when markers are dense.
+    /// Conjugate gradients on the interpolation–spreading system, preconditioned by each
+    /// body's own block solved exactly: the same fixed point, a body alone in one sweep.
     #[default]
     Cg,
+    /// Conjugate gradients without that preconditioner (for comparison: the same fixed point
+    /// in more sweeps).
+    PlainCg,
     /// Each marker's correction divided by its row sum of the transfer operator.
     Jacobi,
     /// Unscaled (the seed paper's algorithm; diverges for sparse markers).

@@ -1,0 +1,375 @@
+//! Each body's own block of the forcing system, solved exactly: the preconditioner of the
+//! conjugate gradients in [`super::forcing`] ([`super::Relaxation::ConjugateGradient`]).
+//!
+//! A body's block is `K_b = A ⊗ I₂ + U S Uᵀ` (lattice units): `A_lm = Σ_x δ_l(x) δ_m(x)` the
+//! interpolation–spreading operator of its `n` markers (symmetric positive definite while the
+//! markers are distinct), `U = [e_x, e_y, t]` its rigid modes (`t_l = ẑ × r_l`, `r_l` the
+//! marker's arm) and `S = ρ̄ diag(1/m, 1/m, 1/J)` its mobility (zero for a fixed body, whose
+//! block is `A ⊗ I₂`). `A` is factored once a solve by Cholesky (`n³/6` multiply–adds; the
+//! two velocity components share it) and the rigid modes enter by the Woodbury identity in
+//! the form that needs no inverse of `S` (Hager 1989, SIAM Rev. 31:221, eq. (1.1) rearranged),
+//!
+//! `K_b⁻¹ = Ã⁻¹ − Y (I + S G)⁻¹ S Yᵀ`, `Ã = A ⊗ I₂`, `Y = Ã⁻¹ U`, `G = Uᵀ Y` (3 × 3),
+//!
+//! so an application costs two pairs of triangular solves. For a body alone in its cluster the
+//! preconditioned conjugate gradients then converge in one sweep (the preconditioner is the
+//! system's inverse); bodies whose kernels share nodes are coupled only through those nodes,
+//! which block Jacobi leaves to the outer iteration (Saad 2003, Iterative Methods for Sparse
+//! Linear Systems, §10.1).
+
+use crate::math::Vec2;
+
+/// Bodies with more markers than this are left unpreconditioned: their factorisation
+/// (`n³/6` multiply–adds a step) would cost more than the sweeps it saves.
+pub(crate) const MAX_MARKERS: usize = 512;
+
+/// The exact inverse of one body's block.
+#[derive(Clone, Debug)]
+struct BodyBlock {
+    /// The body's markers (indices into the solve's marker list), in order.
+    markers: Vec<usize>,
+    /// Cholesky factor of `A`, lower triangle by rows (`n × n`, upper part unused).
+    chol: Vec<f64>,
+    /// `A⁻¹ 1`, `A⁻¹ (−r_y)`, `A⁻¹ r_x`.
+    y_one: Vec<f64>,
+    y_tx: Vec<f64>,
+    y_ty: Vec<f64>,
+    /// `(I + S G)⁻¹ S`; zero for a fixed body.
+    m: [[f64; 3]; 3],
+    /// The markers' arms `r_l`.
+    arms: Vec<Vec2>,
+}
+
+/// Block Jacobi over the bodies, each block solved exactly; markers of a body without a block
+/// (too many markers, or a singular `A`) pass unchanged.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Preconditioner {
+    blocks: Vec<BodyBlock>,
+}
+
+impl Preconditioner {
+    /// The blocks of every body: `stencils[l]` the nodes (indices below `n_nodes`) and weights
+    /// of marker `l`, `bodies[l]` its body, `arm[l]` its arm, `mobility[b]` `(ρ̄ /m, ρ̄ /J)` of
+    /// body `b` (lattice units).
+    pub(crate) fn new(
+        stencils: &[&[(usize, f64)]],
+        n_nodes: usize,
+        bodies: &[usize],
+        arm: &[Vec2],
+        mobility: &[(f64, f64)],
+    ) -> Self {
+        let mut of_body: Vec<Vec<usize>> = vec![Vec::new(); mobility.len()];
+        let mut local = vec![0usize; bodies.len()];
+        for (l, &b) in bodies.iter().enumerate() {
+            local[l] = of_body[b].len();
+            of_body[b].push(l);
+        }
+        let at = NodeMarkers::new(stencils, n_nodes);
+        let blocks = of_body
+            .into_iter()
+            .enumerate()
+            .filter(|(_, m)| !m.is_empty() && m.len() <= MAX_MARKERS)
+            .filter_map(|(b, markers)| {
+                let a = transfer_matrix(b, &markers, stencils, &at, bodies, &local);
+                BodyBlock::new(markers, a, arm, mobility[b])
+            })
+            .collect();
+        Preconditioner { blocks }
+    }
+
+    /// Bodies with a block.
+    #[cfg(test)]
+    fn blocks(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// `z = P⁻¹ r`.
+    pub(crate) fn apply(&self, r: &[Vec2], z: &mut [Vec2]) {
+        z.copy_from_slice(r);
+        let mut zx = Vec::new();
+        let mut zy = Vec::new();
+        for b in &self.blocks {
+            b.apply(r, z, &mut zx, &mut zy);
+        }
+    }
+}
+
+impl BodyBlock {
+    fn new(markers: Vec<usize>, a: Vec<f64>, arm: &[Vec2], (s_m, s_j): (f64, f64)) -> Option<Self> {
+        let n = markers.len();
+        let chol = cholesky(a, n)?;
+        let arms: Vec<Vec2> = markers.iter().map(|&l| arm[l]).collect();
+        let solve = |b: Vec<f64>| {
+            let mut x = b;
+            cholesky_solve(&chol, n, &mut x);
+            x
+        };
+        let y_one = solve(vec![1.0; n]);
+        let y_tx = solve(arms.iter().map(|r| -r.y).collect());
+        let y_ty = solve(arms.iter().map(|r| r.x).collect());
+        let m = if s_m == 0.0 && s_j == 0.0 {
+            [[0.0; 3]; 3]
+        } else {
+            let sum = |v: &[f64]| v.iter().sum::<f64>();
+            let g02 = sum(&y_tx);
+            let g12 = sum(&y_ty);
+            let g22 = arms.iter().zip(y_tx.iter().zip(&y_ty)).map(|(r, (a, b))| -r.y * a + r.x * b);
+            let g = [[sum(&y_one), 0.0, g02], [0.0, sum(&y_one), g12], [g02, g12, g22.sum()]];
+            let s = [s_m, s_m, s_j];
+            let mut k = [[0.0; 3]; 3];
+            for (i, row) in k.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = f64::from(u8::from(i == j)) + s[i] * g[i][j];
+                }
+            }
+            let inv = inverse3(k)?;
+            let mut m = [[0.0; 3]; 3];
+            for (i, row) in m.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = inv[i][j] * s[j];
+                }
+            }
+            m
+        };
+        Some(BodyBlock { markers, chol, y_one, y_tx, y_ty, m, arms })
+    }
+
+    /// Overwrites the body's markers in `z` with `K_b⁻¹ r` (its markers' part of `r`).
+    fn apply(&self, r: &[Vec2], z: &mut [Vec2], zx: &mut Vec<f64>, zy: &mut Vec<f64>) {
+        let n = self.markers.len();
+        zx.clear();
+        zy.clear();
+        zx.extend(self.markers.iter().map(|&l| r[l].x));
+        zy.extend(self.markers.iter().map(|&l| r[l].y));
+        cholesky_solve(&self.chol, n, zx);
+        cholesky_solve(&self.chol, n, zy);
+        let mut u = [0.0; 3];
+        for ((a, b), r) in zx.iter().zip(zy.iter()).zip(&self.arms) {
+            u[0] += a;
+            u[1] += b;
+            u[2] += -r.y * a + r.x * b;
+        }
+        let c: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.m[i][j] * u[j]).sum());
+        for (k, &l) in self.markers.iter().enumerate() {
+            let x = zx[k] - c[0] * self.y_one[k] - c[2] * self.y_tx[k];
+            let y = zy[k] - c[1] * self.y_one[k] - c[2] * self.y_ty[k];
+            z[l] = Vec2::new(x, y);
+        }
+    }
+}
+
+/// The markers whose stencils reach each node, with their weights (node by node).
+struct NodeMarkers {
+    start: Vec<usize>,
+    entries: Vec<(usize, f64)>,
+}
+
+impl NodeMarkers {
+    fn new(stencils: &[&[(usize, f64)]], n_nodes: usize) -> Self {
+        let mut start = vec![0usize; n_nodes + 1];
+        for st in stencils {
+            for &(k, _) in *st {
+                start[k + 1] += 1;
+            }
+        }
+        for k in 0..n_nodes {
+            start[k + 1] += start[k];
+        }
+        let mut fill = start.clone();
+        let mut entries = vec![(0, 0.0); start[n_nodes]];
+        for (l, st) in stencils.iter().enumerate() {
+            for &(k, w) in *st {
+                entries[fill[k]] = (l, w);
+                fill[k] += 1;
+            }
+        }
+        NodeMarkers { start, entries }
+    }
+
+    fn at(&self, k: usize) -> &[(usize, f64)] {
+        &self.entries[self.start[k]..self.start[k + 1]]
+    }
+}
+
+/// Body `b`'s `A_ij = Σ_x δ_i(x) δ_j(x)` over the nodes its markers' stencils share, full
+/// `n × n` by rows (`markers[i]` the solve's index of the body's marker `i`, `local[l]` the
+/// index of marker `l` within its body).
+fn transfer_matrix(
+    b: usize,
+    markers: &[usize],
+    stencils: &[&[(usize, f64)]],
+    at: &NodeMarkers,
+    bodies: &[usize],
+    local: &[usize],
+) -> Vec<f64> {
+    let n = markers.len();
+    let mut a = vec![0.0; n * n];
+    for (i, &l) in markers.iter().enumerate() {
+        for &(k, wi) in stencils[l] {
+            for &(m, wj) in at.at(k) {
+                if bodies[m] == b {
+                    a[i * n + local[m]] += wi * wj;
+                }
+            }
+        }
+    }
+    a
+}
+
+/// Cholesky factor `L` of the symmetric `a` (`n × n` by rows; `a = L Lᵀ`), with `Lᵀ` by rows
+/// in the upper triangle (both triangles then read along rows), or `None` when a pivot falls
+/// below 1e-10 of its diagonal entry (`a` singular to working precision).
+fn cholesky(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    for j in 0..n {
+        let diag = a[j * n + j];
+        let d = diag - (0..j).map(|k| a[j * n + k] * a[j * n + k]).sum::<f64>();
+        if d.is_nan() || d <= 1e-10 * diag {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let s = a[i * n + j] - (0..j).map(|k| a[i * n + k] * a[j * n + k]).sum::<f64>();
+            a[i * n + j] = s / d;
+        }
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            a[i * n + j] = a[j * n + i];
+        }
+    }
+    Some(a)
+}
+
+/// Solves `L Lᵀ x = b` in place (`l` from [`cholesky`]).
+fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
+    for i in 0..n {
+        let s: f64 = l[i * n..i * n + i].iter().zip(&x[..i]).map(|(a, b)| a * b).sum();
+        x[i] = (x[i] - s) / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let s: f64 =
+            l[i * n + i + 1..(i + 1) * n].iter().zip(&x[i + 1..]).map(|(a, b)| a * b).sum();
+        x[i] = (x[i] - s) / l[i * n + i];
+    }
+}
+
+/// The inverse of a 3 × 3 matrix by its adjugate, or `None` when it is singular.
+fn inverse3(k: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let c = |i: usize, j: usize| {
+        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+        let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+        k[i1][j1] * k[i2][j2] - k[i1][j2] * k[i2][j1]
+    };
+    let det = k[0][0] * c(0, 0) + k[0][1] * c(0, 1) + k[0][2] * c(0, 2);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    // inv[i][j] = cofactor(j, i) / det.
+    Some(std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small symmetric positive definite matrix `B Bᵀ + I`, by rows.
+    fn spd(n: usize) -> Vec<f64> {
+        let b = |i: usize, j: usize| ((i * 7 + j * 3) % 5) as f64 - 2.0;
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = (0..n).map(|k| b(i, k) * b(j, k)).sum::<f64>();
+            }
+            a[i * n + i] += 1.0;
+        }
+        a
+    }
+
+    #[test]
+    fn the_cholesky_solve_inverts_the_matrix() {
+        let n = 7;
+        let a = spd(n);
+        let l = cholesky(a.clone(), n).expect("positive definite");
+        let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let mut x = b.clone();
+        cholesky_solve(&l, n, &mut x);
+        for i in 0..n {
+            let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
+            assert!((ax - b[i]).abs() < 1e-12, "row {i}: {ax} vs {}", b[i]);
+        }
+        // A singular matrix (two equal rows) is refused, not factored into infinities.
+        let mut s = vec![1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        assert!(cholesky(std::mem::take(&mut s), 3).is_none());
+    }
+
+    #[test]
+    fn the_three_by_three_inverse_is_one() {
+        let k = [[2.0, 0.5, -1.0], [0.3, 1.5, 0.2], [-0.7, 0.1, 3.0]];
+        let inv = inverse3(k).expect("regular");
+        for i in 0..3 {
+            for j in 0..3 {
+                let p: f64 = (0..3).map(|m| k[i][m] * inv[m][j]).sum();
+                assert!((p - f64::from(u8::from(i == j))).abs() < 1e-14, "({i},{j}) {p}");
+            }
+        }
+        assert!(inverse3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn a_bodys_block_is_inverted_with_its_rigid_modes() {
+        // Five markers on a hand-made stencil set (node k, weight w), one free body: applying
+        // the block to K z must give z back, K = A ⊗ I₂ + U S Uᵀ assembled term by term.
+        let st: Vec<Vec<(usize, f64)>> = vec![
+            vec![(0, 0.5), (1, 0.3), (2, 0.2)],
+            vec![(1, 0.4), (2, 0.4), (3, 0.2)],
+            vec![(2, 0.1), (3, 0.6), (4, 0.3)],
+            vec![(4, 0.5), (5, 0.5)],
+            vec![(5, 0.2), (6, 0.7), (0, 0.1)],
+        ];
+        let stencils: Vec<&[(usize, f64)]> = st.iter().map(Vec::as_slice).collect();
+        let n = st.len();
+        let arm: Vec<Vec2> = (0..n)
+            .map(|l| {
+                let a = 2.0 * std::f64::consts::PI * l as f64 / n as f64;
+                Vec2::new(3.0 * a.cos(), 3.0 * a.sin())
+            })
+            .collect();
+        let (s_m, s_j) = (0.37, 0.052);
+        let pre = Preconditioner::new(&stencils, 7, &[0; 5], &arm, &[(s_m, s_j)]);
+        assert_eq!(pre.blocks(), 1);
+        let z: Vec<Vec2> = (0..n).map(|l| Vec2::new(l as f64 - 1.7, 0.3 * l as f64)).collect();
+        // K z: A on each component, then the rigid response s_m Σ z + s_j (Σ t·z) t.
+        let mut kz = vec![Vec2::ZERO; n];
+        for (l, kzl) in kz.iter_mut().enumerate() {
+            for (m, zm) in z.iter().enumerate() {
+                let a: f64 = st[l]
+                    .iter()
+                    .map(|&(k, w)| st[m].iter().filter(|e| e.0 == k).map(|e| w * e.1).sum::<f64>())
+                    .sum();
+                *kzl = *kzl + zm.scale(a);
+            }
+        }
+        let t = |r: Vec2| Vec2::new(-r.y, r.x);
+        let sum = z.iter().fold(Vec2::ZERO, |s, v| s + *v);
+        let spin: f64 = z.iter().zip(&arm).map(|(v, r)| t(*r).dot(*v)).sum();
+        for (l, kzl) in kz.iter_mut().enumerate() {
+            *kzl = *kzl + sum.scale(s_m) + t(arm[l]).scale(s_j * spin);
+        }
+        let mut back = vec![Vec2::ZERO; n];
+        pre.apply(&kz, &mut back);
+        for (a, b) in back.iter().zip(&z) {
+            assert!((*a - *b).norm() < 1e-12, "{a:?} vs {b:?}");
+        }
+        // Fixed bodies (no mobility): each block is its own `A⁻¹`, as if the body were alone.
+        let fixed = Preconditioner::new(&stencils, 7, &[0, 0, 0, 0, 1], &arm, &[(0.0, 0.0); 2]);
+        let r = vec![Vec2::new(1.0, -2.0); n];
+        let mut out = vec![Vec2::ZERO; n];
+        fixed.apply(&r, &mut out);
+        assert_eq!(fixed.blocks(), 2);
+        let one = Preconditioner::new(&stencils[4..], 7, &[0], &arm[4..], &[(0.0, 0.0)]);
+        let mut o = [Vec2::ZERO];
+        one.apply(&r[4..], &mut o);
+        assert_eq!(out[4], o[0]);
+    }
+}
