@@ -977,27 +977,38 @@ mod tests {
         relax_on::<f32>(2e-6);
     }
 
+    /// A sliding-lid channel at τ = 0.50001 (BGK), started off equilibrium with a density
+    /// pattern and a shear, after `steps` steps.
+    fn sheared_channel<T: Real>(
+        nx: usize,
+        ny: usize,
+        streaming: Streaming,
+        steps: usize,
+    ) -> LbmSolver<T> {
+        let params = FluidParams {
+            nx,
+            ny,
+            tau: 0.50001,
+            collision: CollisionModel::Bgk,
+            boundaries: sliding_lid_channel(),
+            body_force: [1e-6, 0.0],
+        };
+        let init = |x: usize, y: usize| {
+            (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / ny as f64), -0.002)
+        };
+        let mut a = LbmSolver::<T>::with_streaming(params, streaming, init).expect("solver");
+        for _ in 0..steps {
+            a.step();
+        }
+        a
+    }
+
     fn relax_on<T: Real>(tol: f64) {
         let (nx, ny) = (12, 7);
         let cells = [(0, 0), (5, 3), (11, 6), (6, 3), (5, 3)];
         for streaming in [Streaming::Pull, Streaming::InPlace] {
             for steps in [3, 4] {
-                let params = FluidParams {
-                    nx,
-                    ny,
-                    tau: 0.50001,
-                    collision: CollisionModel::Bgk,
-                    boundaries: sliding_lid_channel(),
-                    body_force: [1e-6, 0.0],
-                };
-                let init = |x: usize, y: usize| {
-                    (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 7.0), -0.002)
-                };
-                let mut a =
-                    LbmSolver::<T>::with_streaming(params, streaming, init).expect("solver");
-                for _ in 0..steps {
-                    a.step();
-                }
+                let mut a = sheared_channel::<T>(nx, ny, streaming, steps);
                 let before = a.clone();
                 a.relax_to_equilibrium(&cells);
                 let what = format!("{} {streaming:?} after {steps} steps", T::NAME);
@@ -1033,7 +1044,7 @@ mod tests {
 
     #[test]
     fn the_parallel_in_place_relaxation_is_the_cell_by_cell_one_bit_for_bit() {
-        // Every third cell of a sliding-lid channel (walls top and bottom, periodic sides), a
+        // Two cells in three of a sliding-lid channel (walls top and bottom, periodic sides), a
         // few thousand so that several threads share them, listed with repeats: the parallel
         // in-place path equals the cell-by-cell one, in f64 and f32, after odd and even steps.
         fn on<T: Real>() {
@@ -1042,22 +1053,7 @@ mod tests {
                 (0..nx * ny).filter(|k| k % 3 != 1).map(|k| (k % nx, k / nx)).collect();
             cells.extend_from_slice(&cells[..50].to_vec());
             for steps in [3, 4] {
-                let params = FluidParams {
-                    nx,
-                    ny,
-                    tau: 0.50001,
-                    collision: CollisionModel::Bgk,
-                    boundaries: sliding_lid_channel(),
-                    body_force: [1e-6, 0.0],
-                };
-                let init = |x: usize, y: usize| {
-                    (1.0 + 1e-3 * ((x * 7 + y * 3) % 5) as f64, 0.01 * (y as f64 / 40.0), -0.002)
-                };
-                let mut a = LbmSolver::<T>::with_streaming(params, Streaming::InPlace, init)
-                    .expect("solver");
-                for _ in 0..steps {
-                    a.step();
-                }
+                let mut a = sheared_channel::<T>(nx, ny, Streaming::InPlace, steps);
                 let before = a.clone();
                 let mut b = a.clone();
                 a.relax_to_equilibrium(&cells);
