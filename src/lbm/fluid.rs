@@ -174,12 +174,6 @@ impl Fluid {
         each!(self, s => s.force_field().map_or((0.0, 0.0), |f| f.get(x, y)))
     }
 
-    /// Adds `(fx, fy)` to the coupling force on cell `(x, y)` (creating the field on first use;
-    /// lattice units).
-    pub fn add_field_force(&mut self, x: usize, y: usize, fx: f64, fy: f64) {
-        each!(self, s => s.force_field_mut().add(x, y, fx, fy))
-    }
-
     /// Sets the coupling force on each cell of `clear` to zero, then adds each `(cell, force)`
     /// of `add` (creating the field on first use; lattice units): a coupling's forcing of one
     /// step replacing its last.
