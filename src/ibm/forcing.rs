@@ -249,17 +249,7 @@ fn clusters(
     if n_bodies <= 1 {
         return vec![(0..n_bodies).collect()];
     }
-    // Node boxes `[lo, hi)` per body and axis, in unwrapped node indices.
-    let w = kernel.width() as i64;
-    let mut lo = vec![[i64::MAX; 2]; n_bodies];
-    let mut hi = vec![[i64::MIN; 2]; n_bodies];
-    for m in markers {
-        let first = [kernel.stencil(m.position.x - 0.5).0, kernel.stencil(m.position.y - 0.5).0];
-        for a in 0..2 {
-            lo[m.body][a] = lo[m.body][a].min(first[a]);
-            hi[m.body][a] = hi[m.body][a].max(first[a] + w);
-        }
-    }
+    let (lo, hi) = node_boxes(kernel, markers, n_bodies, |m| m.body);
     let len = [grid.nx as i64, grid.ny as i64];
     let overlap = |a: usize, b: usize| {
         (0..2).all(|ax| {
@@ -373,6 +363,28 @@ impl std::hash::Hasher for NodeHasher {
 }
 
 /// [`solve_coupled`] on one system, whatever its bodies' links.
+/// The boxes `[lo, hi)` of nodes, per axis in unwrapped node indices, that the kernels of the
+/// markers of each of `n` groups reach (`group` names a marker's; empty boxes have `lo > hi`).
+fn node_boxes(
+    kernel: DeltaKernel,
+    markers: &[MarkerState],
+    n: usize,
+    group: impl Fn(&MarkerState) -> usize,
+) -> (Vec<[i64; 2]>, Vec<[i64; 2]>) {
+    let w = kernel.width() as i64;
+    let mut lo = vec![[i64::MAX; 2]; n];
+    let mut hi = vec![[i64::MIN; 2]; n];
+    for m in markers {
+        let (g, p) = (group(m), m.position);
+        let first = [kernel.stencil(p.x - 0.5).0, kernel.stencil(p.y - 0.5).0];
+        for a in 0..2 {
+            lo[g][a] = lo[g][a].min(first[a]);
+            hi[g][a] = hi[g][a].max(first[a] + w);
+        }
+    }
+    (lo, hi)
+}
+
 /// Where each node the markers reach sits in the solve's compact node list: a table over the
 /// box of nodes the markers' kernels span when it is shorter than a periodic side (a cluster of
 /// disks), else a hash map.
@@ -383,16 +395,8 @@ enum NodeIndex {
 
 impl NodeIndex {
     fn new(grid: &Grid, kernel: DeltaKernel, markers: &[MarkerState]) -> Self {
-        let w = kernel.width() as i64;
-        let (mut lo, mut hi) = ([i64::MAX; 2], [i64::MIN; 2]);
-        for m in markers {
-            let first =
-                [kernel.stencil(m.position.x - 0.5).0, kernel.stencil(m.position.y - 0.5).0];
-            for a in 0..2 {
-                lo[a] = lo[a].min(first[a]);
-                hi[a] = hi[a].max(first[a] + w);
-            }
-        }
+        let (lo, hi) = node_boxes(kernel, markers, 1, |_| 0);
+        let (lo, hi) = (lo[0], hi[0]);
         let len = [grid.nx as i64, grid.ny as i64];
         let width = [hi[0] - lo[0], hi[1] - lo[1]];
         // About eight distinct nodes a marker when markers are a cell apart (a 4 × 4 stencil).
@@ -711,15 +715,12 @@ fn conjugate_gradient(
     let pre = (cfg.relaxation == Relaxation::ConjugateGradient).then(|| {
         let refs: Vec<&[(usize, f64)]> = stencils.iter().map(Vec::as_slice).collect();
         let bodies: Vec<usize> = markers.iter().map(|m| m.body).collect();
-        let mob: Vec<(f64, f64)> = if coupled {
-            mobility
-                .iter()
-                .zip(&rho_body)
-                .map(|(m, r)| (m.inv_mass * r, m.inv_inertia * r))
-                .collect()
-        } else {
-            vec![(0.0, 0.0); centres.len()]
-        };
+        // Zero for every body when none is coupled (then every mobility is zero).
+        let mob: Vec<(f64, f64)> = mobility
+            .iter()
+            .zip(&rho_body)
+            .map(|(m, r)| (m.inv_mass * r, m.inv_inertia * r))
+            .collect();
         Preconditioner::new(&refs, st.u.len(), &bodies, &arm, &mob)
     });
     let mut z = r.clone();
