@@ -5,7 +5,7 @@
 //! interpolation–spreading operator of its `n` markers (symmetric positive definite while the
 //! markers are distinct), `U = [e_x, e_y, t]` its rigid modes (`t_l = ẑ × r_l`, `r_l` the
 //! marker's arm) and `S = ρ̄ diag(1/m, 1/m, 1/J)` its mobility (zero for a fixed body, whose
-//! block is `A ⊗ I₂`). `A` is factored once a solve by Cholesky (`n³/6` multiply–adds; the
+//! block is `A ⊗ I₂`). `A` is factored once a solve by Cholesky, in its envelope (the
 //! two velocity components share it) and the rigid modes enter by the Woodbury identity in
 //! the form that needs no inverse of `S` (Hager 1989, SIAM Rev. 31:221, eq. (1.1) rearranged),
 //!
@@ -28,8 +28,8 @@ pub(crate) const MAX_MARKERS: usize = 512;
 struct BodyBlock {
     /// The body's markers (indices into the solve's marker list), in order.
     markers: Vec<usize>,
-    /// Cholesky factor of `A`, lower triangle by rows (`n × n`, upper part unused).
-    chol: Vec<f64>,
+    /// Cholesky factor of `A`.
+    chol: Cholesky,
     /// `A⁻¹ 1`, `A⁻¹ (−r_y)`, `A⁻¹ r_x`.
     y_one: Vec<f64>,
     y_tx: Vec<f64>,
@@ -86,10 +86,9 @@ impl Preconditioner {
     /// `z = P⁻¹ r`.
     pub(crate) fn apply(&self, r: &[Vec2], z: &mut [Vec2]) {
         z.copy_from_slice(r);
-        let mut zx = Vec::new();
-        let mut zy = Vec::new();
+        let mut zxy = Vec::new();
         for b in &self.blocks {
-            b.apply(r, z, &mut zx, &mut zy);
+            b.apply(r, z, &mut zxy);
         }
     }
 }
@@ -97,16 +96,14 @@ impl Preconditioner {
 impl BodyBlock {
     fn new(markers: Vec<usize>, a: Vec<f64>, arm: &[Vec2], (s_m, s_j): (f64, f64)) -> Option<Self> {
         let n = markers.len();
-        let chol = cholesky(a, n)?;
+        let chol = Cholesky::new(a, n)?;
         let arms: Vec<Vec2> = markers.iter().map(|&l| arm[l]).collect();
-        let solve = |b: Vec<f64>| {
-            let mut x = b;
-            cholesky_solve(&chol, n, &mut x);
-            x
-        };
-        let y_one = solve(vec![1.0; n]);
-        let y_tx = solve(arms.iter().map(|r| -r.y).collect());
-        let y_ty = solve(arms.iter().map(|r| r.x).collect());
+        // The three right-hand sides in one pass over the factor.
+        let mut y: Vec<[f64; 3]> = arms.iter().map(|r| [1.0, -r.y, r.x]).collect();
+        chol.solve_many(&mut y);
+        let y_one: Vec<f64> = y.iter().map(|v| v[0]).collect();
+        let y_tx: Vec<f64> = y.iter().map(|v| v[1]).collect();
+        let y_ty: Vec<f64> = y.iter().map(|v| v[2]).collect();
         let m = if s_m == 0.0 && s_j == 0.0 {
             [[0.0; 3]; 3]
         } else {
@@ -135,24 +132,21 @@ impl BodyBlock {
     }
 
     /// Overwrites the body's markers in `z` with `K_b⁻¹ r` (its markers' part of `r`).
-    fn apply(&self, r: &[Vec2], z: &mut [Vec2], zx: &mut Vec<f64>, zy: &mut Vec<f64>) {
-        let n = self.markers.len();
-        zx.clear();
-        zy.clear();
-        zx.extend(self.markers.iter().map(|&l| r[l].x));
-        zy.extend(self.markers.iter().map(|&l| r[l].y));
-        cholesky_solve(&self.chol, n, zx);
-        cholesky_solve(&self.chol, n, zy);
+    fn apply(&self, r: &[Vec2], z: &mut [Vec2], zxy: &mut Vec<[f64; 2]>) {
+        zxy.clear();
+        zxy.extend(self.markers.iter().map(|&l| [r[l].x, r[l].y]));
+        // Both components in one pass over the factor.
+        self.chol.solve_many(zxy);
         let mut u = [0.0; 3];
-        for ((a, b), r) in zx.iter().zip(zy.iter()).zip(&self.arms) {
+        for (&[a, b], r) in zxy.iter().zip(&self.arms) {
             u[0] += a;
             u[1] += b;
             u[2] += -r.y * a + r.x * b;
         }
         let c: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.m[i][j] * u[j]).sum());
         for (k, &l) in self.markers.iter().enumerate() {
-            let x = zx[k] - c[0] * self.y_one[k] - c[2] * self.y_tx[k];
-            let y = zy[k] - c[1] * self.y_one[k] - c[2] * self.y_ty[k];
+            let x = zxy[k][0] - c[0] * self.y_one[k] - c[2] * self.y_tx[k];
+            let y = zxy[k][1] - c[1] * self.y_one[k] - c[2] * self.y_ty[k];
             z[l] = Vec2::new(x, y);
         }
     }
@@ -216,41 +210,78 @@ fn transfer_matrix(
     a
 }
 
-/// Cholesky factor `L` of the symmetric `a` (`n × n` by rows; `a = L Lᵀ`), with `Lᵀ` by rows
-/// in the upper triangle (both triangles then read along rows), or `None` when a pivot falls
-/// below 1e-10 of its diagonal entry (`a` singular to working precision).
-fn cholesky(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
-    for j in 0..n {
-        let diag = a[j * n + j];
-        let d = diag - (0..j).map(|k| a[j * n + k] * a[j * n + k]).sum::<f64>();
-        if d.is_nan() || d <= 1e-10 * diag {
-            return None;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let s = a[i * n + j] - (0..j).map(|k| a[i * n + k] * a[j * n + k]).sum::<f64>();
-            a[i * n + j] = s / d;
-        }
-    }
-    for i in 0..n {
-        for j in i + 1..n {
-            a[i * n + j] = a[j * n + i];
-        }
-    }
-    Some(a)
+/// A Cholesky factor `L` (`a = L Lᵀ`) held in its matrix's envelope: row `i` of `L` is zero
+/// left of `first[i]`, the first non-zero column of row `i` of `a` (George & Liu 1981,
+/// Computer Solution of Large Sparse Positive Definite Systems, ch. 4: the factor keeps the
+/// envelope). A body's markers go round it in order and each marker's stencil reaches only
+/// its neighbours', so `A` is banded but for its last rows, which reach round to the first
+/// markers: at D/h = 10 the factor costs about a fifth of the dense `n³/6` multiply–adds and a
+/// solve half of the dense `n²`.
+#[derive(Clone, Debug)]
+struct Cholesky {
+    n: usize,
+    /// `L` by rows (`n × n`; zero outside the envelope, the upper triangle unused).
+    l: Vec<f64>,
+    first: Vec<usize>,
 }
 
-/// Solves `L Lᵀ x = b` in place (`l` from [`cholesky`]).
-fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
-    for i in 0..n {
-        let s: f64 = l[i * n..i * n + i].iter().zip(&x[..i]).map(|(a, b)| a * b).sum();
-        x[i] = (x[i] - s) / l[i * n + i];
+impl Cholesky {
+    /// The factor of the symmetric `a` (`n × n` by rows), or `None` when a pivot falls below
+    /// 1e-10 of its diagonal entry (`a` singular to working precision).
+    fn new(mut a: Vec<f64>, n: usize) -> Option<Self> {
+        let first: Vec<usize> =
+            (0..n).map(|i| (0..i).find(|&j| a[i * n + j] != 0.0).unwrap_or(i)).collect();
+        for j in 0..n {
+            let diag = a[j * n + j];
+            let d = diag - (first[j]..j).map(|k| a[j * n + k] * a[j * n + k]).sum::<f64>();
+            if d.is_nan() || d <= 1e-10 * diag {
+                return None;
+            }
+            let d = d.sqrt();
+            a[j * n + j] = d;
+            for i in j + 1..n {
+                if first[i] > j {
+                    continue;
+                }
+                let k0 = first[i].max(first[j]);
+                let s = a[i * n + j] - (k0..j).map(|k| a[i * n + k] * a[j * n + k]).sum::<f64>();
+                a[i * n + j] = s / d;
+            }
+        }
+        Some(Cholesky { n, l: a, first })
     }
-    for i in (0..n).rev() {
-        let s: f64 =
-            l[i * n + i + 1..(i + 1) * n].iter().zip(&x[i + 1..]).map(|(a, b)| a * b).sum();
-        x[i] = (x[i] - s) / l[i * n + i];
+
+    /// Solves `L Lᵀ x = b` in place for `K` right-hand sides at once (`x[i][c]`: unknown `i`
+    /// of right-hand side `c`; each as a solve of its own would compute it, in the same order):
+    /// forward along the rows of `L`, backward by columns of `Lᵀ` (each row of `L` subtracted
+    /// once its unknown is known).
+    fn solve_many<const K: usize>(&self, x: &mut [[f64; K]]) {
+        let (n, l) = (self.n, &self.l);
+        for i in 0..n {
+            let f = self.first[i];
+            let mut s = [0.0; K];
+            for (a, xk) in l[i * n + f..i * n + i].iter().zip(&x[f..i]) {
+                for c in 0..K {
+                    s[c] += a * xk[c];
+                }
+            }
+            let d = l[i * n + i];
+            for c in 0..K {
+                x[i][c] = (x[i][c] - s[c]) / d;
+            }
+        }
+        for i in (0..n).rev() {
+            let d = l[i * n + i];
+            for c in 0..K {
+                x[i][c] /= d;
+            }
+            let (xi, f) = (x[i], self.first[i]);
+            for (xk, a) in x[f..i].iter_mut().zip(&l[i * n + f..i * n + i]) {
+                for c in 0..K {
+                    xk[c] -= a * xi[c];
+                }
+            }
+        }
     }
 }
 
@@ -290,17 +321,46 @@ mod tests {
     fn the_cholesky_solve_inverts_the_matrix() {
         let n = 7;
         let a = spd(n);
-        let l = cholesky(a.clone(), n).expect("positive definite");
         let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
-        let mut x = b.clone();
-        cholesky_solve(&l, n, &mut x);
+        let solves = |a: &[f64], n: usize, b: &[f64]| {
+            let l = Cholesky::new(a.to_vec(), n).expect("positive definite");
+            // Each right-hand side alone, and two at once (the second one negated and halved).
+            let mut x: Vec<[f64; 1]> = b.iter().map(|&v| [v]).collect();
+            l.solve_many(&mut x);
+            let mut x2: Vec<[f64; 2]> = b.iter().map(|&v| [v, -0.5 * v]).collect();
+            l.solve_many(&mut x2);
+            for i in 0..n {
+                let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j][0]).sum();
+                assert!((ax - b[i]).abs() < 1e-12, "row {i}: {ax} vs {}", b[i]);
+                assert_eq!(x2[i][0], x[i][0], "row {i}: the same solve, column by column");
+                assert_eq!(x2[i][1], -0.5 * x[i][0], "row {i}");
+            }
+            l
+        };
+        assert_eq!(solves(&a, n, &b).first, vec![0; n], "a full matrix's envelope is full");
+        // A ring's matrix: banded (two neighbours each side) but for the corners that close it.
+        let n = 12;
+        let mut ring = vec![0.0; n * n];
         for i in 0..n {
-            let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
-            assert!((ax - b[i]).abs() < 1e-12, "row {i}: {ax} vs {}", b[i]);
+            for d in [-2i64, -1, 0, 1, 2] {
+                let j = (i as i64 + d).rem_euclid(n as i64) as usize;
+                ring[i * n + j] = [0.05, 0.3, 1.0, 0.3, 0.05][(d + 2) as usize];
+            }
+        }
+        let rhs: Vec<f64> = (0..n).map(|i| (0.7 * i as f64).cos()).collect();
+        let l = solves(&ring, n, &rhs);
+        assert_eq!(l.first, [0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 0, 0]);
+        // The factor, zero left of its envelope, reproduces the matrix.
+        for i in 0..n {
+            assert!(l.l[i * n..i * n + l.first[i]].iter().all(|&v| v == 0.0), "row {i}");
+            for j in 0..n {
+                let llt: f64 = (0..=i.min(j)).map(|k| l.l[i * n + k] * l.l[j * n + k]).sum();
+                assert!((llt - ring[i * n + j]).abs() < 1e-14, "({i}, {j}): {llt}");
+            }
         }
         // A singular matrix (two equal rows) is refused, not factored into infinities.
         let mut s = vec![1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-        assert!(cholesky(std::mem::take(&mut s), 3).is_none());
+        assert!(Cholesky::new(std::mem::take(&mut s), 3).is_none());
     }
 
     #[test]

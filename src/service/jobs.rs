@@ -176,13 +176,15 @@ pub fn estimate_mlups(v: &Validated) -> f64 {
 }
 
 /// What one more moving disk of `d_over_h` cells across adds to a step [s] on the 2-core
-/// development machine, measured with `python3 docs/many-particles.py` (400 and 1000 disks of
-/// D/h = 10, 2026-12-22): IMB about 6 µs (its cells' partially saturated update, their
-/// mapping, the DEM), growing with the covered cells as (D/h)²; IBM about 50 µs (the forcing
-/// solve), growing with the markers as D/h.
+/// development machine, measured with `python3 docs/many-particles.py` (1000 disks of D/h =
+/// 10 on 800 × 800 cells, 2026-12-24, against the same box without disks) and `slurry run
+/// sedimentation --summary` (250 disks of D/h 10–15): IMB about 3 µs (its cells' partially
+/// saturated update, their mapping, the DEM), growing with the covered cells as (D/h)²; IBM
+/// about 22 µs (the preconditioned forcing solve and its gathers), growing with the markers
+/// as D/h.
 pub fn disk_step_seconds(ibm: bool, d_over_h: f64) -> f64 {
     let size = d_over_h.max(1.0) / 10.0;
-    if ibm { 50e-6 * size } else { 6e-6 * size * size }
+    if ibm { 22e-6 * size } else { 3e-6 * size * size }
 }
 
 /// The kind of scene a speed figure holds for: what it holds (a pure fluid, IBM-coupled
@@ -1018,13 +1020,15 @@ mod tests {
         assert_eq!((fluid, bed, bed32), (180.0, 85.0, 105.0));
         assert_eq!((disk, disk32, ibm), (100.0, 140.0, 100.0));
         // Many moving disks: each one more adds its cost to a step. 250 disks of D/h 10 to 15
-        // on 400 × 600 cells: 2.4 ms of lattice and about 2.4 ms of disks a step.
+        // on 400 × 600 cells: 2.4 ms of lattice and about 1.2 ms of disks a step with IMB,
+        // about 6.8 ms with IBM.
         let many = scene("sedimentation", &[]);
         let cells = (many.derived.nx * many.derived.ny) as f64;
         let step = cells / (estimate_mlups(&many) * 1e6);
-        assert!((4.2e-3..5.2e-3).contains(&step), "{step}");
+        assert!((3.1e-3..4.1e-3).contains(&step), "{step}");
         let many_ibm = scene("sedimentation", &["coupling.method=\"ibm\""]);
-        assert!(estimate_mlups(&many_ibm) < 0.3 * estimate_mlups(&many));
+        let step_ibm = cells / (estimate_mlups(&many_ibm) * 1e6);
+        assert!((8.2e-3..10.2e-3).contains(&step_ibm), "{step_ibm}");
         assert_eq!(disk_step_seconds(false, 20.0), 4.0 * disk_step_seconds(false, 10.0));
         assert_eq!(disk_step_seconds(true, 20.0), 2.0 * disk_step_seconds(true, 10.0));
     }
