@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 
-use crate::lbm::collision::{dot_c, equilibrium_stored, feq_i, moments};
+use crate::lbm::collision::{dot_c, moments};
 use crate::lbm::kernel::ForceSource;
 use crate::lbm::lattice::{C, OPPOSITE, Q, W};
 use crate::math::Real;
@@ -58,15 +58,40 @@ pub enum SolidCollision {
 }
 
 impl SolidCollision {
-    /// The term for direction `i` from the pre-collision `f`, the fluid collision's change
-    /// `delta_i`, the equilibria at the fluid velocity (`feq_u`, at ī and i) and the solid's
-    /// at i (`feq_s_i`).
+    /// The difference of equilibria the term holds, for direction `i`: `f_i^eq(ρ, u_s) −
+    /// f_ī^eq(ρ, u)` ([`Self::NobleTorczynski`]) or `f_i^eq(ρ, u_s) − f_i^eq(ρ, u)`
+    /// ([`Self::Superposition`]), in one expression: with `a = c_i·u_s`, `b = c_i·u` and `d =
+    /// 3/2 (u_s² − u²)`, `w_i ρ [(a ± b)(3 + 9/2 (a ∓ b)) − d]` (the density parts of the two
+    /// second-order equilibria cancel, and `c_ī = −c_i`).
     #[inline(always)]
-    fn term<T: Real>(self, f_i: T, f_o: T, delta_i: T, feq_u: (T, T), feq_s_i: T) -> T {
-        // feq_u: (at ī, at i).
+    fn shift<T: Real>(self, i: usize, rho: T, a: T, b: T, d: T) -> T {
+        let (x, y) = match self {
+            SolidCollision::NobleTorczynski => (a + b, a - b),
+            SolidCollision::Superposition => (a - b, a + b),
+        };
+        T::from_f64(W[i]) * rho * (x * (T::from_f64(3.0) + T::from_f64(4.5) * y) - d)
+    }
+
+    /// The term for direction `i` from the pre-collision `f_i` and `f_ī`, the fluid
+    /// collision's change `delta_i` and the direction's [`Self::shift`].
+    #[inline(always)]
+    fn term<T: Real>(self, f_i: T, f_o: T, delta_i: T, shift: T) -> T {
         match self {
-            SolidCollision::NobleTorczynski => (f_o - feq_u.0) - (f_i - feq_s_i),
-            SolidCollision::Superposition => delta_i + (feq_s_i - feq_u.1),
+            SolidCollision::NobleTorczynski => (f_o - f_i) + shift,
+            SolidCollision::Superposition => delta_i + shift,
+        }
+    }
+
+    /// `Σ_i Ω_i^S c_i` from the cell's moments: `ρ u_s + p − 2 j` for the Noble–Torczynski
+    /// term (`Σ f_ī c_i = −j`, `Σ f_i^eq(ρ, v) c_i = ρ v`, `ρ u = p`), `Σ Δ_i c_i + ρ u_s −
+    /// p` for the superposition term (`dm` its `Σ Δ_i c_i`), with `p = j + F/2`.
+    #[inline(always)]
+    fn momentum<T: Real>(self, rho: T, us: [T; 2], j: [T; 2], p: [T; 2], dm: [T; 2]) -> [T; 2] {
+        match self {
+            SolidCollision::NobleTorczynski => {
+                std::array::from_fn(|k| (rho * us[k] - j[k]) + (p[k] - j[k]))
+            }
+            SolidCollision::Superposition => std::array::from_fn(|k| dm[k] + (rho * us[k] - p[k])),
         }
     }
 }
@@ -75,7 +100,8 @@ impl SolidCollision {
 /// collision's result for the same `f`, `force` the force density on the cell, `base` the rest
 /// density `ρ_b` of the stored form ([`crate::lbm::Representation`]; `Ω^S` and `Δ` are
 /// differences, the same in both forms). Returns the post-collision populations and the force
-/// on the solid.
+/// on the solid, `−B Σ_i Ω_i^S c_i`, from the cell's moments ([`SolidCollision`]'s momentum:
+/// the fluid gains what the solid loses, to rounding).
 #[inline(always)]
 pub fn collide_psm<T: Real>(
     f: &[T; Q],
@@ -92,31 +118,30 @@ pub fn collide_psm<T: Real>(
     let half = T::from_f64(0.5);
     let (sum, jx, jy) = moments(f);
     let rho = T::from_f64(base) + sum;
-    let ux = (jx + half * fx) / rho;
-    let uy = (jy + half * fy) / rho;
-    let feq_u = equilibrium_stored(sum, rho, ux, uy);
-    let feq_s = equilibrium_stored(sum, rho, usx, usy);
+    let (px, py) = (jx + half * fx, jy + half * fy);
+    let (ux, uy) = (px / rho, py / rho);
+    let d = T::from_f64(1.5) * ((usx * usx + usy * usy) - (ux * ux + uy * uy));
     let b = T::from_f64(cell.weight);
     let mut out = [T::ZERO; Q];
-    let mut momentum = [T::ZERO; 2];
+    let mut dm = [T::ZERO; 2];
     for i in 0..Q {
-        let o = OPPOSITE[i];
         let fluid_change = fluid[i] - f[i];
-        let omega_s = op.term(f[i], f[o], fluid_change, (feq_u[o], feq_u[i]), feq_s[i]);
+        let shift = op.shift(i, rho, dot_c(i, usx, usy), dot_c(i, ux, uy), d);
+        let omega_s = op.term(f[i], f[OPPOSITE[i]], fluid_change, shift);
         out[i] = f[i] + (T::ONE - b) * fluid_change + b * omega_s;
-        momentum[0] += b * omega_s * T::from_f64(C[i][0] as f64);
-        momentum[1] += b * omega_s * T::from_f64(C[i][1] as f64);
+        dm[0] += fluid_change * T::from_f64(C[i][0] as f64);
+        dm[1] += fluid_change * T::from_f64(C[i][1] as f64);
     }
-    (out, [-momentum[0].to_f64(), -momentum[1].to_f64()])
+    let m = op.momentum(rho, [usx, usy], [jx, jy], [px, py], dm);
+    (out, [(-(b * m[0])).to_f64(), (-(b * m[1])).to_f64()])
 }
 
 /// [`collide_psm`] for `L` cells held as planes, lane by lane in the same operation order (so
 /// bit for bit the same), written plane-wise so the lanes compute side by side. Lanes with
 /// `weight == 0` keep `post`. Returns the force on the solid per lane.
 ///
-/// `AT_REST`: every solid velocity of the block is zero (a fixed bed), so the solid
-/// equilibrium is `w_i s` (`c·u_s = u_s² = 0`) and `us` is not read: the same values up to
-/// the sign of a zero, for a third less arithmetic. `COVERED`: every weight is 1, so the fluid
+/// `AT_REST`: every solid velocity of the block is zero (a fixed bed), so `us` is not read
+/// and `c·u_s = u_s² = 0` fold away: the values [`collide_psm`] computes from a zero velocity. `COVERED`: every weight is 1, so the fluid
 /// collision's share `(1 − B) Δ_i` is zero and `post` holds the pre-collision populations.
 #[inline(always)]
 fn collide_psm_lanes<
@@ -139,12 +164,13 @@ fn collide_psm_lanes<
         if SUPERPOSITION { SolidCollision::Superposition } else { SolidCollision::NobleTorczynski };
     let half = T::from_f64(0.5);
     let fd = pre;
-    let mut sum = [T::ZERO; L];
     let mut rho = [T::ZERO; L];
-    let mut ux = [T::ZERO; L];
-    let mut uy = [T::ZERO; L];
-    let mut u2 = [T::ZERO; L];
-    let mut s2 = [T::ZERO; L];
+    let (mut jx, mut jy) = ([T::ZERO; L], [T::ZERO; L]);
+    let (mut px, mut py) = ([T::ZERO; L], [T::ZERO; L]);
+    let (mut ux, mut uy) = ([T::ZERO; L], [T::ZERO; L]);
+    let mut d = [T::ZERO; L];
+    // The solid velocity, known to be zero at rest (the values `collide_psm` reads then).
+    let solid = |l: usize| if AT_REST { (T::ZERO, T::ZERO) } else { (us[0][l], us[1][l]) };
     for l in 0..L {
         // The sums of `moments`, term by term in its order.
         let r = fd[0][l]
@@ -156,54 +182,31 @@ fn collide_psm_lanes<
             + fd[6][l]
             + fd[7][l]
             + fd[8][l];
-        let jx = fd[1][l] - fd[3][l] + fd[5][l] - fd[6][l] - fd[7][l] + fd[8][l];
-        let jy = fd[2][l] - fd[4][l] + fd[5][l] + fd[6][l] - fd[7][l] - fd[8][l];
-        let r_full = base + r;
-        sum[l] = r;
-        rho[l] = r_full;
-        ux[l] = (jx + half * force[0][l]) / r_full;
-        uy[l] = (jy + half * force[1][l]) / r_full;
-        // As `equilibrium_stored` forms 3/2 u².
-        u2[l] = T::from_f64(1.5) * (ux[l] * ux[l] + uy[l] * uy[l]);
-        if !AT_REST {
-            s2[l] = T::from_f64(1.5) * (us[0][l] * us[0][l] + us[1][l] * us[1][l]);
-        }
+        jx[l] = fd[1][l] - fd[3][l] + fd[5][l] - fd[6][l] - fd[7][l] + fd[8][l];
+        jy[l] = fd[2][l] - fd[4][l] + fd[5][l] + fd[6][l] - fd[7][l] - fd[8][l];
+        rho[l] = base + r;
+        px[l] = jx[l] + half * force[0][l];
+        py[l] = jy[l] + half * force[1][l];
+        ux[l] = px[l] / rho[l];
+        uy[l] = py[l] / rho[l];
+        let (s0, s1) = solid(l);
+        d[l] = T::from_f64(1.5) * ((s0 * s0 + s1 * s1) - (ux[l] * ux[l] + uy[l] * uy[l]));
     }
     // Each direction written out (`$i` a literal), so `c_i`, `w_i` and `ī` fold to constants
     // and the lane loops have no branch left to stop them vectorising.
-    let mut feq_u = [[T::ZERO; L]; Q];
-    let mut feq_s = [[T::ZERO; L]; Q];
-    macro_rules! equilibria {
-        ($($i:literal),*) => {$(
-            for l in 0..L {
-                feq_u[$i][l] = feq_i($i, sum[l], rho[l], dot_c($i, ux[l], uy[l]), u2[l]);
-                feq_s[$i][l] = if AT_REST {
-                    // feq_i with c·u = 3/2 u² = 0: w (s + ρ·0) = w s (for finite ρ).
-                    T::from_f64(W[$i]) * sum[l]
-                } else {
-                    feq_i($i, sum[l], rho[l], dot_c($i, us[0][l], us[1][l]), s2[l])
-                };
-            }
-        )*};
-    }
-    equilibria!(0, 1, 2, 3, 4, 5, 6, 7, 8);
-    let mut m = [[T::ZERO; L]; 2];
+    let mut dm = [[T::ZERO; L]; 2];
     macro_rules! blend {
         ($($i:literal),*) => {$(
             let o = OPPOSITE[$i];
             let (cx, cy) = (T::from_f64(C[$i][0] as f64), T::from_f64(C[$i][1] as f64));
             for l in 0..L {
                 let b = weight[l];
+                let (s0, s1) = solid(l);
+                let shift = op.shift($i, rho[l], dot_c($i, s0, s1), dot_c($i, ux[l], uy[l]), d[l]);
                 // COVERED blocks hold no fluid collision (`post` is `pre`): never with the
                 // superposition operator, which reads it.
                 let fluid_change = post[$i][l] - fd[$i][l];
-                let omega_s = op.term(
-                    fd[$i][l],
-                    fd[o][l],
-                    fluid_change,
-                    (feq_u[o][l], feq_u[$i][l]),
-                    feq_s[$i][l],
-                );
+                let omega_s = op.term(fd[$i][l], fd[o][l], fluid_change, shift);
                 if COVERED {
                     // B = 1: f + 0·Δ + 1·Ω^S.
                     post[$i][l] = fd[$i][l] + omega_s;
@@ -211,33 +214,46 @@ fn collide_psm_lanes<
                     let out = fd[$i][l] + (T::ONE - b) * fluid_change + b * omega_s;
                     post[$i][l] = if b != T::ZERO { out } else { post[$i][l] };
                 }
-                m[0][l] += b * omega_s * cx;
-                m[1][l] += b * omega_s * cy;
+                if SUPERPOSITION {
+                    dm[0][l] += fluid_change * cx;
+                    dm[1][l] += fluid_change * cy;
+                }
             }
         )*};
     }
     blend!(0, 1, 2, 3, 4, 5, 6, 7, 8);
+    let mut m = [[T::ZERO; L]; 2];
     for l in 0..L {
-        m[0][l] = -m[0][l];
-        m[1][l] = -m[1][l];
+        let (s0, s1) = solid(l);
+        let k = op.momentum(rho[l], [s0, s1], [jx[l], jy[l]], [px[l], py[l]], [dm[0][l], dm[1][l]]);
+        m[0][l] = -(weight[l] * k[0]);
+        m[1][l] = -(weight[l] * k[1]);
     }
     m
 }
 
-/// Bytes per lattice cell of the solid map (weight, solid velocity, exchange).
-pub const SOLID_MAP_BYTES_PER_CELL: usize = 8 + 16 + 16;
+/// Bytes per lattice cell of the solid map: the index of the cell's entry, if covered.
+pub const SOLID_MAP_BYTES_PER_CELL: usize = 4;
 
-/// Bytes the solid map holds per covered cell: the cell's index in the lattice, for this
-/// step's cells and the last step's (see `SolidMap::bytes`).
-pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = 16;
+/// Bytes the solid map holds per covered cell: its weight, solid velocity and exchange, and
+/// its index in the lattice for this step's cells and the last step's (see `SolidMap::bytes`).
+pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = 8 + 16 + 16 + 8 + 8;
 
-/// The solid cells of a step as per-cell arrays the fused kernels read: weight, solid velocity,
-/// and the force on the solid each covered cell produced (stored as `f64` bits in atomics, so
-/// the row-parallel kernels write their disjoint cells without `unsafe`; relaxed stores, read
-/// after the sweep has joined).
+/// No entry: the cell is not covered.
+const NONE: u32 = u32::MAX;
+
+/// The solid cells of a step as the fused kernels read them: per lattice cell the index of its
+/// entry (4 bytes a cell), and per covered cell, in the order the cells were given, its
+/// weight, its solid velocity and the force on the solid it produced (stored as `f64` bits in
+/// atomics, so the row-parallel kernels write their disjoint cells without `unsafe`; relaxed
+/// stores, read after the sweep has joined). Lattice-sized arrays of the values themselves
+/// (40 bytes a cell) had the kernel's rows of a 800 × 800 lattice with 1000 disks read and
+/// write half as many bytes again as its populations, where the lattice no longer fits the
+/// cache.
 #[derive(Debug)]
 pub(crate) struct SolidMap {
     nx: usize,
+    slot: Vec<u32>,
     weight: Vec<f64>,
     velocity: Vec<[f64; 2]>,
     exchange: Vec<[AtomicU64; 2]>,
@@ -256,12 +272,12 @@ pub(crate) struct SolidMap {
 impl SolidMap {
     /// An empty map of an `nx × ny` lattice.
     pub(crate) fn new(nx: usize, ny: usize) -> Self {
-        let n = nx * ny;
         SolidMap {
             nx,
-            weight: vec![0.0; n],
-            velocity: vec![[0.0; 2]; n],
-            exchange: (0..n).map(|_| [AtomicU64::new(0), AtomicU64::new(0)]).collect(),
+            slot: vec![NONE; nx * ny],
+            weight: Vec::new(),
+            velocity: Vec::new(),
+            exchange: Vec::new(),
             active: Vec::new(),
             previous: Vec::new(),
             rows: vec![0; ny],
@@ -272,21 +288,30 @@ impl SolidMap {
 
     /// Bytes held.
     pub(crate) fn bytes(&self) -> usize {
-        self.weight.len() * SOLID_MAP_BYTES_PER_CELL
+        self.slot.len() * SOLID_MAP_BYTES_PER_CELL
+            + self.weight.capacity() * 8
+            + (self.velocity.capacity() + self.exchange.capacity()) * 16
             + (self.active.capacity() + self.previous.capacity()) * 8
     }
 
-    /// Replaces the covered cells by `cells` (each cell at most once). Every pass is parallel:
-    /// the cells' rows and whether all are at rest in chunks of the list, then the lattice's
-    /// rows written in one band per worker (bands of about equal covered cells), each band by
-    /// the worker that owns it (every cell's values are its own, so the bands change nothing
-    /// but the time).
+    /// Replaces the covered cells by `cells` (each cell at most once; `cells.len() <
+    /// u32::MAX`). Every pass is parallel: the entries and the cells' rows in chunks of the
+    /// list, then the lattice's rows of indices written in one band per worker (bands of about
+    /// equal covered cells), each band by the worker that owns it (every cell's index is its
+    /// own, so the bands change nothing but the time).
     pub(crate) fn set(&mut self, cells: &[SolidCell]) {
         let nx = self.nx;
         let ny = self.rows.len();
         std::mem::swap(&mut self.active, &mut self.previous);
         self.active.clear();
         self.active.par_extend(cells.par_iter().map(|c| c.y * nx + c.x));
+        self.weight.clear();
+        self.weight.par_extend(cells.par_iter().map(|c| c.weight));
+        self.velocity.clear();
+        self.velocity.par_extend(cells.par_iter().map(|c| c.velocity));
+        // A weight too small for the storage float is never written by the sweep.
+        self.exchange.clear();
+        self.exchange.par_extend(cells.par_iter().map(|_| [AtomicU64::new(0), AtomicU64::new(0)]));
         let (rows, at_rest) = cells
             .par_chunks(8192)
             .map(|chunk| {
@@ -308,25 +333,18 @@ impl SolidMap {
         let tasks = rayon::current_num_threads().clamp(1, ny.max(1));
         let counts = &self.rows;
         let ranges = crate::lbm::kernel::split_rows(ny, tasks, |y| f64::from(counts[y]));
-        let weights = crate::lbm::kernel::row_chunks(&mut self.weight, nx, &ranges);
-        let velocities = crate::lbm::kernel::row_chunks(&mut self.velocity, nx, &ranges);
-        let (previous, exchange) = (&self.previous, &self.exchange);
-        weights.into_par_iter().zip(velocities).for_each(|((y0, weight), (_, velocity))| {
-            let band = y0 * nx..y0 * nx + weight.len();
+        let slots = crate::lbm::kernel::row_chunks(&mut self.slot, nx, &ranges);
+        let (previous, active) = (&self.previous, &self.active);
+        slots.into_par_iter().for_each(|(y0, slot)| {
+            let band = y0 * nx..y0 * nx + slot.len();
             for &k in previous {
                 if band.contains(&k) {
-                    weight[k - band.start] = 0.0;
+                    slot[k - band.start] = NONE;
                 }
             }
-            for c in cells {
-                let k = c.y * nx + c.x;
+            for (j, &k) in active.iter().enumerate() {
                 if band.contains(&k) {
-                    weight[k - band.start] = c.weight;
-                    velocity[k - band.start] = c.velocity;
-                    // A weight too small for the storage float is never written by the sweep.
-                    for a in &exchange[k] {
-                        a.store(0, Ordering::Relaxed);
-                    }
+                    slot[k - band.start] = j as u32;
                 }
             }
         });
@@ -336,13 +354,22 @@ impl SolidMap {
     /// zero), in the order the cells were last set, into `out`.
     pub(crate) fn exchanges(&self, out: &mut Vec<[f64; 2]>) {
         out.clear();
-        out.par_extend(self.active.par_iter().map(|&k| {
-            if self.weight[k] == 0.0 {
-                return [0.0; 2];
-            }
-            let [a, b] = &self.exchange[k];
+        out.par_extend(self.exchange.par_iter().map(|[a, b]| {
             [f64::from_bits(a.load(Ordering::Relaxed)), f64::from_bits(b.load(Ordering::Relaxed))]
         }));
+    }
+
+    /// The entry of lattice cell `cell`, if covered.
+    #[inline(always)]
+    fn entry(&self, cell: usize) -> Option<usize> {
+        let s = self.slot[cell];
+        (s != NONE).then_some(s as usize)
+    }
+
+    /// The weight of lattice cell `cell` (zero where not covered).
+    #[inline(always)]
+    fn weight_at(&self, cell: usize) -> f64 {
+        self.entry(cell).map_or(0.0, |s| self.weight[s])
     }
 }
 
@@ -351,6 +378,7 @@ impl Clone for SolidMap {
         let load = |a: &AtomicU64| AtomicU64::new(a.load(Ordering::Relaxed));
         SolidMap {
             nx: self.nx,
+            slot: self.slot.clone(),
             weight: self.weight.clone(),
             velocity: self.velocity.clone(),
             exchange: self.exchange.iter().map(|[a, b]| [load(a), load(b)]).collect(),
@@ -401,7 +429,8 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
 
     #[inline(always)]
     fn post(&self, cell: usize, pre: &[T; Q], post: &mut [T; Q]) {
-        let b = self.map.weight[cell];
+        let Some(entry) = self.map.entry(cell) else { return };
+        let b = self.map.weight[entry];
         // Zero in the storage float (as the lanes test it).
         if T::from_f64(b) == T::ZERO {
             return;
@@ -412,13 +441,13 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         } else {
             (0.0, 0.0)
         };
-        let solid = SolidCell { x: 0, y: 0, weight: b, velocity: self.map.velocity[cell] };
+        let solid = SolidCell { x: 0, y: 0, weight: b, velocity: self.map.velocity[entry] };
         let (out, fs) = collide_psm(pre, post, force, &solid, self.base, self.op);
         *post = out;
         if !self.map.record_exchange {
             return;
         }
-        let [a, c] = &self.map.exchange[cell];
+        let [a, c] = &self.map.exchange[entry];
         a.store(fs[0].to_bits(), Ordering::Relaxed);
         c.store(fs[1].to_bits(), Ordering::Relaxed);
     }
@@ -427,14 +456,18 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
     fn covered_block<const L: usize>(&self, cell: usize) -> bool {
         // The superposition operator reads the fluid collision even where B = 1.
         self.op != SolidCollision::Superposition
-            && self.map.weight[cell..cell + L].iter().all(|&b| b == 1.0)
+            && (cell..cell + L).all(|k| self.map.weight_at(k) == 1.0)
     }
 
     /// Branch-free over the lanes (an uncovered lane keeps the fluid's result by a select), so
     /// the lanes can be computed side by side; a block without solid is left untouched.
     #[inline(always)]
     fn post_block<const L: usize>(&self, cell: usize, pre: &[[T; L]; Q], post: &mut [[T; L]; Q]) {
-        let weight = &self.map.weight[cell..cell + L];
+        let slots = &self.map.slot[cell..cell + L];
+        if slots.iter().all(|&s| s == NONE) {
+            return;
+        }
+        let weight: [f64; L] = std::array::from_fn(|l| self.map.weight_at(cell + l));
         if weight.iter().all(|&b| b == 0.0) {
             return;
         }
@@ -466,10 +499,12 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
                 lanes!(true)
             }
         } else {
-            let v = &self.map.velocity[cell..cell + L];
             for l in 0..L {
-                us[0][l] = T::from_f64(v[l][0]);
-                us[1][l] = T::from_f64(v[l][1]);
+                if let Some(e) = self.map.entry(cell + l) {
+                    let v = self.map.velocity[e];
+                    us[0][l] = T::from_f64(v[0]);
+                    us[1][l] = T::from_f64(v[1]);
+                }
             }
             // A moving disk's interior.
             if covered {
@@ -481,9 +516,9 @@ impl<T: Real, F: ForceSource<T>> ForceSource<T> for Psm<'_, F> {
         if !self.map.record_exchange {
             return;
         }
-        for l in 0..L {
+        for (l, &s) in slots.iter().enumerate() {
             if w[l] != T::ZERO {
-                let [a, c] = &self.map.exchange[cell + l];
+                let [a, c] = &self.map.exchange[s as usize];
                 a.store(exchange[0][l].to_f64().to_bits(), Ordering::Relaxed);
                 c.store(exchange[1][l].to_f64().to_bits(), Ordering::Relaxed);
             }
