@@ -215,8 +215,9 @@ fn transfer_matrix(
 /// Computer Solution of Large Sparse Positive Definite Systems, ch. 4: the factor keeps the
 /// envelope). A body's markers go round it in order and each marker's stencil reaches only
 /// its neighbours', so `A` is banded but for its last rows, which reach round to the first
-/// markers: at D/h = 10 the factor costs about a fifth of the dense `n³/6` multiply–adds and a
-/// solve half of the dense `n²`.
+/// markers: for 31 markers round a disk of D/h = 10 with the 4-point kernel, the envelope
+/// holds a sixth of the dense factor's multiply–adds and a solve 0.43 of the dense `n²` (counted
+/// from the markers' stencil overlaps).
 #[derive(Clone, Debug)]
 struct Cholesky {
     n: usize,

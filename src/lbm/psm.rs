@@ -247,9 +247,8 @@ const NONE: u32 = u32::MAX;
 /// weight, its solid velocity and the force on the solid it produced (stored as `f64` bits in
 /// atomics, so the row-parallel kernels write their disjoint cells without `unsafe`; relaxed
 /// stores, read after the sweep has joined). Lattice-sized arrays of the values themselves
-/// (40 bytes a cell) had the kernel's rows of a 800 × 800 lattice with 1000 disks read and
-/// write half as many bytes again as its populations, where the lattice no longer fits the
-/// cache.
+/// took 40 bytes a lattice cell (160 MB for a 2000 × 2000 lattice, whatever its disks cover);
+/// the sweep's time is the same either way.
 #[derive(Debug)]
 pub(crate) struct SolidMap {
     nx: usize,
