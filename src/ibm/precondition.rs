@@ -30,10 +30,8 @@ struct BodyBlock {
     markers: Vec<usize>,
     /// Cholesky factor of `A`.
     chol: Cholesky,
-    /// `A⁻¹ 1`, `A⁻¹ (−r_y)`, `A⁻¹ r_x`.
-    y_one: Vec<f64>,
-    y_tx: Vec<f64>,
-    y_ty: Vec<f64>,
+    /// `A⁻¹ 1`, `A⁻¹ (−r_y)`, `A⁻¹ r_x`, marker by marker.
+    y: Vec<[f64; 3]>,
     /// `(I + S G)⁻¹ S`; zero for a fixed body.
     m: [[f64; 3]; 3],
     /// The markers' arms `r_l`.
@@ -101,17 +99,13 @@ impl BodyBlock {
         // The three right-hand sides in one pass over the factor.
         let mut y: Vec<[f64; 3]> = arms.iter().map(|r| [1.0, -r.y, r.x]).collect();
         chol.solve_many(&mut y);
-        let y_one: Vec<f64> = y.iter().map(|v| v[0]).collect();
-        let y_tx: Vec<f64> = y.iter().map(|v| v[1]).collect();
-        let y_ty: Vec<f64> = y.iter().map(|v| v[2]).collect();
         let m = if s_m == 0.0 && s_j == 0.0 {
             [[0.0; 3]; 3]
         } else {
-            let sum = |v: &[f64]| v.iter().sum::<f64>();
-            let g02 = sum(&y_tx);
-            let g12 = sum(&y_ty);
-            let g22 = arms.iter().zip(y_tx.iter().zip(&y_ty)).map(|(r, (a, b))| -r.y * a + r.x * b);
-            let g = [[sum(&y_one), 0.0, g02], [0.0, sum(&y_one), g12], [g02, g12, g22.sum()]];
+            let sum = |c: usize| y.iter().map(|v| v[c]).sum::<f64>();
+            let (g02, g12) = (sum(1), sum(2));
+            let g22 = arms.iter().zip(&y).map(|(r, v)| -r.y * v[1] + r.x * v[2]);
+            let g = [[sum(0), 0.0, g02], [0.0, sum(0), g12], [g02, g12, g22.sum()]];
             let s = [s_m, s_m, s_j];
             let mut k = [[0.0; 3]; 3];
             for (i, row) in k.iter_mut().enumerate() {
@@ -128,7 +122,7 @@ impl BodyBlock {
             }
             m
         };
-        Some(BodyBlock { markers, chol, y_one, y_tx, y_ty, m, arms })
+        Some(BodyBlock { markers, chol, y, m, arms })
     }
 
     /// Overwrites the body's markers in `z` with `K_b⁻¹ r` (its markers' part of `r`).
@@ -145,8 +139,9 @@ impl BodyBlock {
         }
         let c: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.m[i][j] * u[j]).sum());
         for (k, &l) in self.markers.iter().enumerate() {
-            let x = zxy[k][0] - c[0] * self.y_one[k] - c[2] * self.y_tx[k];
-            let y = zxy[k][1] - c[1] * self.y_one[k] - c[2] * self.y_ty[k];
+            let [one, tx, ty] = self.y[k];
+            let x = zxy[k][0] - c[0] * one - c[2] * tx;
+            let y = zxy[k][1] - c[1] * one - c[2] * ty;
             z[l] = Vec2::new(x, y);
         }
     }

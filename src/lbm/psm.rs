@@ -141,8 +141,9 @@ pub fn collide_psm<T: Real>(
 /// `weight == 0` keep `post`. Returns the force on the solid per lane.
 ///
 /// `AT_REST`: every solid velocity of the block is zero (a fixed bed), so `us` is not read
-/// and `c·u_s = u_s² = 0` fold away: the values [`collide_psm`] computes from a zero velocity. `COVERED`: every weight is 1, so the fluid
-/// collision's share `(1 − B) Δ_i` is zero and `post` holds the pre-collision populations.
+/// and `c·u_s = u_s² = 0` fold away: the values [`collide_psm`] computes from a zero velocity.
+/// `COVERED`: every weight is 1, so the fluid collision's share `(1 − B) Δ_i` is zero and
+/// `post` holds the pre-collision populations.
 #[inline(always)]
 fn collide_psm_lanes<
     T: Real,
