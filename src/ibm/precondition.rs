@@ -211,8 +211,8 @@ fn transfer_matrix(
 /// envelope). A body's markers go round it in order and each marker's stencil reaches only
 /// its neighbours', so `A` is banded but for its last rows, which reach round to the first
 /// markers: for 31 markers round a disk of D/h = 10 with the 4-point kernel, the envelope
-/// holds a sixth of the dense factor's multiply–adds and a solve 0.43 of the dense `n²` (counted
-/// from the markers' stencil overlaps).
+/// holds about a sixth of the dense factor's multiply–adds and a solve 0.43 of the dense `n²`
+/// (counted on a model ring: 31 evenly spaced markers, each reaching the nodes within two cells).
 #[derive(Clone, Debug)]
 struct Cholesky {
     n: usize,
