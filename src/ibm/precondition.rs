@@ -211,8 +211,9 @@ fn transfer_matrix(
 /// envelope). A body's markers go round it in order and each marker's stencil reaches only
 /// its neighbours', so `A` is banded but for its last rows, which reach round to the first
 /// markers: for 31 markers round a disk of D/h = 10 with the 4-point kernel, the envelope
-/// holds about a sixth of the dense factor's multiply–adds and a solve 0.43 of the dense `n²`
-/// (counted on a model ring: 31 evenly spaced markers, each reaching the nodes within two cells).
+/// holds 0.13–0.17 of the dense factor's multiply–adds and a solve 0.42–0.47 of the dense one's
+/// (counted on a model ring: 31 evenly spaced markers of radius 5, each reaching the nodes
+/// within two cells, the range over where the ring sits on the lattice).
 #[derive(Clone, Debug)]
 struct Cholesky {
     n: usize,
