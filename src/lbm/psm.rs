@@ -236,20 +236,27 @@ fn collide_psm_lanes<
 /// Bytes per lattice cell of the solid map: the index of the cell's entry, if covered.
 pub const SOLID_MAP_BYTES_PER_CELL: usize = 4;
 
-/// Bytes the solid map holds per covered cell: its weight, solid velocity and exchange, and
-/// its index in the lattice for this step's cells and the last step's (see `SolidMap::bytes`).
-pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = 8 + 16 + 16 + 8 + 8;
+/// Bytes the solid map holds per covered cell: its weight, solid velocity and exchange, its
+/// index in the lattice for this step's cells and the last step's, and its entry's place
+/// (see `SolidMap::bytes`).
+pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = 8 + 16 + 16 + 8 + 8 + 4;
 
 /// No entry: the cell is not covered.
 const NONE: u32 = u32::MAX;
 
+/// Cells a task of [`SolidMap::set`] counts and places at a time.
+const CHUNK: usize = 8192;
+
 /// The solid cells of a step as the fused kernels read them: per lattice cell the index of its
-/// entry (4 bytes a cell), and per covered cell, in the order the cells were given, its
-/// weight, its solid velocity and the force on the solid it produced (stored as `f64` bits in
-/// atomics, so the row-parallel kernels write their disjoint cells without `unsafe`; relaxed
-/// stores, read after the sweep has joined). Lattice-sized arrays of the values themselves
-/// took 40 bytes a lattice cell (160 MB for a 2000 × 2000 lattice, whatever its disks cover);
-/// the sweep's time is the same either way.
+/// entry (4 bytes a cell), and per covered cell its weight, its solid velocity and the force
+/// on the solid it produced (stored as `f64` bits in atomics, so the row-parallel kernels write
+/// their disjoint cells without `unsafe`; relaxed stores, read after the sweep has joined).
+/// The entries are in row order (a row's cells together, in the order they were given), so
+/// the sweep reads a row's weights and velocities from a few kilobytes instead of from
+/// anywhere in the list: in the order of the disks, each velocity a block read was a miss of
+/// its own (a quarter of the sweep's samples in the rows holding disks at 1000 disks).
+/// Lattice-sized arrays of the values themselves took 40 bytes a lattice cell (160 MB for a
+/// 2000 × 2000 lattice, whatever its disks cover).
 #[derive(Debug)]
 pub(crate) struct SolidMap {
     nx: usize,
@@ -257,10 +264,16 @@ pub(crate) struct SolidMap {
     weight: Vec<f64>,
     velocity: Vec<[f64; 2]>,
     exchange: Vec<[AtomicU64; 2]>,
-    /// Lattice index of each covered cell, in the order the cells were given.
+    /// Lattice index of each entry.
     active: Vec<usize>,
-    /// `active` of the call before (kept to reuse its memory).
+    /// `active` of the call before (kept to clear its cells and reuse its memory).
     previous: Vec<usize>,
+    /// The entry of each cell in the order the cells were given.
+    place: Vec<u32>,
+    /// Row `y`'s entries are `start[y]..start[y + 1]`.
+    start: Vec<usize>,
+    /// `start` of the call before.
+    previous_start: Vec<usize>,
     /// Covered cells per row.
     rows: Vec<u32>,
     /// Whether every covered cell's solid velocity is zero (a fixed bed).
@@ -280,6 +293,9 @@ impl SolidMap {
             exchange: Vec::new(),
             active: Vec::new(),
             previous: Vec::new(),
+            place: Vec::new(),
+            start: vec![0; ny + 1],
+            previous_start: vec![0; ny + 1],
             rows: vec![0; ny],
             at_rest: true,
             record_exchange: true,
@@ -292,28 +308,24 @@ impl SolidMap {
             + self.weight.capacity() * 8
             + (self.velocity.capacity() + self.exchange.capacity()) * 16
             + (self.active.capacity() + self.previous.capacity()) * 8
+            + self.place.capacity() * 4
+            + (self.start.capacity() + self.previous_start.capacity()) * 8
+            + self.rows.capacity() * 4
     }
 
     /// Replaces the covered cells by `cells` (each cell at most once; `cells.len() <
-    /// u32::MAX`). Every pass is parallel: the entries and the cells' rows in chunks of the
-    /// list, then the lattice's rows of indices written in one band per worker (bands of about
-    /// equal covered cells), each band by the worker that owns it (every cell's index is its
-    /// own, so the bands change nothing but the time).
+    /// u32::MAX`). Every pass is parallel: the cells' rows counted in chunks of the list,
+    /// each cell's entry (its row's start, then the cells of that row before it) placed in the
+    /// same chunks, then the entries and the lattice's rows of indices written in one band of
+    /// rows per worker (bands of about equal covered cells), each band by the worker that owns
+    /// it: every entry's place is fixed before, so the bands change nothing but the time.
     pub(crate) fn set(&mut self, cells: &[SolidCell]) {
         let nx = self.nx;
         let ny = self.rows.len();
-        std::mem::swap(&mut self.active, &mut self.previous);
-        self.active.clear();
-        self.active.par_extend(cells.par_iter().map(|c| c.y * nx + c.x));
-        self.weight.clear();
-        self.weight.par_extend(cells.par_iter().map(|c| c.weight));
-        self.velocity.clear();
-        self.velocity.par_extend(cells.par_iter().map(|c| c.velocity));
-        // A weight too small for the storage float is never written by the sweep.
-        self.exchange.clear();
-        self.exchange.par_extend(cells.par_iter().map(|_| [AtomicU64::new(0), AtomicU64::new(0)]));
-        let (rows, at_rest) = cells
-            .par_chunks(8192)
+        let n = cells.len();
+        // Each chunk's cells per row, and whether its solid velocities are all zero.
+        let mut counts: Vec<(Vec<u32>, bool)> = cells
+            .par_chunks(CHUNK)
             .map(|chunk| {
                 let mut rows = vec![0u32; ny];
                 for c in chunk {
@@ -321,31 +333,70 @@ impl SolidMap {
                 }
                 (rows, chunk.iter().all(|c| c.velocity == [0.0, 0.0]))
             })
-            .reduce(
-                || (vec![0u32; ny], true),
-                |(mut a, ra), (b, rb)| {
-                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                    (a, ra && rb)
-                },
-            );
-        self.rows = rows;
-        self.at_rest = at_rest;
+            .collect();
+        self.at_rest = counts.iter().all(|(_, r)| *r);
+        // The rows' starts, and each chunk's first entry in each row (its counts replaced).
+        std::mem::swap(&mut self.start, &mut self.previous_start);
+        self.start.clear();
+        self.start.push(0);
+        for y in 0..ny {
+            let mut at = self.start[y];
+            for (rows, _) in counts.iter_mut() {
+                let k = rows[y] as usize;
+                rows[y] = at as u32;
+                at += k;
+            }
+            self.rows[y] = (at - self.start[y]) as u32;
+            self.start.push(at);
+        }
+        self.place.clear();
+        self.place.resize(n, 0);
+        self.place.par_chunks_mut(CHUNK).zip(cells.par_chunks(CHUNK)).zip(&mut counts).for_each(
+            |((place, chunk), (next, _))| {
+                for (p, c) in place.iter_mut().zip(chunk) {
+                    *p = next[c.y];
+                    next[c.y] += 1;
+                }
+            },
+        );
+        std::mem::swap(&mut self.active, &mut self.previous);
+        self.active.clear();
+        self.active.resize(n, 0);
+        self.weight.clear();
+        self.weight.resize(n, 0.0);
+        self.velocity.clear();
+        self.velocity.resize(n, [0.0; 2]);
+        self.exchange.clear();
+        self.exchange
+            .par_extend((0..n).into_par_iter().map(|_| [AtomicU64::new(0), AtomicU64::new(0)]));
         let tasks = rayon::current_num_threads().clamp(1, ny.max(1));
         let counts = &self.rows;
         let ranges = crate::lbm::kernel::split_rows(ny, tasks, |y| f64::from(counts[y]));
+        let (start, previous_start) = (&self.start, &self.previous_start);
+        let entries: Vec<_> = ranges.iter().map(|r| start[r.start]..start[r.end]).collect();
         let slots = crate::lbm::kernel::row_chunks(&mut self.slot, nx, &ranges);
-        let (previous, active) = (&self.previous, &self.active);
-        slots.into_par_iter().for_each(|(y0, slot)| {
-            let band = y0 * nx..y0 * nx + slot.len();
-            for &k in previous {
-                if band.contains(&k) {
-                    slot[k - band.start] = NONE;
-                }
+        let active = crate::lbm::kernel::row_chunks(&mut self.active, 1, &entries);
+        let weight = crate::lbm::kernel::row_chunks(&mut self.weight, 1, &entries);
+        let velocity = crate::lbm::kernel::row_chunks(&mut self.velocity, 1, &entries);
+        let (previous, place) = (&self.previous, &self.place);
+        let bands = ranges.into_par_iter().zip(slots).zip(active).zip(weight).zip(velocity);
+        bands.for_each(|((((rows, (_, slot)), (e0, active)), (_, weight)), (_, velocity))| {
+            let first = rows.start * nx;
+            // The last step's cells of these rows, then this step's.
+            for &k in &previous[previous_start[rows.start]..previous_start[rows.end]] {
+                slot[k - first] = NONE;
             }
-            for (j, &k) in active.iter().enumerate() {
-                if band.contains(&k) {
-                    slot[k - band.start] = j as u32;
+            let band = e0..e0 + active.len();
+            for (c, &e) in cells.iter().zip(place) {
+                let e = e as usize;
+                if !band.contains(&e) {
+                    continue;
                 }
+                let (k, l) = (c.y * nx + c.x, e - e0);
+                active[l] = k;
+                weight[l] = c.weight;
+                velocity[l] = c.velocity;
+                slot[k - first] = e as u32;
             }
         });
     }
@@ -354,7 +405,8 @@ impl SolidMap {
     /// zero), in the order the cells were last set, into `out`.
     pub(crate) fn exchanges(&self, out: &mut Vec<[f64; 2]>) {
         out.clear();
-        out.par_extend(self.exchange.par_iter().map(|[a, b]| {
+        out.par_extend(self.place.par_iter().map(|&e| {
+            let [a, b] = &self.exchange[e as usize];
             [f64::from_bits(a.load(Ordering::Relaxed)), f64::from_bits(b.load(Ordering::Relaxed))]
         }));
     }
@@ -384,6 +436,9 @@ impl Clone for SolidMap {
             exchange: self.exchange.iter().map(|[a, b]| [load(a), load(b)]).collect(),
             active: self.active.clone(),
             previous: self.previous.clone(),
+            place: self.place.clone(),
+            start: self.start.clone(),
+            previous_start: self.previous_start.clone(),
             rows: self.rows.clone(),
             at_rest: self.at_rest,
             record_exchange: self.record_exchange,
