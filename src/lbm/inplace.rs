@@ -165,6 +165,27 @@ pub(crate) fn prefetch_planes<T>(base: *const T, offsets: &[usize; Q]) {
     let _ = (base, offsets);
 }
 
+/// How far ahead of its block a row holding solids asks for its planes' lines, in bytes (8
+/// lines). The partially saturated update makes such a row's blocks several times longer,
+/// and the plane rows' loads then stalled where the plain rows' did not: 40 % of the solid
+/// rows' samples at 1000 disks sat on them (`perf record`, the 1000-disk box of
+/// `docs/many-particles.py`).
+const SOLID_ROW_AHEAD: usize = 512;
+
+/// Asks the cache for the line [`SOLID_ROW_AHEAD`] bytes past value `k` of each plane row
+/// starting at `base + offsets[i]`: a hint, as for [`prefetch_planes`].
+#[inline(always)]
+fn prefetch_ahead<T>(base: *const T, offsets: &[usize; Q], k: usize) {
+    #[cfg(target_arch = "x86_64")]
+    for &o in offsets {
+        let p = base.wrapping_add(o + k).wrapping_byte_add(SOLID_ROW_AHEAD);
+        // SAFETY: as in `prefetch_planes`: PREFETCHT0 never faults and changes no value.
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast()) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (base, offsets, k);
+}
+
 /// Nine plane rows of a buffer borrowed mutably, read at `reads[i]` and written at `writes[i]`
 /// (the same planes, or a permutation of them, as the even AA step writes `f*_i` to `ī`), in
 /// blocks.
@@ -197,6 +218,12 @@ impl<'a, T: Real> PlaneRowsMut<'a, T> {
             len,
             _data: std::marker::PhantomData,
         }
+    }
+
+    /// Asks for the read planes' lines [`SOLID_ROW_AHEAD`] bytes past value `k` (a hint).
+    #[inline(always)]
+    pub(crate) fn prefetch_ahead(&self, k: usize) {
+        prefetch_ahead(self.base, &self.reads, k);
     }
 
     /// Values `k .. k + L` of each read plane. Panics if `k + L > len`.
@@ -309,6 +336,9 @@ fn even_row<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
     force: &F,
 ) {
     for_blocks!(T, nx, |k, L| {
+        if SOLID {
+            planes.prefetch_ahead(k);
+        }
         let mut blk = planes.load::<L>(k);
         collide_block_with_solids::<T, Op, F, L, SOLID>(&mut blk, cell + k, op, force);
         planes.store(k, &blk);
@@ -430,6 +460,9 @@ fn odd_interior<T: Real, Op: Collide<T>, F: ForceSource<T>, const SOLID: bool>(
     force: &F,
 ) {
     for_blocks!(T, n, |k, L| {
+        if SOLID {
+            prefetch_ahead(ptr.0, slots, k);
+        }
         odd_block::<T, Op, F, L, SOLID>(ptr, slots, k, cell, op, force);
     });
 }
