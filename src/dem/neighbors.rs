@@ -1,8 +1,9 @@
-//! Uniform cell list for disk–disk contact candidates (a hash grid; Allen & Tildesley,
-//! *Computer Simulation of Liquids*, 1987, §5.3), with minimum-image distances on periodic
-//! axes. The pairs come out sorted, so the contact order never depends on hashing.
+//! Uniform cell list for disk–disk contact candidates (the disks sorted by cell; Allen &
+//! Tildesley, *Computer Simulation of Liquids*, 1987, §5.3), with minimum-image distances on
+//! periodic axes. The pairs come out sorted, so the contact order never depends on the thread
+//! count.
 
-use std::collections::HashMap;
+use rayon::prelude::*;
 
 use crate::math::Vec2;
 
@@ -38,9 +39,8 @@ impl CellList {
         periodic: [Option<f64>; 2],
     ) -> Vec<(usize, usize)> {
         let n = pos.len();
-        let mut out = Vec::new();
         if n < 2 {
-            return out;
+            return Vec::new();
         }
         // Cells per periodic axis; too few cells to tell neighbours apart → brute force.
         let bins: Vec<Option<i64>> =
@@ -62,33 +62,44 @@ impl CellList {
         let key = |p: Vec2| -> (i64, i64) {
             (wrap((p.x / size[0]).floor() as i64, 0), wrap((p.y / size[1]).floor() as i64, 1))
         };
-        let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-        for (i, p) in pos.iter().enumerate() {
-            grid.entry(key(*p)).or_default().push(i);
-        }
-        for i in 0..n {
-            let (cx, cy) = key(pos[i]);
-            let mut visited: Vec<(i64, i64)> = Vec::with_capacity(9);
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let c = (wrap(cx + dx, 0), wrap(cy + dy, 1));
-                    if visited.contains(&c) {
-                        continue;
-                    }
-                    visited.push(c);
-                    if let Some(members) = grid.get(&c) {
-                        for &j in members {
+        // The disks sorted by cell (then index): a cell's members are one run of the order,
+        // found by bisection; each disk's neighbours are then looked up in parallel.
+        let keys: Vec<(i64, i64)> = pos.iter().map(|p| key(*p)).collect();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_unstable_by_key(|&i| (keys[i], i));
+        let sorted: Vec<(i64, i64)> = order.iter().map(|&i| keys[i]).collect();
+        let members = |c: (i64, i64)| {
+            let from = sorted.partition_point(|k| *k < c);
+            let to = from + sorted[from..].partition_point(|k| *k <= c);
+            &order[from..to]
+        };
+        let mut out: Vec<(usize, usize)> = (0..n)
+            .into_par_iter()
+            .with_min_len(64)
+            .flat_map_iter(|i| {
+                let (cx, cy) = keys[i];
+                let mut visited: Vec<(i64, i64)> = Vec::with_capacity(9);
+                let mut found = Vec::new();
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let c = (wrap(cx + dx, 0), wrap(cy + dy, 1));
+                        if visited.contains(&c) {
+                            continue;
+                        }
+                        visited.push(c);
+                        for &j in members(c) {
                             if j > i
                                 && separation(pos[i], pos[j], periodic).norm()
                                     <= radius[i] + radius[j]
                             {
-                                out.push((i, j));
+                                found.push((i, j));
                             }
                         }
                     }
                 }
-            }
-        }
+                found
+            })
+            .collect();
         out.sort_unstable();
         out.dedup();
         out

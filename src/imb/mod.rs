@@ -182,10 +182,13 @@ impl ImbCoupling {
             self.offset.push(end);
         }
         let total = self.offset[n];
+        // Every place is written below (each disk's part by its own cells): only places the
+        // last mapping did not have need a value first (a fill of the whole list, serial, took
+        // a fifth of a millisecond a step at 1000 disks).
         let blank = SolidCell { x: 0, y: 0, weight: 0.0, velocity: [0.0; 2] };
-        self.cells.clear();
+        self.cells.truncate(total);
         self.cells.resize(total, blank);
-        self.owner.clear();
+        self.owner.truncate(total);
         self.owner.resize(total, 0);
         // Each disk's first covers in its own part of the list.
         let mut parts = Vec::with_capacity(n);
@@ -374,6 +377,9 @@ impl Weighting {
     /// `B(ε, τ)` ∈ [0, 1].
     pub fn weight(self, eps: f64, tau: f64) -> f64 {
         match self {
+            // A covered cell's `t / (0 + t)` is 1 exactly: without the division (most of a
+            // disk's cells).
+            Weighting::NobleTorczynski if eps == 1.0 => 1.0,
             Weighting::NobleTorczynski => {
                 let t = tau - 0.5;
                 eps * t / ((1.0 - eps) + t)
@@ -518,6 +524,11 @@ mod tests {
                     prev = b;
                 }
             }
+        }
+        // A covered cell's weight without the division is the formula's to the bit.
+        for tau in [0.50001, 0.5 + 1e-12, 0.6, 0.8, 1.0, 2.0, 37.3] {
+            let t: f64 = tau - 0.5;
+            assert_eq!(Weighting::NobleTorczynski.weight(1.0, tau), 1.0 * t / ((1.0 - 1.0) + t));
         }
         // Near τ = ½ the Noble–Torczynski weight of a half-covered cell nearly vanishes.
         assert!(Weighting::NobleTorczynski.weight(0.5, 0.50001) < 1e-4);
