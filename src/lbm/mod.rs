@@ -30,7 +30,8 @@ pub use distributions::Distributions;
 pub use fluid::{Fluid, Precision};
 pub use monitor::{FieldStats, MonitorLimits, Quantity, Violation};
 pub use psm::{
-    SOLID_MAP_BYTES_PER_CELL, SOLID_MAP_BYTES_PER_COVERED_CELL, SolidCell, SolidCollision,
+    SOLID_MAP_BYTES_PER_CELL, SOLID_MAP_BYTES_PER_COVERED_CELL, SOLID_MAP_BYTES_PER_ROW, SolidCell,
+    SolidCollision,
 };
 pub use walls::{WallError, WallInterpolation, WallLink};
 

@@ -241,6 +241,10 @@ pub const SOLID_MAP_BYTES_PER_CELL: usize = 4;
 /// (see `SolidMap::bytes`).
 pub const SOLID_MAP_BYTES_PER_COVERED_CELL: usize = 8 + 16 + 16 + 8 + 8 + 4;
 
+/// Bytes the solid map holds per lattice row (plus one row's worth): where the row's entries
+/// start, this step and the last, and its count of covered cells.
+pub const SOLID_MAP_BYTES_PER_ROW: usize = 8 + 8 + 4;
+
 /// No entry: the cell is not covered.
 const NONE: u32 = u32::MAX;
 
@@ -309,8 +313,7 @@ impl SolidMap {
             + (self.velocity.capacity() + self.exchange.capacity()) * 16
             + (self.active.capacity() + self.previous.capacity()) * 8
             + self.place.capacity() * 4
-            + (self.start.capacity() + self.previous_start.capacity()) * 8
-            + self.rows.capacity() * 4
+            + self.start.capacity().max(self.previous_start.capacity()) * SOLID_MAP_BYTES_PER_ROW
     }
 
     /// Replaces the covered cells by `cells` (each cell at most once; `cells.len() <

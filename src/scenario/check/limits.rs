@@ -128,8 +128,9 @@ pub(super) fn memory(
 }
 
 /// Bytes of the fluid a scenario builds on an `nx × ny` lattice: the per-cell buffers, and for
-/// IMB the solid map's lists of covered cells (two lattice indices per covered cell, this
-/// step's and the last's, up to `π (r/h + 1)²` cells a disk).
+/// IMB the solid map's lists of covered cells (their values, two lattice indices per covered
+/// cell, this step's and the last's, and each cell's place, up to `π (r/h + 1)²` cells a
+/// disk) and its rows' counts and starts.
 fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize) -> u64 {
     let cells = (nx as u64).saturating_mul(ny as u64);
     let (buffers, per_cell) = buffers_and_bytes_per_cell(file, precision);
@@ -162,6 +163,8 @@ fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize
             })
             .sum();
         let per_covered = crate::lbm::SOLID_MAP_BYTES_PER_COVERED_CELL as u64;
+        let rows = (ny as u64 + 1).saturating_mul(crate::lbm::SOLID_MAP_BYTES_PER_ROW as u64);
+        bytes = bytes.saturating_add(rows);
         // `as` saturates a non-finite or huge estimate; the lattice bounds it anyway.
         bytes =
             bytes.saturating_add((covered.min(cells as f64) as u64).saturating_mul(per_covered));
