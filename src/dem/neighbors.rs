@@ -62,17 +62,8 @@ impl CellList {
         let key = |p: Vec2| -> (i64, i64) {
             (wrap((p.x / size[0]).floor() as i64, 0), wrap((p.y / size[1]).floor() as i64, 1))
         };
-        // The disks sorted by cell (then index): a cell's members are one run of the order,
-        // found by bisection; each disk's neighbours are then looked up in parallel.
         let keys: Vec<(i64, i64)> = pos.iter().map(|p| key(*p)).collect();
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_unstable_by_key(|&i| (keys[i], i));
-        let sorted: Vec<(i64, i64)> = order.iter().map(|&i| keys[i]).collect();
-        let members = |c: (i64, i64)| {
-            let from = sorted.partition_point(|k| *k < c);
-            let to = from + sorted[from..].partition_point(|k| *k <= c);
-            &order[from..to]
-        };
+        let bins = Bins::new(&keys);
         let mut out: Vec<(usize, usize)> = (0..n)
             .into_par_iter()
             .with_min_len(64)
@@ -87,7 +78,7 @@ impl CellList {
                             continue;
                         }
                         visited.push(c);
-                        for &j in members(c) {
+                        for &j in bins.members(c) {
                             if j > i
                                 && separation(pos[i], pos[j], periodic).norm()
                                     <= radius[i] + radius[j]
@@ -103,6 +94,69 @@ impl CellList {
         out.sort_unstable();
         out.dedup();
         out
+    }
+}
+
+/// The disks by grid cell, each cell's members in increasing index: a dense array over the
+/// cells the disks span (a counting sort), or, where they are spread over many more cells than
+/// there are disks, the disks sorted by cell and each cell's run found by bisection.
+enum Bins {
+    Dense { lo: (i64, i64), hi: (i64, i64), width: usize, start: Vec<u32>, order: Vec<usize> },
+    Sorted { sorted: Vec<(i64, i64)>, order: Vec<usize> },
+}
+
+impl Bins {
+    fn new(keys: &[(i64, i64)]) -> Self {
+        let n = keys.len();
+        let lo = keys.iter().fold((i64::MAX, i64::MAX), |a, k| (a.0.min(k.0), a.1.min(k.1)));
+        let hi = keys.iter().fold((i64::MIN, i64::MIN), |a, k| (a.0.max(k.0), a.1.max(k.1)));
+        let span = |a: i64, b: i64| u64::try_from(i128::from(b) - i128::from(a) + 1).ok();
+        let cells = span(lo.0, hi.0).zip(span(lo.1, hi.1)).and_then(|(w, h)| w.checked_mul(h));
+        match cells {
+            Some(cells) if n > 0 && cells <= 8 * n as u64 + 4096 => {
+                let width = (hi.0 - lo.0 + 1) as usize;
+                let at = |k: (i64, i64)| (k.1 - lo.1) as usize * width + (k.0 - lo.0) as usize;
+                let mut start = vec![0u32; cells as usize + 1];
+                for &k in keys {
+                    start[at(k) + 1] += 1;
+                }
+                for c in 0..cells as usize {
+                    start[c + 1] += start[c];
+                }
+                let mut next = start.clone();
+                let mut order = vec![0; n];
+                for (i, &k) in keys.iter().enumerate() {
+                    let c = at(k);
+                    order[next[c] as usize] = i;
+                    next[c] += 1;
+                }
+                Bins::Dense { lo, hi, width, start, order }
+            }
+            _ => {
+                let mut order: Vec<usize> = (0..n).collect();
+                order.sort_unstable_by_key(|&i| (keys[i], i));
+                let sorted = order.iter().map(|&i| keys[i]).collect();
+                Bins::Sorted { sorted, order }
+            }
+        }
+    }
+
+    /// The disks in cell `c`, in increasing index.
+    fn members(&self, c: (i64, i64)) -> &[usize] {
+        match self {
+            Bins::Dense { lo, hi, width, start, order } => {
+                if c.0 < lo.0 || c.0 > hi.0 || c.1 < lo.1 || c.1 > hi.1 {
+                    return &[];
+                }
+                let at = (c.1 - lo.1) as usize * width + (c.0 - lo.0) as usize;
+                &order[start[at] as usize..start[at + 1] as usize]
+            }
+            Bins::Sorted { sorted, order } => {
+                let from = sorted.partition_point(|k| *k < c);
+                let to = from + sorted[from..].partition_point(|k| *k <= c);
+                &order[from..to]
+            }
+        }
     }
 }
 
@@ -148,5 +202,27 @@ mod tests {
             assert!(!brute.is_empty());
             assert_eq!(grid, brute, "{periodic:?}");
         }
+    }
+
+    #[test]
+    fn disks_spread_far_apart_are_binned_by_bisection_with_the_same_pairs() {
+        // Two touching pairs a million cells apart, and a lone disk between: more cells than
+        // the dense bins take, so the sorted bins answer, with brute force's pairs.
+        let pos = vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(0.05, 0.0),
+            Vec2::new(3.0e4, 1.0e4),
+            Vec2::new(6.0e4, 2.0e4),
+            Vec2::new(6.0e4, 2.0e4 + 0.05),
+        ];
+        let rad = vec![0.03; 5];
+        let keys: Vec<(i64, i64)> = pos
+            .iter()
+            .map(|p| ((p.x / 0.06).floor() as i64, (p.y / 0.06).floor() as i64))
+            .collect();
+        assert!(matches!(Bins::new(&keys), Bins::Sorted { .. }));
+        let grid = CellList::new(0.06).pairs(&pos, &rad, [None, None]);
+        assert_eq!(grid, vec![(0, 1), (3, 4)]);
+        assert_eq!(grid, brute_force(&pos, &rad, [None, None]));
     }
 }

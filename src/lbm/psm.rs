@@ -326,17 +326,22 @@ impl SolidMap {
         let nx = self.nx;
         let ny = self.rows.len();
         let n = cells.len();
-        // Each chunk's cells per row, and whether its solid velocities are all zero.
-        let mut counts: Vec<(Vec<u32>, bool)> = cells
+        // Each chunk's cells per row, whether its solid velocities are all zero, and the rows
+        // it spans.
+        let mut counts: Vec<(Vec<u32>, bool)> = Vec::new();
+        let mut spans: Vec<std::ops::Range<usize>> = Vec::new();
+        cells
             .par_chunks(CHUNK)
             .map(|chunk| {
                 let mut rows = vec![0u32; ny];
+                let mut span = usize::MAX..0;
                 for c in chunk {
                     rows[c.y] += 1;
+                    span = span.start.min(c.y)..span.end.max(c.y + 1);
                 }
-                (rows, chunk.iter().all(|c| c.velocity == [0.0, 0.0]))
+                ((rows, chunk.iter().all(|c| c.velocity == [0.0, 0.0])), span)
             })
-            .collect();
+            .unzip_into_vecs(&mut counts, &mut spans);
         self.at_rest = counts.iter().all(|(_, r)| *r);
         // The rows' starts, and each chunk's first entry in each row (its counts replaced).
         std::mem::swap(&mut self.start, &mut self.previous_start);
@@ -381,7 +386,7 @@ impl SolidMap {
         let active = crate::lbm::kernel::row_chunks(&mut self.active, 1, &entries);
         let weight = crate::lbm::kernel::row_chunks(&mut self.weight, 1, &entries);
         let velocity = crate::lbm::kernel::row_chunks(&mut self.velocity, 1, &entries);
-        let (previous, place) = (&self.previous, &self.place);
+        let (previous, place, spans) = (&self.previous, &self.place, &spans);
         let bands = ranges.into_par_iter().zip(slots).zip(active).zip(weight).zip(velocity);
         bands.for_each(|((((rows, (_, slot)), (e0, active)), (_, weight)), (_, velocity))| {
             let first = rows.start * nx;
@@ -390,7 +395,11 @@ impl SolidMap {
                 slot[k - first] = NONE;
             }
             let band = e0..e0 + active.len();
-            for (c, &e) in cells.iter().zip(place) {
+            // The chunks holding cells of these rows (cells come disk by disk, so a chunk
+            // spans a few rows of disks), and in them the cells of these rows.
+            let chunks = cells.chunks(CHUNK).zip(place.chunks(CHUNK)).zip(spans.iter());
+            let near = chunks.filter(|(_, span)| span.start < rows.end && rows.start < span.end);
+            for (c, &e) in near.flat_map(|((cells, place), _)| cells.iter().zip(place)) {
                 let e = e as usize;
                 if !band.contains(&e) {
                     continue;
