@@ -53,6 +53,8 @@ pub struct ImbCoupling {
     /// `(disk, index in cells)` of the cells a disk took from an earlier one (it covers more of
     /// them), sorted.
     taken: Vec<(usize, usize)>,
+    /// Per disk, whether the last mapping marked its cells' first covers in `first`.
+    marked: Vec<bool>,
 }
 
 /// One atomic a lattice cell (see [`ImbCoupling`]'s `first`), cloned by value.
@@ -81,6 +83,7 @@ impl ImbCoupling {
             later: Vec::new(),
             offset: vec![0],
             taken: Vec::new(),
+            marked: Vec::new(),
         }
     }
 
@@ -104,9 +107,15 @@ impl ImbCoupling {
             self.first = FirstCover((0..nx * self.ny).map(|_| AtomicU32::new(u32::MAX)).collect());
         }
         let first = &self.first.0;
-        self.cells.par_iter().with_min_len(4096).for_each(|c| {
-            first[c.y * nx + c.x].store(u32::MAX, Ordering::Relaxed);
+        // The last mapping's marks, from the cells of the disks it marked.
+        self.per_disk.par_iter().zip(&self.marked).with_min_len(8).for_each(|(cells, &marked)| {
+            if marked {
+                for c in cells {
+                    first[c.y * nx + c.x].store(u32::MAX, Ordering::Relaxed);
+                }
+            }
         });
+        let involved = self.overlapping(disks);
         let grid = Grid {
             weighting: self.weighting,
             tau: self.tau,
@@ -147,6 +156,10 @@ impl ImbCoupling {
             .map(|band| {
                 let mut shared = Vec::new();
                 for (k, cells) in per_disk.iter().enumerate() {
+                    // A disk no other disk's box reaches shares no cell: it needs no marks.
+                    if !involved[k] {
+                        continue;
+                    }
                     if rows_of(k)
                         .is_some_and(|rows| rows.end <= band.start || rows.start >= band.end)
                     {
@@ -167,6 +180,7 @@ impl ImbCoupling {
                 shared
             })
             .collect();
+        self.marked = involved;
         for later in &mut self.later {
             later.clear();
         }
@@ -240,6 +254,44 @@ impl ImbCoupling {
         self.taken.retain(|&(k, idx)| self.owner[idx] == k);
         self.taken.sort_unstable();
         self.taken.dedup();
+    }
+
+    /// Per disk, whether its box of cells (the `⌊c − r⌋ .. ⌈c + r⌉` of each axis that
+    /// [`for_each_covered_cell`] visits) overlaps another disk's: only such disks can share a
+    /// cell. Every disk where one crosses a periodic side (its cells wrap). Found by sorting the
+    /// boxes by their first row and comparing each with the boxes that start before it ends.
+    fn overlapping(&self, disks: &DiskGeometry<'_>) -> Vec<bool> {
+        let n = disks.centre.len();
+        let boxes: Vec<[i64; 4]> = (0..n)
+            .map(|k| {
+                let (c, r) = (disks.centre[k], disks.radius[k]);
+                let (x0, x1) = ((c.x - r).floor() as i64, (c.x + r).ceil() as i64);
+                [x0, x1, (c.y - r).floor() as i64, (c.y + r).ceil() as i64]
+            })
+            .collect();
+        let (nx, ny) = (self.nx as i64, self.ny as i64);
+        let wraps = boxes.iter().any(|b| {
+            (self.periodic[0] && (b[0] < 0 || b[1] > nx))
+                || (self.periodic[1] && (b[2] < 0 || b[3] > ny))
+        });
+        let mut involved = vec![wraps; n];
+        if wraps {
+            return involved;
+        }
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_unstable_by_key(|&k| (boxes[k][2], k));
+        for (a, &k) in order.iter().enumerate() {
+            for &m in &order[a + 1..] {
+                if boxes[m][2] >= boxes[k][3] {
+                    break;
+                }
+                if boxes[m][0] < boxes[k][1] && boxes[k][0] < boxes[m][1] {
+                    involved[k] = true;
+                    involved[m] = true;
+                }
+            }
+        }
+        involved
     }
 
     /// Sums the per-cell forces on the solid (`exchange`, in the order of [`Self::cells`]) into a
@@ -486,27 +538,38 @@ mod tests {
         let body = Vec2::new(1e-6, -2e-6);
         let exchange = |i: usize| [1e-4 * ((i * 7) % 11) as f64 - 5e-4, 3e-5 * (i % 5) as f64];
         for weighting in [Weighting::NobleTorczynski, Weighting::Linear] {
-            let mut imb = ImbCoupling::new(weighting, 0.7, nx, ny, [true, true]);
-            for shift in [0.0, 0.37] {
-                let moved: Vec<Vec2> = centre.iter().map(|c| Vec2::new(c.x + shift, c.y)).collect();
-                let disks = DiskGeometry {
-                    centre: &moved,
-                    radius: &radius,
-                    velocity: &velocity,
-                    omega: &omega,
-                };
-                imb.map(&disks);
-                let (cells, ex, force, torque) =
-                    serial_map_and_reduce(&imb, &disks, exchange, body);
-                assert_eq!(imb.cells(), &cells[..], "{weighting:?} shift {shift}");
-                let mut seen = std::collections::HashSet::new();
-                assert!(cells.iter().all(|c| seen.insert((c.x, c.y))), "each cell once");
-                assert!(!imb.taken.is_empty(), "a shared cell changed hands");
-                let (mut f, mut t) = (vec![Vec2::ZERO; 7], vec![1.0; 7]);
-                imb.reduce(&ex, &moved, body, &mut f, &mut t);
-                assert_eq!(&f[..6], &force[..]);
-                assert_eq!(&t[..6], &torque[..]);
-                assert_eq!((f[6], t[6]), (Vec2::ZERO, 0.0), "a particle without cells");
+            for periodic in [[true, true], [false, false]] {
+                let mut imb = ImbCoupling::new(weighting, 0.7, nx, ny, periodic);
+                for shift in [0.0, 0.37] {
+                    let moved: Vec<Vec2> =
+                        centre.iter().map(|c| Vec2::new(c.x + shift, c.y)).collect();
+                    let disks = DiskGeometry {
+                        centre: &moved,
+                        radius: &radius,
+                        velocity: &velocity,
+                        omega: &omega,
+                    };
+                    imb.map(&disks);
+                    let (cells, ex, force, torque) =
+                        serial_map_and_reduce(&imb, &disks, exchange, body);
+                    assert_eq!(imb.cells(), &cells[..], "{weighting:?} shift {shift}");
+                    let mut seen = std::collections::HashSet::new();
+                    assert!(cells.iter().all(|c| seen.insert((c.x, c.y))), "each cell once");
+                    assert!(!imb.taken.is_empty(), "a shared cell changed hands");
+                    let (mut f, mut t) = (vec![Vec2::ZERO; 7], vec![1.0; 7]);
+                    imb.reduce(&ex, &moved, body, &mut f, &mut t);
+                    assert_eq!(&f[..6], &force[..]);
+                    assert_eq!(&t[..6], &torque[..]);
+                    assert_eq!((f[6], t[6]), (Vec2::ZERO, 0.0), "a particle without cells");
+                    // Without periodic sides only the disks whose boxes meet are marked: the
+                    // three in contact, not the three apart.
+                    let marked = if periodic[0] {
+                        vec![true; 6]
+                    } else {
+                        vec![true, true, true, false, false, false]
+                    };
+                    assert_eq!(imb.marked, marked, "{periodic:?}");
+                }
             }
         }
     }
