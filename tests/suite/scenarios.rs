@@ -527,3 +527,15 @@ fn cli_output_into_a_closed_pipe_ends_quietly() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_vanishing_spacing_with_imb_disks_is_refused_by_its_field() {
+    // A spacing of 5e-324 m saturates the lattice's sides at the largest size: the memory
+    // estimate of IMB's solid map (its per-row part too) saturates with them, and the spacing
+    // is refused by name (the service answered 500 to it once).
+    let sets = ["coupling.method=\"imb\"", "domain.spacing=5e-324"];
+    let e =
+        scenario::from_value(with(bundled("settling-disk"), &sets), &ValidationLimits::default())
+            .expect_err("refused");
+    assert!(e.issues().iter().any(|i| i.pointer == "/domain/spacing"), "{:?}", e.issues());
+}

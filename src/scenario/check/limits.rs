@@ -163,7 +163,9 @@ fn lattice_bytes(file: &ScenarioFile, precision: Precision, nx: usize, ny: usize
             })
             .sum();
         let per_covered = crate::lbm::SOLID_MAP_BYTES_PER_COVERED_CELL as u64;
-        let rows = (ny as u64 + 1).saturating_mul(crate::lbm::SOLID_MAP_BYTES_PER_ROW as u64);
+        let rows = (ny as u64)
+            .saturating_add(1)
+            .saturating_mul(crate::lbm::SOLID_MAP_BYTES_PER_ROW as u64);
         bytes = bytes.saturating_add(rows);
         // `as` saturates a non-finite or huge estimate; the lattice bounds it anyway.
         bytes =
