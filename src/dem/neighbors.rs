@@ -1,6 +1,6 @@
-//! Uniform cell list for disk–disk contact candidates (the disks sorted by cell; Allen &
-//! Tildesley, *Computer Simulation of Liquids*, 1987, §5.3), with minimum-image distances on
-//! periodic axes. The pairs come out sorted, so the contact order never depends on the thread
+//! Uniform cell list for disk–disk contact candidates (the disks binned by cell, see `Bins`;
+//! Allen & Tildesley, *Computer Simulation of Liquids*, 1987, §5.3), with minimum-image
+//! distances on periodic axes. The pairs come out sorted, so the contact order never depends on the thread
 //! count.
 
 use rayon::prelude::*;
