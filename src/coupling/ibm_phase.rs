@@ -364,25 +364,31 @@ impl IbmCoupling {
     /// Fixed disks are left alone (their force is only read).
     fn enclosed_cells(&self, p: &ParticleSet, h: f64) -> Vec<(usize, usize)> {
         use crate::lbm::lattice::wrap;
+        use rayon::prelude::*;
         let (nx, ny) = (self.grid.nx, self.grid.ny);
         let [px, py] = self.grid.periodic;
-        let mut out = Vec::new();
-        for i in (0..p.len()).filter(|&i| !p.is_fixed(i)) {
-            let c = p.position(i).scale(1.0 / h);
-            let r = self.rings[i];
-            for cj in (c.y - r).floor() as i64..=(c.y + r).ceil() as i64 {
-                for ci in (c.x - r).floor() as i64..=(c.x + r).ceil() as i64 {
-                    let (dx, dy) = (ci as f64 + 0.5 - c.x, cj as f64 + 0.5 - c.y);
-                    if dx * dx + dy * dy >= r * r {
-                        continue;
-                    }
-                    if let (Some(x), Some(y)) = (wrap(ci, nx, px), wrap(cj, ny, py)) {
-                        out.push((x, y));
+        let moving: Vec<usize> = (0..p.len()).filter(|&i| !p.is_fixed(i)).collect();
+        // Disk by disk in parallel, gathered in disk order.
+        moving
+            .par_iter()
+            .flat_map_iter(|&i| {
+                let c = p.position(i).scale(1.0 / h);
+                let r = self.rings[i];
+                let mut out = Vec::new();
+                for cj in (c.y - r).floor() as i64..=(c.y + r).ceil() as i64 {
+                    for ci in (c.x - r).floor() as i64..=(c.x + r).ceil() as i64 {
+                        let (dx, dy) = (ci as f64 + 0.5 - c.x, cj as f64 + 0.5 - c.y);
+                        if dx * dx + dy * dy >= r * r {
+                            continue;
+                        }
+                        if let (Some(x), Some(y)) = (wrap(ci, nx, px), wrap(cj, ny, py)) {
+                            out.push((x, y));
+                        }
                     }
                 }
-            }
-        }
-        out
+                out
+            })
+            .collect()
     }
 
     /// The cells a disk covers: `(x, y, ε, offset of the cell centre from the disk's)`.

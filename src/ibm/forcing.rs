@@ -422,9 +422,11 @@ impl NodeIndex {
         };
         match self {
             NodeIndex::Table { lo, width, len, slots } => {
-                // A node's distance from the box's low corner along a side it may wrap across.
-                let dx = (x as i64 - lo[0]).rem_euclid(len[0]);
-                let dy = (y as i64 - lo[1]).rem_euclid(len[1]);
+                // A node's distance from the box's low corner along a side it may wrap across
+                // (the division only for a box that does).
+                let wrap = |d: i64, n: i64| if (0..n).contains(&d) { d } else { d.rem_euclid(n) };
+                let dx = wrap(x as i64 - lo[0], len[0]);
+                let dy = wrap(y as i64 - lo[1], len[1]);
                 debug_assert!(dx < width[0] && dy < width[1], "node outside the markers' box");
                 let k = (dy * width[0] + dx) as usize;
                 if slots[k] == usize::MAX {

@@ -275,6 +275,20 @@ impl<T: Real> Edges<T> {
     pub fn link(&self, x: usize, y: usize, i: usize) -> Link<T> {
         let sx = x as i64 - C[i][0] as i64;
         let sy = y as i64 - C[i][1] as i64;
+        // A cell off every side links to its neighbour whatever the sides are.
+        if x.wrapping_sub(1) < self.nx.wrapping_sub(2)
+            && y.wrapping_sub(1) < self.ny.wrapping_sub(2)
+        {
+            return Link::Cell(sx as usize, sy as usize);
+        }
+        self.link_across(x, y, i)
+    }
+
+    /// [`Self::link`] by the sides' rules, for any cell.
+    #[inline(always)]
+    fn link_across(&self, x: usize, y: usize, i: usize) -> Link<T> {
+        let sx = x as i64 - C[i][0] as i64;
+        let sy = y as i64 - C[i][1] as i64;
         let cross_x = if sx < 0 {
             Some((&self.left, self.priority[0], y))
         } else if sx >= self.nx as i64 {
@@ -362,4 +376,54 @@ pub(crate) enum Link<T> {
     Bounce(T),
     /// Anti-bounce-back at a pressure outlet of this lattice density `ρ_w` (and `ρ_w − ρ_b`).
     AntiBounce(T, T),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_cell_links_as_the_sides_rules_say() {
+        // The shortcut for cells off every side agrees with the sides' rules at every cell and
+        // direction, for walls, periodic sides, an inlet and an outlet, on lattices down to
+        // 1 × 1 (where no cell is off every side, and the shortcut must take none).
+        let wall = Boundary::Wall { velocity: [0.01, -0.02] };
+        let sides = [
+            Boundaries {
+                left: wall.clone(),
+                right: wall.clone(),
+                bottom: wall.clone(),
+                top: wall.clone(),
+            },
+            Boundaries {
+                left: Boundary::Periodic,
+                right: Boundary::Periodic,
+                bottom: wall.clone(),
+                top: Boundary::Wall { velocity: [0.05, 0.0] },
+            },
+            Boundaries::periodic(),
+        ];
+        for (nx, ny) in [(7, 5), (3, 3), (2, 4), (1, 1)] {
+            let inlet = Boundaries {
+                left: Boundary::VelocityInlet { profile: vec![[0.02, 0.0]; ny] },
+                right: Boundary::PressureOutlet { density: 1.001 },
+                bottom: Boundary::Periodic,
+                top: Boundary::Periodic,
+            };
+            for b in sides.iter().chain([&inlet]) {
+                let e = Edges::<f64>::new(nx, ny, b, Representation::Shifted);
+                for y in 0..ny {
+                    for x in 0..nx {
+                        for i in 0..9 {
+                            assert_eq!(
+                                e.link(x, y, i),
+                                e.link_across(x, y, i),
+                                "{nx}x{ny} ({x}, {y}) {i}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
