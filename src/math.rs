@@ -47,7 +47,7 @@ pub trait Real:
     /// Square root.
     fn sqrt(self) -> Self;
     /// Values in one of the target's vector registers ([`VECTOR_BYTES`] / [`Real::BYTES`]):
-    /// the kernels' block width.
+    /// the kernels' block width, up to 8 cells (16 f32 lanes compile to spills).
     const LANES: usize = VECTOR_BYTES / Self::BYTES;
     /// `self · a + b`, fused (one rounding) where the target has fused multiply–add, else
     /// `self · a` rounded then `+ b` (a call to a software fma would cost tens of cycles).

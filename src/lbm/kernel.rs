@@ -17,23 +17,18 @@ use crate::lbm::lattice::{C, Q};
 use crate::math::Real;
 
 /// Runs `$body` over the cells `0..$n` of a row in blocks: `$k` is a block's first cell and
-/// `$L` (a `const`) its width, [`Real::LANES`] of the storage float (one vector register) while
-/// they fit, then halving widths, so that at most one cell goes through the width-1 path (a
-/// row of 198 interior cells in f64 on AVX2: 49 blocks of 4 and one of 2). Every width runs
-/// the same per-lane code, so the result does not depend on where a cell falls.
+/// `$L` (a `const`) its width, [`Real::LANES`] of the storage float (one vector register) but
+/// at most 8, while they fit, then halving widths, so that at most one cell goes through the
+/// width-1 path (a row of 198 interior cells in f64 on AVX2: 49 blocks of 4 and one of 2).
+/// Every width runs the same per-lane code, so the result does not depend on where a cell
+/// falls. Sixteen f32 lanes (one AVX-512 register) compiled to spills and lane shuffles, at a
+/// third of the speed of eight (`slurry bench --nx 800 --ny 100 --precision f32`, one thread:
+/// 256–272 against 832 MLUPS, f64 641).
 macro_rules! for_blocks {
     ($t:ty, $n:expr, |$k:ident, $L:ident| $body:block) => {{
         let n: usize = $n;
         let lanes = <$t as $crate::math::Real>::LANES;
         let mut $k = 0usize;
-        #[cfg(target_feature = "avx512f")]
-        if lanes >= 16 {
-            while $k + 16 <= n {
-                const $L: usize = 16;
-                $body
-                $k += 16;
-            }
-        }
         if lanes >= 8 {
             while $k + 8 <= n {
                 const $L: usize = 8;
