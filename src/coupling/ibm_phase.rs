@@ -367,11 +367,11 @@ impl IbmCoupling {
         use rayon::prelude::*;
         let (nx, ny) = (self.grid.nx, self.grid.ny);
         let [px, py] = self.grid.periodic;
-        let moving: Vec<usize> = (0..p.len()).filter(|&i| !p.is_fixed(i)).collect();
         // Disk by disk in parallel, gathered in disk order.
-        moving
-            .par_iter()
-            .flat_map_iter(|&i| {
+        (0..p.len())
+            .into_par_iter()
+            .filter(|&i| !p.is_fixed(i))
+            .flat_map_iter(|i| {
                 let c = p.position(i).scale(1.0 / h);
                 let r = self.rings[i];
                 let mut out = Vec::new();

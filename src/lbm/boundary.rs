@@ -273,12 +273,11 @@ impl<T: Real> Edges<T> {
     /// across periodic sides), or the rule of the side it crosses.
     #[inline(always)]
     pub fn link(&self, x: usize, y: usize, i: usize) -> Link<T> {
-        let sx = x as i64 - C[i][0] as i64;
-        let sy = y as i64 - C[i][1] as i64;
         // A cell off every side links to its neighbour whatever the sides are.
         if x.wrapping_sub(1) < self.nx.wrapping_sub(2)
             && y.wrapping_sub(1) < self.ny.wrapping_sub(2)
         {
+            let (sx, sy) = (x as i64 - C[i][0] as i64, y as i64 - C[i][1] as i64);
             return Link::Cell(sx as usize, sy as usize);
         }
         self.link_across(x, y, i)
